@@ -1,0 +1,9 @@
+//! # bench — the shared vocabulary of the DEHA bench
+//!
+//! - [`units`]: unit strings at the file edges ("15.44 cm^2", "210 bar") → SI.
+//! - [`rigfile`]: rig files: parse, validate, convert into [`model::Rig`].
+//! - [`recording`]: the MCAP recording format of `shared/FORMAT.md`.
+
+pub mod recording;
+pub mod rigfile;
+pub mod units;

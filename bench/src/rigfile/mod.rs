@@ -1,0 +1,122 @@
+//! Rig files: parse, validate and convert a rig TOML file into [`model::Rig`].
+//!
+//! A rig file describes one physical (or virtual) bench: fluid, cylinder, friction,
+//! pumps, valves, check and relief valves, node volumes, reservoir, controller
+//! defaults and the sensors fitted. Every section and key, with its unit, is
+//! documented in `rigs/README.md`; `rigs/ufsc-deha.toml` is the documented UFSC bench.
+//!
+//! What this module guarantees, so the model never has to:
+//! - every value is converted to SI at parse time ([`crate::units`]); a bare number
+//!   is SI, a string carries its unit (`"15.44 cm^2"`);
+//! - every key is required unless documented optional, unknown keys are errors,
+//!   NaN, infinity and non-physical values (zero area, c_d > 1, unsorted leakage
+//!   table, …) are errors;
+//! - every error names the file, the line and the dotted key and says what was
+//!   expected ([`RigError`]), and nothing panics on bad input.
+//!
+//! Layout of the module: `reader` reads spanned TOML tables (units, rules, line
+//! numbers), `build` turns the sections into the model's structs, `sensors` reads the
+//! `[[sensors]]` list, `error` holds [`RigError`] and [`Location`].
+
+mod build;
+mod error;
+mod reader;
+mod sensors;
+#[cfg(test)]
+mod tests;
+
+pub use error::{Location, RigError};
+pub use sensors::{SensorSpec, Signal, SENSOR_NAMES};
+
+use std::path::{Path, PathBuf};
+
+/// A parsed and validated rig file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RigFile {
+    /// The physical parameters, SI, as the model uses them.
+    pub rig: model::Rig,
+    /// The sensors fitted to the bench, in file order (names unique).
+    pub sensors: Vec<SensorSpec>,
+    /// Valve booster settings the daemon sends to the booster boards (`[boosters]`,
+    /// optional: a rig without boosters, or a virtual rig, omits it).
+    pub boosters: Option<BoosterSpec>,
+    /// The virtual rig ("truth") simulated for this rig by the `sim` backend, resolved
+    /// against the rig file's directory (`[rig] virtual_twin`, optional).
+    pub virtual_twin: Option<PathBuf>,
+    /// The file this was read from, as given by the caller.
+    pub path: PathBuf,
+    /// The file's text, verbatim (attached to recordings as `rig.toml`).
+    pub text: String,
+}
+
+impl RigFile {
+    /// The sensor with a reserved name (`"p_A"`, `"x"`, …), if the rig has it.
+    pub fn sensor(&self, name: &str) -> Option<&SensorSpec> {
+        self.sensors.iter().find(|s| s.name == name)
+    }
+}
+
+/// Peak-and-hold settings of the LCU valve boosters (MODEL.md §6): the solenoid gets
+/// `v_peak` for `t_peak`, then `v_hold`; at switch-off a reverse voltage for `t_rev`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoosterSpec {
+    /// Peak voltage V_PEAK [V].
+    pub v_peak: f64,
+    /// Duration of the peak t_PEAK [s].
+    pub t_peak: f64,
+    /// Hold voltage V_HOLD [V].
+    pub v_hold: f64,
+    /// Duration of the reverse voltage at switch-off t_REV [s].
+    pub t_rev: f64,
+}
+
+/// Read, parse and validate a rig file. Also checks that the virtual twin, if named,
+/// exists.
+pub fn load(path: &Path) -> Result<RigFile, RigError> {
+    let text = std::fs::read_to_string(path).map_err(|source| RigError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let (rf, twin_at) = parse_located(&text, path)?;
+    if let (Some(twin), Some(at)) = (&rf.virtual_twin, twin_at) {
+        if !twin.is_file() {
+            return Err(build::missing_twin(at, twin));
+        }
+    }
+    Ok(rf)
+}
+
+/// Parse and validate rig-file text; `path` names the file in errors and anchors
+/// the relative `virtual_twin` path. Touches no file.
+pub fn parse(text: &str, path: &Path) -> Result<RigFile, RigError> {
+    parse_located(text, path).map(|(rf, _)| rf)
+}
+
+/// [`parse`], also returning where `virtual_twin` was written.
+fn parse_located(text: &str, path: &Path) -> Result<(RigFile, Option<Box<Location>>), RigError> {
+    let src = reader::Source::new(path, text);
+    let doc = toml_edit::Document::parse(text).map_err(|e| {
+        let line = e.span().map(|s| src.line(s.start)).unwrap_or(1);
+        RigError::Syntax {
+            at: src.at(line, ""),
+            message: e.message().trim().to_string(),
+        }
+    })?;
+    let parts = build::rig_file(&src, doc.as_table())?;
+    let (virtual_twin, twin_at) = match parts.virtual_twin {
+        Some((v, at)) => (
+            Some(path.parent().unwrap_or(Path::new("")).join(v)),
+            Some(at),
+        ),
+        None => (None, None),
+    };
+    let rf = RigFile {
+        rig: parts.rig,
+        sensors: parts.sensors,
+        boosters: parts.boosters,
+        virtual_twin,
+        path: path.to_path_buf(),
+        text: text.to_string(),
+    };
+    Ok((rf, twin_at))
+}

@@ -1,0 +1,62 @@
+//! `daq` — the DEHA bench daemon (thin binary: argument parsing and printing).
+//!
+//! Exit codes: 0 ok, 1 failed (trip, fit, threshold), 2 bad input.
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+mod cmd_recording;
+mod cmd_rig;
+
+/// The DEHA bench daemon.
+#[derive(Parser)]
+#[command(name = "daq", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Rig files: check, list the velocity set.
+    Rig(cmd_rig::RigArgs),
+    /// Export a recording, one file per topic.
+    Export(cmd_recording::ExportArgs),
+    /// Rebuild a recording cut short by a crash.
+    Recover(cmd_recording::RecoverArgs),
+}
+
+/// Error a subcommand reports: exit code and a one-paragraph message.
+pub struct Failure {
+    /// 1 = failed, 2 = bad input.
+    pub code: u8,
+    /// Human-readable message (names file, field, expectation).
+    pub message: String,
+}
+
+impl Failure {
+    /// Bad input (exit 2).
+    pub fn input(message: impl Into<String>) -> Failure {
+        Failure { code: 2, message: message.into() }
+    }
+    /// Failure of the job itself (exit 1).
+    pub fn failed(message: impl Into<String>) -> Failure {
+        Failure { code: 1, message: message.into() }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Rig(args) => cmd_rig::run(args),
+        Command::Export(args) => cmd_recording::export(args),
+        Command::Recover(args) => cmd_recording::recover(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(f) => {
+            eprintln!("daq: {}", f.message);
+            ExitCode::from(f.code)
+        }
+    }
+}

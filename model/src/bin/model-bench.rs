@@ -1,0 +1,104 @@
+//! Simulation speed and convergence of the model on the 70 s loaded position
+//! experiment (MODEL.md §7) with the documented UFSC rig.
+//!
+//! Prints a human summary on stderr and, as the last line on stdout, one JSON object:
+//! `{"experiment":"position-load","simulated_s":70.0,"wall_s":..,"realtime_factor":..,
+//!   "refinement":{"x_rms_m":..,"p_rms_pa":..}}`.
+//!
+//! The convergence study reruns the experiment with the tolerance halved and compares position and chamber pressures sample by sample.
+//! `--quick` simulates 10 s instead of 70 (for smoke tests).
+
+use model::experiment::{loaded_friction, run_closed_loop, ClosedLoopConfig, ClosedLoopRun};
+use model::rig::reference::ufsc;
+use std::time::Instant;
+
+fn rms_diff(a: &ClosedLoopRun, b: &ClosedLoopRun) -> (f64, f64) {
+    let n = a.samples.len().min(b.samples.len());
+    let (mut sx, mut sp) = (0.0, 0.0);
+    for i in 0..n {
+        let (sa, sb) = (&a.samples[i].state, &b.samples[i].state);
+        sx += (sa.x - sb.x).powi(2);
+        for c in 0..4 {
+            sp += (sa.p_chambers[c] - sb.p_chambers[c]).powi(2);
+        }
+    }
+    ((sx / n as f64).sqrt(), (sp / (4 * n) as f64).sqrt())
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let quick = args.iter().any(|a| a == "--quick");
+    let rtol: Option<f64> = args.iter().position(|a| a == "--rtol").and_then(|i| args.get(i + 1)).and_then(|s| s.parse().ok());
+    let rig = loaded_friction(&ufsc());
+    let mut cfg = ClosedLoopConfig::reference_load(&rig);
+    if let Some(r) = rtol {
+        cfg.solver.rtol = r;
+    }
+    if quick {
+        cfg.duration = 10.0;
+    }
+    // Warm-up (page faults, caches) on a short run, then the timed run.
+    let mut warm = cfg.clone();
+    warm.duration = 1.0;
+    run_closed_loop(&rig, &warm).expect("warm-up run");
+
+    let t0 = Instant::now();
+    let run = run_closed_loop(&rig, &cfg).expect("simulation failed");
+    let wall = t0.elapsed().as_secs_f64();
+    let rtf = cfg.duration / wall;
+
+    let mut fine = cfg.clone();
+    fine.solver.rtol /= 2.0;
+    let t1 = Instant::now();
+    let run_fine = run_closed_loop(&rig, &fine).expect("refined simulation failed");
+    let wall_fine = t1.elapsed().as_secs_f64();
+    let (x_rms, p_rms) = rms_diff(&run, &run_fine);
+
+    let st = run.stats;
+    eprintln!("position-load, {} s simulated, documented UFSC rig (loaded friction)", cfg.duration);
+    eprintln!(
+        "  rtol {:.0e}: wall {:.3} s, real-time factor {:.0}x; {} steps ({:.1} per ms), {} rejected, {} Jacobians, {} stop contacts",
+        cfg.solver.rtol,
+        wall,
+        rtf,
+        st.steps,
+        st.steps as f64 / (cfg.duration * 1e3),
+        st.rejected,
+        st.jacobians,
+        st.stop_contacts
+    );
+    eprintln!(
+        "  rtol {:.0e}: wall {:.3} s ({} steps); difference x {:.2e} m RMS, chamber p {:.3} bar RMS",
+        fine.solver.rtol,
+        wall_fine,
+        run_fine.stats.steps,
+        x_rms,
+        p_rms / 1e5
+    );
+    eprintln!(
+        "  energy: in {:.0} J, out {:.0} J, efficiency {:.1} %; max pump-line pressure {:.1} bar; {} selection changes",
+        run.energy.e_in,
+        run.energy.e_out,
+        100.0 * run.energy.efficiency(),
+        run.max_line_pressure / 1e5,
+        run.selection_changes
+    );
+    for m in run.step_metrics(&cfg.reference) {
+        eprintln!(
+            "  step at {:>4.1} s {:.3} → {:.3} m: start delay {}, settling (2 %) {}, overshoot {:.2} mm",
+            m.t,
+            m.from,
+            m.to,
+            m.start_delay.map_or("—".into(), |d| format!("{:.0} ms", d * 1e3)),
+            m.settling_time.map_or("not settled".into(), |d| format!("{:.2} s", d)),
+            m.overshoot * 1e3
+        );
+    }
+    for h in run.hold_metrics(&cfg.reference) {
+        eprintln!("  hold {:>4.1}–{:>4.1} s at {:.3} m: steady-state error {:+.2} mm", h.start, h.end, h.reference, h.steady_state_error * 1e3);
+    }
+    println!(
+        "{{\"experiment\":\"position-load\",\"simulated_s\":{:.1},\"wall_s\":{:.4},\"realtime_factor\":{:.1},\"refinement\":{{\"x_rms_m\":{:.3e},\"p_rms_pa\":{:.1}}}}}",
+        cfg.duration, wall, rtf, x_rms, p_rms
+    );
+}

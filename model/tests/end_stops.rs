@@ -1,0 +1,33 @@
+//! Running into either end stop at full velocity.
+
+use model::circuits::DehaBench;
+use model::rig::reference::ufsc;
+use model::solver::SolverOptions;
+use model::velocity_set::VelocitySet;
+
+#[test]
+fn full_speed_into_both_stops_stays_finite_inside_and_below_relief() {
+    let rig = ufsc();
+    let set = VelocitySet::from_rig(&rig);
+    let fastest_fwd = set.entries.last().unwrap().clone();
+    let fastest_bwd = set.entries.first().unwrap().clone();
+    let bound = rig.relief.p_set + 3.0 * rig.pump_flow(2) / rig.relief.k + 2e5;
+    for (entry, x0) in [(fastest_fwd, 0.15), (fastest_bwd, 0.05)] {
+        let mut bench = DehaBench::new(&rig, x0, 0.0, SolverOptions::default());
+        bench.command(&entry.valve_commands());
+        let mut hit = false;
+        for k in 1..=2000 {
+            bench.advance(k as f64 * 1e-3).unwrap();
+            let s = bench.state();
+            let all = s.p_chambers.iter().chain(s.p_pumps.iter()).chain([s.p_line].iter()).copied().collect::<Vec<_>>();
+            assert!(s.x.is_finite() && s.v.is_finite() && all.iter().all(|p| p.is_finite()), "NaN at {} s", s.t);
+            assert!((0.0..=rig.cylinder.stroke).contains(&s.x), "x = {} outside the stroke", s.x);
+            for p in &all {
+                assert!(*p <= bound, "pressure {:.1} bar above relief bound {:.1} bar at {} s", p / 1e5, bound / 1e5, s.t);
+            }
+            hit |= s.at_stop;
+        }
+        assert!(hit, "{}: the rod never reached the stop", entry.chamber_mode.name());
+        assert!(bench.integ.stats.stop_contacts >= 1);
+    }
+}
