@@ -7,6 +7,7 @@ use std::process::ExitCode;
 
 mod cmd_recording;
 mod cmd_rig;
+mod cmd_simulate;
 
 /// The DEHA bench daemon.
 #[derive(Parser)]
@@ -24,6 +25,9 @@ enum Command {
     Export(cmd_recording::ExportArgs),
     /// Rebuild a recording cut short by a crash.
     Recover(cmd_recording::RecoverArgs),
+    /// Simulate a reference experiment on the model of a rig; report step response,
+    /// energy and solver work.
+    Simulate(cmd_simulate::SimulateArgs),
 }
 
 /// Error a subcommand reports: exit code and a one-paragraph message.
@@ -51,6 +55,7 @@ fn main() -> ExitCode {
         Command::Rig(args) => cmd_rig::run(args),
         Command::Export(args) => cmd_recording::export(args),
         Command::Recover(args) => cmd_recording::recover(args),
+        Command::Simulate(args) => cmd_simulate::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

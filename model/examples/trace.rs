@@ -5,7 +5,7 @@ use model::rig::reference::ufsc;
 
 fn main() {
     let a: Vec<String> = std::env::args().collect();
-    let load = a.get(1).map_or(false, |s| s == "load");
+    let load = a.get(1).is_some_and(|s| s == "load");
     let t0: f64 = a.get(2).and_then(|s| s.parse().ok()).unwrap_or(9.9);
     let t1: f64 = a.get(3).and_then(|s| s.parse().ok()).unwrap_or(11.0);
     let every: usize = a.get(4).and_then(|s| s.parse().ok()).unwrap_or(10);
@@ -28,9 +28,23 @@ fn main() {
         let c: String = s.ctrl.commands.iter().map(|&b| if b { '1' } else { '0' }).collect();
         println!(
             "{:.3} {:.4} {:.4} {:+.4} {:+.4} {} {} {} {:.1} {:.1} {:.1} {:.1} {:.1} {:.1} {:.1} {:.1} {}",
-            s.state.t, s.ctrl.x_ref, s.state.x, s.state.v, s.ctrl.u1, s.ctrl.index, s.ctrl.chamber_mode.name(), s.ctrl.pumps,
-            s.state.p_chambers[0] / 1e5, s.state.p_chambers[1] / 1e5, s.state.p_chambers[2] / 1e5, s.state.p_chambers[3] / 1e5,
-            s.state.p_pumps[0] / 1e5, s.state.p_pumps[1] / 1e5, s.state.p_pumps[2] / 1e5, s.state.p_line / 1e5, c
+            s.state.t,
+            s.ctrl.x_ref,
+            s.state.x,
+            s.state.v,
+            s.ctrl.u1,
+            s.ctrl.index,
+            s.ctrl.chamber_mode.name(),
+            s.ctrl.pumps,
+            s.state.p_chambers[0] / 1e5,
+            s.state.p_chambers[1] / 1e5,
+            s.state.p_chambers[2] / 1e5,
+            s.state.p_chambers[3] / 1e5,
+            s.state.p_pumps[0] / 1e5,
+            s.state.p_pumps[1] / 1e5,
+            s.state.p_pumps[2] / 1e5,
+            s.state.p_line / 1e5,
+            c
         );
     }
     eprintln!("steps {:?}", run.stats);

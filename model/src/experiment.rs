@@ -82,7 +82,9 @@ impl Profile {
         self.segments
             .iter()
             .map(|s| match *s {
-                Segment::Hold { duration } | Segment::Ramp { duration, .. } | Segment::Sine { duration, .. } => duration,
+                Segment::Hold { duration } | Segment::Ramp { duration, .. } | Segment::Sine { duration, .. } => {
+                    duration
+                }
                 Segment::Step { .. } => 0.0,
             })
             .sum()

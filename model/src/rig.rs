@@ -47,16 +47,8 @@ impl Valve {
         Valve::P3,
     ];
     /// The eight LCU (limitation and control unit) seat valves.
-    pub const LCU: [Valve; 8] = [
-        Valve::PA,
-        Valve::RA,
-        Valve::PB,
-        Valve::RB,
-        Valve::PC,
-        Valve::RC,
-        Valve::PD,
-        Valve::RD,
-    ];
+    pub const LCU: [Valve; 8] =
+        [Valve::PA, Valve::RA, Valve::PB, Valve::RB, Valve::PC, Valve::RC, Valve::PD, Valve::RD];
     /// The three pump valves.
     pub const PUMP: [Valve; 3] = [Valve::P1, Valve::P2, Valve::P3];
 
@@ -486,23 +478,10 @@ pub mod reference {
         let lcu = lcu_valve();
         let pv = pump_valve();
         let valves = [lcu, lcu, lcu, lcu, lcu, lcu, lcu, lcu, pv, pv, pv];
-        let lugre = |sigma2, f_s, f_c, v_s| LuGreSet {
-            sigma0: 5e6,
-            sigma1: 0.1,
-            sigma2,
-            f_s,
-            f_c,
-            v_s,
-            alpha: 2.0,
-        };
+        let lugre = |sigma2, f_s, f_c, v_s| LuGreSet { sigma0: 5e6, sigma1: 0.1, sigma2, f_s, f_c, v_s, alpha: 2.0 };
         Rig {
-            name: "ufsc-deha (fixture)".into(),
-            fluid: Fluid {
-                bulk_modulus: 1.3e9,
-                density: 870.0,
-                vapour_pressure: -1e5,
-                laminar_transition: 2000.0,
-            },
+            name: "ufsc-deha".into(),
+            fluid: Fluid { bulk_modulus: 1.3e9, density: 870.0, vapour_pressure: -1e5, laminar_transition: 2000.0 },
             cylinder: Cylinder {
                 areas: [15.44e-4, 11.02e-4, 7.07e-4, 13.44e-4],
                 stroke: 0.2,
@@ -524,12 +503,7 @@ pub mod reference {
             },
             valves,
             pump_check: CheckValveParams { k: 7.5e-7, p_crack: 2e5, p_span: 1e5, dynamic: None },
-            anticavitation_check: CheckValveParams {
-                k: 7.5e-7,
-                p_crack: 0.2e5,
-                p_span: 1e5,
-                dynamic: None,
-            },
+            anticavitation_check: CheckValveParams { k: 7.5e-7, p_crack: 0.2e5, p_span: 1e5, dynamic: None },
             relief: ReliefParams { p_set: 125e5, k: 1e-9 },
             volumes: NodeVolumes { pump_outlet: 2.0e-5, pump_line: 1.5e-4 },
             tank_pressure: 0.0,

@@ -212,12 +212,22 @@ impl Integrator {
         let t = self.t;
         let gh = GAMMA * h;
         // Reuse the factorisation in quiet stretches: same step, recent, small error.
-        let reuse = matches!(&self.lu, Some((_, hl)) if (*hl - h).abs() <= 1e-6 * h) && self.lu_age < MAX_LU_AGE && self.last_err < 0.3;
+        let reuse = matches!(&self.lu, Some((_, hl)) if (*hl - h).abs() <= 1e-6 * h)
+            && self.lu_age < MAX_LU_AGE
+            && self.last_err < 0.3;
         if reuse {
             net.eval(t, &self.y, &mut self.f0, None, Some(&mut self.ft), Some(&mut self.q1), &mut self.scratch);
             self.lu_age += 1;
         } else {
-            net.eval(t, &self.y, &mut self.f0, Some(&mut self.jac), Some(&mut self.ft), Some(&mut self.q1), &mut self.scratch);
+            net.eval(
+                t,
+                &self.y,
+                &mut self.f0,
+                Some(&mut self.jac),
+                Some(&mut self.ft),
+                Some(&mut self.q1),
+                &mut self.scratch,
+            );
             self.stats.jacobians += 1;
             if self.track_volumes {
                 net.quadrature_gradient(&self.y, &self.f0, &self.scratch, &mut self.grad);
@@ -352,8 +362,10 @@ impl Integrator {
             }
         }
         for i in 0..g.comp_scale.len() {
-            self.integrals.node_compression[i] += h * (1.5 * self.q1.node_compression[i] + 0.5 * self.q2.node_compression[i]);
-            self.integrals.node_displacement[i] += h * (1.5 * self.q1.node_displacement[i] + 0.5 * self.q2.node_displacement[i]);
+            self.integrals.node_compression[i] +=
+                h * (1.5 * self.q1.node_compression[i] + 0.5 * self.q2.node_compression[i]);
+            self.integrals.node_displacement[i] +=
+                h * (1.5 * self.q1.node_displacement[i] + 0.5 * self.q2.node_displacement[i]);
         }
         let e = 0.5 * h;
         for i in 0..self.q1.pump_power.len() {
@@ -362,3 +374,45 @@ impl Integrator {
         self.integrals.rod_power += e * (self.q1.rod_power + self.q2.rod_power);
     }
 }
+
+/// Classical explicit Runge–Kutta (RK4) at a fixed step, the baseline `model-bench`
+/// measures ROS2 against: it needs steps below the stability limit of the fastest
+/// pressure mode (microseconds), which is why the stiff method is used. Valve
+/// breakpoints are honoured; end-stop contacts are not handled (use the benchmark's
+/// experiments, which stay inside the stroke).
+pub fn rk4_advance(net: &mut Network, t: &mut f64, y: &mut [f64], t_end: f64, h: f64) -> Result<(), SolverError> {
+    let n = y.len();
+    let mut s = net.scratch();
+    let (mut k1, mut k2, mut k3, mut k4, mut tmp) = (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    while *t < t_end {
+        net.advance_valves(*t);
+        let bp = net.next_breakpoint(*t).map_or(t_end, |b| b.min(t_end));
+        let hh = h.min(bp - *t);
+        net.eval(*t, y, &mut k1, None, None, None, &mut s);
+        for i in 0..n {
+            tmp[i] = y[i] + 0.5 * hh * k1[i];
+        }
+        net.eval(*t + 0.5 * hh, &tmp, &mut k2, None, None, None, &mut s);
+        for i in 0..n {
+            tmp[i] = y[i] + 0.5 * hh * k2[i];
+        }
+        net.eval(*t + 0.5 * hh, &tmp, &mut k3, None, None, None, &mut s);
+        for i in 0..n {
+            tmp[i] = y[i] + hh * k3[i];
+        }
+        net.eval(*t + hh, &tmp, &mut k4, None, None, None, &mut s);
+        let mut finite = true;
+        for i in 0..n {
+            y[i] += hh / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            finite &= y[i].is_finite();
+        }
+        if !finite {
+            return Err(SolverError::StepTooSmall { t: *t });
+        }
+        *t = if hh == bp - *t { bp } else { *t + hh };
+        net.project(y);
+    }
+    net.advance_valves(*t);
+    Ok(())
+}
+

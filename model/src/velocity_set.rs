@@ -25,14 +25,8 @@ pub enum ChamberMode {
 
 impl ChamberMode {
     /// The six moving modes.
-    pub const MOVING: [ChamberMode; 6] = [
-        ChamberMode::F0,
-        ChamberMode::FB,
-        ChamberMode::FD,
-        ChamberMode::B0,
-        ChamberMode::BA,
-        ChamberMode::BC,
-    ];
+    pub const MOVING: [ChamberMode; 6] =
+        [ChamberMode::F0, ChamberMode::FB, ChamberMode::FD, ChamberMode::B0, ChamberMode::BA, ChamberMode::BC];
 
     /// Name as in recordings (`"F0"` … `"stop"`).
     pub fn name(self) -> &'static str {
@@ -49,10 +43,7 @@ impl ChamberMode {
 
     /// Parse a recording name.
     pub fn from_name(s: &str) -> Option<ChamberMode> {
-        ChamberMode::MOVING
-            .into_iter()
-            .chain([ChamberMode::Stop])
-            .find(|m| m.name() == s)
+        ChamberMode::MOVING.into_iter().chain([ChamberMode::Stop]).find(|m| m.name() == s)
     }
 
     /// +1 forward, −1 backward, 0 stop.
@@ -178,11 +169,7 @@ impl VelocityEntry {
 
 /// Pump label for a bitmask (`"P1+P3"`).
 pub fn pump_label(mask: u8) -> String {
-    (0..8)
-        .filter(|i| mask & (1 << i) != 0)
-        .map(|i| format!("P{}", i + 1))
-        .collect::<Vec<_>>()
-        .join("+")
+    (0..8).filter(|i| mask & (1 << i) != 0).map(|i| format!("P{}", i + 1)).collect::<Vec<_>>().join("+")
 }
 
 /// The discrete velocities of a rig, sorted by velocity.
@@ -254,7 +241,7 @@ impl VelocitySet {
 
 /// Number of chamber combinations n_cc for a cylinder with `n` (even) chambers (MODEL.md §3).
 pub fn chamber_combinations(n: u32) -> u64 {
-    assert!(n >= 2 && n % 2 == 0, "chamber count must be even and ≥ 2");
+    assert!(n >= 2 && n.is_multiple_of(2), "chamber count must be even and ≥ 2");
     let h = n / 2;
     if n == 2 {
         binomial(h, 1) + 1

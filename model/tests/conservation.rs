@@ -24,7 +24,13 @@ fn volume_balance_of_every_node_closes() {
     use model::experiment::Segment::*;
     let reference = Profile {
         initial: 0.05,
-        segments: vec![Hold { duration: 1.0 }, Step { to: 0.12 }, Hold { duration: 5.0 }, Step { to: 0.06 }, Hold { duration: 6.0 }],
+        segments: vec![
+            Hold { duration: 1.0 },
+            Step { to: 0.12 },
+            Hold { duration: 5.0 },
+            Step { to: 0.06 },
+            Hold { duration: 6.0 },
+        ],
     };
     let mut bench = DehaBench::new(&rig, 0.05, 0.0, SolverOptions::default());
     bench.integ.track_volumes = true;
@@ -70,13 +76,22 @@ fn volume_balance_of_every_node_closes() {
         // Displacement against the geometry; compression of fixed volumes against V/β·Δp.
         let (v0, _) = node.volume.at(x0);
         let (v1, _) = node.volume.at(x1);
-        assert!((disp - (v1 - v0)).abs() <= 1e-9 * (v1 - v0).abs().max(1e-9), "node {}: displacement {disp:e} vs ΔV {:e}", node.name, v1 - v0);
+        assert!(
+            (disp - (v1 - v0)).abs() <= 1e-9 * (v1 - v0).abs().max(1e-9),
+            "node {}: displacement {disp:e} vs ΔV {:e}",
+            node.name,
+            v1 - v0
+        );
         if let Volume::Fixed(v) = node.volume {
             // β_eff = β only while the node stayed above 0 bar gauge.
             if p_min[i] > 0.5e5 {
                 fixed_checked += 1;
                 let expect = v / rig.fluid.bulk_modulus * (y1[i] - y0[i]);
-                assert!((comp - expect).abs() <= 1e-9 * expect.abs().max(1e-12) + 1e-18, "node {}: compression {comp:e} vs {expect:e}", node.name);
+                assert!(
+                    (comp - expect).abs() <= 1e-9 * expect.abs().max(1e-12) + 1e-18,
+                    "node {}: compression {comp:e} vs {expect:e}",
+                    node.name
+                );
             }
         }
     }

@@ -23,7 +23,13 @@ fn full_speed_into_both_stops_stays_finite_inside_and_below_relief() {
             assert!(s.x.is_finite() && s.v.is_finite() && all.iter().all(|p| p.is_finite()), "NaN at {} s", s.t);
             assert!((0.0..=rig.cylinder.stroke).contains(&s.x), "x = {} outside the stroke", s.x);
             for p in &all {
-                assert!(*p <= bound, "pressure {:.1} bar above relief bound {:.1} bar at {} s", p / 1e5, bound / 1e5, s.t);
+                assert!(
+                    *p <= bound,
+                    "pressure {:.1} bar above relief bound {:.1} bar at {} s",
+                    p / 1e5,
+                    bound / 1e5,
+                    s.t
+                );
             }
             hit |= s.at_stop;
         }

@@ -48,7 +48,15 @@ fn every_moving_entry_reaches_its_nominal_velocity_and_force_balance() {
         let s = bench.state();
         let v = (s.x - xa) / (t_b - t_a);
         let rel = (v - e.velocity).abs() / e.velocity.abs();
-        assert!(rel < 0.005, "entry {} {} {}: v = {v:.5} m/s, nominal {:.5} ({:.3} %)", e.index, e.chamber_mode.name(), e.pump_label(), e.velocity, rel * 100.0);
+        assert!(
+            rel < 0.005,
+            "entry {} {} {}: v = {v:.5} m/s, nominal {:.5} ({:.3} %)",
+            e.index,
+            e.chamber_mode.name(),
+            e.pump_label(),
+            e.velocity,
+            rel * 100.0
+        );
 
         // Force balance (MODEL.md §3): p_W = (F_L + (A_ret)·p_ret) / A_ef, with the
         // simulated return-chamber pressure in place of p_T. The "supplied pressure"
@@ -63,7 +71,13 @@ fn every_moving_entry_reaches_its_nominal_velocity_and_force_balance() {
         let p_w = (load + ret_force) / a_ef;
         assert!((a_ef - e.area).abs() < 1e-12);
         let relp = (p_supplied - p_w).abs() / p_w;
-        assert!(relp < 0.01, "entry {}: supplied {:.2} bar, force balance {:.2} bar", e.index, p_supplied / 1e5, p_w / 1e5);
+        assert!(
+            relp < 0.01,
+            "entry {}: supplied {:.2} bar, force balance {:.2} bar",
+            e.index,
+            p_supplied / 1e5,
+            p_w / 1e5
+        );
         checked += 1;
     }
     assert_eq!(checked, 42);

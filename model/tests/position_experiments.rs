@@ -13,14 +13,31 @@ fn check(name: &str, rig: &Rig, cfg: &ClosedLoopConfig) -> ClosedLoopRun {
     for m in run.step_metrics(&cfg.reference) {
         eprintln!(
             "  step {:>4.1} s {:.3} → {:.3} m: start delay {:?} s, settling {:?} s, overshoot {:.2} mm, final {:.4} m",
-            m.t, m.from, m.to, m.start_delay, m.settling_time, m.overshoot * 1e3, m.final_value
+            m.t,
+            m.from,
+            m.to,
+            m.start_delay,
+            m.settling_time,
+            m.overshoot * 1e3,
+            m.final_value
         );
         assert!(m.start_delay.is_some_and(|d| d < 0.5), "{name}: step at {} s never started", m.t);
         assert!(m.settling_time.is_some(), "{name}: step at {} s never settled", m.t);
-        assert!((m.final_value - m.to).abs() < 3e-3, "{name}: step at {} s ends {:.4} m from its target", m.t, m.final_value - m.to);
+        assert!(
+            (m.final_value - m.to).abs() < 3e-3,
+            "{name}: step at {} s ends {:.4} m from its target",
+            m.t,
+            m.final_value - m.to
+        );
     }
     for h in run.hold_metrics(&cfg.reference) {
-        eprintln!("  hold {:>4.1}–{:>4.1} s at {:.3} m: steady-state error {:+.2} mm", h.start, h.end, h.reference, h.steady_state_error * 1e3);
+        eprintln!(
+            "  hold {:>4.1}–{:>4.1} s at {:.3} m: steady-state error {:+.2} mm",
+            h.start,
+            h.end,
+            h.reference,
+            h.steady_state_error * 1e3
+        );
         assert!(h.steady_state_error.abs() < 3e-3, "{name}: hold at {} s: error {} m", h.start, h.steady_state_error);
     }
     eprintln!(
@@ -35,7 +52,10 @@ fn check(name: &str, rig: &Rig, cfg: &ClosedLoopConfig) -> ClosedLoopRun {
     // Staircase on the ramp (35–45 s): no entry matches the ramp rate, so the rod
     // alternates between moving and stopped while tracking it.
     let ramp: Vec<_> = run.samples.iter().filter(|s| s.state.t >= 35.0 && s.state.t < 45.0).collect();
-    let stop_moves = ramp.windows(2).filter(|w| w[0].ctrl.chamber_mode.name() == "stop" && w[1].ctrl.chamber_mode.name() != "stop").count();
+    let stop_moves = ramp
+        .windows(2)
+        .filter(|w| w[0].ctrl.chamber_mode.name() == "stop" && w[1].ctrl.chamber_mode.name() != "stop")
+        .count();
     eprintln!("  ramp: {stop_moves} stop → move transitions");
     assert!(stop_moves >= 4, "{name}: no staircase on the ramp ({stop_moves} restarts)");
     let worst = ramp.iter().map(|s| (s.ctrl.x_ref - s.state.x).abs()).fold(0.0, f64::max);
@@ -51,7 +71,11 @@ fn check(name: &str, rig: &Rig, cfg: &ClosedLoopConfig) -> ClosedLoopRun {
             worst_after_stop = worst_after_stop.max(pmax);
         }
     }
-    eprintln!("  highest pump-line pressure within 400 ms of a stop: {:.1} bar (relief {:.0} bar)", worst_after_stop / 1e5, relief / 1e5);
+    eprintln!(
+        "  highest pump-line pressure within 400 ms of a stop: {:.1} bar (relief {:.0} bar)",
+        worst_after_stop / 1e5,
+        relief / 1e5
+    );
     assert!(worst_after_stop < relief - 5e5, "{name}: dead-heading at a stop");
     run
 }
@@ -80,7 +104,13 @@ fn line_pressure_after_stop(rig: &Rig, lcu_closing: Option<f64>) -> f64 {
     p.lcu_delay.closing = lcu_closing;
     let mut ctrl = Controller::new(rig, &p);
     let set = ctrl.selector.set.clone();
-    let full = set.entries.iter().filter(|e| e.pumps == 7).map(|e| e.index).find(|&i| set.entries[i].chamber_mode.name() == "F0").unwrap();
+    let full = set
+        .entries
+        .iter()
+        .filter(|e| e.pumps == 7)
+        .map(|e| e.index)
+        .find(|&i| set.entries[i].chamber_mode.name() == "F0")
+        .unwrap();
     let stop = set.stop_index();
     let mut bench = DehaBench::new(rig, 0.02, 0.0, SolverOptions::default());
     let mut pmax: f64 = 0.0;
@@ -89,7 +119,7 @@ fn line_pressure_after_stop(rig: &Rig, lcu_closing: Option<f64>) -> f64 {
         let cmd = ctrl.step_index(t, if t < 0.5 { full } else { stop });
         bench.command(&cmd);
         bench.advance(t + 1e-3).unwrap();
-        if t >= 0.5 && t < 0.8 {
+        if (0.5..0.8).contains(&t) {
             pmax = pmax.max(bench.state().p_line);
         }
     }
@@ -102,7 +132,11 @@ fn stop_from_full_flow_does_not_dead_head_with_the_default_delays() {
     let relief = rig.relief.p_set;
     let with_default = line_pressure_after_stop(&rig, None);
     let without_hold = line_pressure_after_stop(&rig, Some(0.0));
-    eprintln!("pump line after a stop from full flow: {:.1} bar with the default hold, {:.1} bar without", with_default / 1e5, without_hold / 1e5);
+    eprintln!(
+        "pump line after a stop from full flow: {:.1} bar with the default hold, {:.1} bar without",
+        with_default / 1e5,
+        without_hold / 1e5
+    );
     assert!(with_default < relief - 5e5, "dead-heading with the default delay controller");
     // Without the LCU closing hold the slow pump valves are still closed when the LCU
     // shuts: the pump line is driven to the relief setting (the test can fail).

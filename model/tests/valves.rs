@@ -29,7 +29,8 @@ fn flow_crossings(valve: Valve, energise_first: bool) -> (f64, f64, f64, f64) {
     let hi = net.add_boundary("high", 20e5);
     let lo = net.add_boundary("low", 0.0);
     let start_energised = !energise_first;
-    let (ei, vi) = net.add_seat_valve(valve.name(), hi, lo, SeatValve::at_rest(*rig.valve(valve), start_energised, 0.0));
+    let (ei, vi) =
+        net.add_seat_valve(valve.name(), hi, lo, SeatValve::at_rest(*rig.valve(valve), start_energised, 0.0));
     let mut integ = Integrator::new(&net, 0.0, vec![0.0], SolverOptions::default());
     let t_cmd = 0.001;
     integ.advance(&mut net, t_cmd).unwrap();
@@ -66,7 +67,12 @@ fn flow_follows_delay_plus_second_order_motion() {
             let want10 = delay + u10 / omega;
             let want_rise = (u90 - u10) / omega;
             assert!((t10 - want10).abs() < 1e-4, "{} energise={energise}: t10 {t10:.6} vs {want10:.6}", valve.name());
-            assert!(((t90 - t10) - want_rise).abs() < 1e-4, "{}: 10–90 {:.6} vs {want_rise:.6}", valve.name(), t90 - t10);
+            assert!(
+                ((t90 - t10) - want_rise).abs() < 1e-4,
+                "{}: 10–90 {:.6} vs {want_rise:.6}",
+                valve.name(),
+                t90 - t10
+            );
             // Opening direction: NC valves open when energised, NO valves close.
             let opens = energise != p.normally_open;
             assert_eq!(q1 > q0, opens, "{} energise={energise}: {q0} → {q1}", valve.name());

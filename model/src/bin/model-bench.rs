@@ -8,7 +8,10 @@
 //! The convergence study reruns the experiment with the tolerance halved and compares position and chamber pressures sample by sample.
 //! `--quick` simulates 10 s instead of 70 (for smoke tests).
 
+use model::circuits::DehaBench;
+use model::controller::Controller;
 use model::experiment::{loaded_friction, run_closed_loop, ClosedLoopConfig, ClosedLoopRun};
+use model::solver::rk4_advance;
 use model::rig::reference::ufsc;
 use std::time::Instant;
 
@@ -25,10 +28,43 @@ fn rms_diff(a: &ClosedLoopRun, b: &ClosedLoopRun) -> (f64, f64) {
     ((sx / n as f64).sqrt(), (sp / (4 * n) as f64).sqrt())
 }
 
+/// Baseline: the same closed loop with explicit RK4 at a fixed step over `span`
+/// seconds. Returns (wall seconds, x RMS difference against the ROS2 run, or None if
+/// the explicit method blew up).
+fn rk4_baseline(rig: &model::Rig, cfg: &ClosedLoopConfig, reference: &ClosedLoopRun, span: f64, h: f64) -> (f64, Option<f64>) {
+    let mut rig = rig.clone();
+    if let Some(p) = cfg.tank_pressure {
+        rig.tank_pressure = p;
+    }
+    let mut bench = DehaBench::new(&rig, cfg.reference.initial, cfg.load.value(0.0), cfg.solver);
+    let mut ctrl = Controller::new(&rig, &cfg.controller);
+    let (mut t, mut y) = (0.0, bench.integ.y.clone());
+    let ri = bench.net.rod_index().expect("rod");
+    let dt = cfg.controller.period;
+    let n = (span / dt).round() as usize;
+    let mut sx = 0.0;
+    let t0 = Instant::now();
+    for k in 0..n {
+        let tk = k as f64 * dt;
+        bench.net.load_force = cfg.load.value(tk);
+        let out = ctrl.step(tk, cfg.reference.value(tk), y[ri]);
+        let tnow = t;
+        for (v, &c) in bench.net.valves.iter_mut().zip(out.commands.iter()) {
+            v.command(tnow, c);
+        }
+        sx += (y[ri] - reference.samples[k].state.x).powi(2);
+        if rk4_advance(&mut bench.net, &mut t, &mut y, (k + 1) as f64 * dt, h).is_err() || !y[ri].is_finite() {
+            return (t0.elapsed().as_secs_f64(), None);
+        }
+    }
+    (t0.elapsed().as_secs_f64(), Some((sx / n as f64).sqrt()))
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let quick = args.iter().any(|a| a == "--quick");
-    let rtol: Option<f64> = args.iter().position(|a| a == "--rtol").and_then(|i| args.get(i + 1)).and_then(|s| s.parse().ok());
+    let rtol: Option<f64> =
+        args.iter().position(|a| a == "--rtol").and_then(|i| args.get(i + 1)).and_then(|s| s.parse().ok());
     let rig = loaded_friction(&ufsc());
     let mut cfg = ClosedLoopConfig::reference_load(&rig);
     if let Some(r) = rtol {
@@ -53,6 +89,19 @@ fn main() {
     let run_fine = run_closed_loop(&rig, &fine).expect("refined simulation failed");
     let wall_fine = t1.elapsed().as_secs_f64();
     let (x_rms, p_rms) = rms_diff(&run, &run_fine);
+
+    // Baseline: explicit RK4 over the first 12 s (the first step and its hold).
+    let span = 12.0f64.min(cfg.duration);
+    let mut short = cfg.clone();
+    short.duration = span;
+    let ts = Instant::now();
+    run_closed_loop(&rig, &short).expect("short run");
+    let ros2_wall_span = ts.elapsed().as_secs_f64();
+    let mut baseline = Vec::new();
+    for h in [100e-6, 50e-6, 20e-6] {
+        let (w, dx) = rk4_baseline(&rig, &cfg, &run, span.min(cfg.duration), h);
+        baseline.push((h, w, dx));
+    }
 
     let st = run.stats;
     eprintln!("position-load, {} s simulated, documented UFSC rig (loaded friction)", cfg.duration);
@@ -83,6 +132,15 @@ fn main() {
         run.max_line_pressure / 1e5,
         run.selection_changes
     );
+    for (h, w, dx) in &baseline {
+        match dx {
+            Some(dx) => eprintln!(
+                "  baseline explicit RK4, h = {:.0} µs, first {span} s: wall {:.3} s = {:.1}x the ROS2 time for the same span; x differs {:.1e} m RMS",
+                h * 1e6, w, w / ros2_wall_span, dx
+            ),
+            None => eprintln!("  baseline explicit RK4, h = {:.0} µs: unstable (blew up after {:.3} s wall)", h * 1e6, w),
+        }
+    }
     for m in run.step_metrics(&cfg.reference) {
         eprintln!(
             "  step at {:>4.1} s {:.3} → {:.3} m: start delay {}, settling (2 %) {}, overshoot {:.2} mm",
@@ -95,7 +153,13 @@ fn main() {
         );
     }
     for h in run.hold_metrics(&cfg.reference) {
-        eprintln!("  hold {:>4.1}–{:>4.1} s at {:.3} m: steady-state error {:+.2} mm", h.start, h.end, h.reference, h.steady_state_error * 1e3);
+        eprintln!(
+            "  hold {:>4.1}–{:>4.1} s at {:.3} m: steady-state error {:+.2} mm",
+            h.start,
+            h.end,
+            h.reference,
+            h.steady_state_error * 1e3
+        );
     }
     println!(
         "{{\"experiment\":\"position-load\",\"simulated_s\":{:.1},\"wall_s\":{:.4},\"realtime_factor\":{:.1},\"refinement\":{{\"x_rms_m\":{:.3e},\"p_rms_pa\":{:.1}}}}}",

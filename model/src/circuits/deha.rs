@@ -80,7 +80,12 @@ impl DehaBench {
             let i = ch as usize;
             net.add_node(
                 ch.name(),
-                Volume::Chamber { dead: cyl.dead_volumes[i], area: cyl.areas[i], stroke: cyl.stroke, grows: ch.grows_forward() },
+                Volume::Chamber {
+                    dead: cyl.dead_volumes[i],
+                    area: cyl.areas[i],
+                    stroke: cyl.stroke,
+                    grows: ch.grows_forward(),
+                },
             );
         }
         for i in 0..3 {
@@ -123,7 +128,9 @@ impl DehaBench {
                 ElementKind::Check { params: rig.anticavitation_check, state: None },
             );
         }
-        for (k, (a, b)) in [(Chamber::A, Chamber::B), (Chamber::B, Chamber::C), (Chamber::C, Chamber::D)].iter().enumerate() {
+        for (k, (a, b)) in
+            [(Chamber::A, Chamber::B), (Chamber::B, Chamber::C), (Chamber::C, Chamber::D)].iter().enumerate()
+        {
             net.add_element(
                 &format!("leak {}{}", a.name(), b.name()),
                 chamber(*a),
@@ -170,9 +177,7 @@ impl DehaBench {
         // Bristles deflected to carry the residual force (F_h − F_L) at rest.
         let fh: f64 = net.hydraulic_force(&y);
         y[ri + 2] = (fh - f_load) / rig.friction.positive.sigma0;
-        for k in ri + 3..y.len() {
-            y[k] = 0.0;
-        }
+        y[ri + 3..].iter_mut().for_each(|v| *v = 0.0);
         let integ = Integrator::new(&net, 0.0, y, opts);
         DehaBench {
             net,

@@ -82,6 +82,12 @@ impl FlowBench {
         let y = &self.integ.y;
         let q = self.net.element_flows(self.integ.t, y);
         let _ = Port::Node(0);
-        FlowBenchState { t: self.integ.t, p_v1: y[0], p_v2: y[1], q_valve: q[self.valve_element], q_set: self.net.flow_inputs[0] }
+        FlowBenchState {
+            t: self.integ.t,
+            p_v1: y[0],
+            p_v2: y[1],
+            q_valve: q[self.valve_element],
+            q_set: self.net.flow_inputs[0],
+        }
     }
 }

@@ -55,14 +55,24 @@ impl FrictionBench {
             let i = ch as usize;
             net.add_node(
                 ch.name(),
-                Volume::Chamber { dead: cyl.dead_volumes[i], area: cyl.areas[i], stroke: cyl.stroke, grows: ch.grows_forward() },
+                Volume::Chamber {
+                    dead: cyl.dead_volumes[i],
+                    area: cyl.areas[i],
+                    stroke: cyl.stroke,
+                    grows: ch.grows_forward(),
+                },
             );
         }
         let ac = net.add_boundary("p_AC source", p0);
         let bd = net.add_boundary("p_BD source", p0);
         for ch in Chamber::ALL {
             let src = if ch.grows_forward() { ac } else { bd };
-            net.add_element(&format!("supply {}", ch.name()), src, Port::Node(ch as usize), ElementKind::Orifice { k: setup.supply_k });
+            net.add_element(
+                &format!("supply {}", ch.name()),
+                src,
+                Port::Node(ch as usize),
+                ElementKind::Orifice { k: setup.supply_k },
+            );
         }
         for (k, (a, b)) in [(0, 1), (1, 2), (2, 3)].iter().enumerate() {
             net.add_element("leak", Port::Node(*a), Port::Node(*b), ElementKind::Laminar { c: cyl.leakage[k] });

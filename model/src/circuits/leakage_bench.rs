@@ -36,7 +36,12 @@ impl LeakageBench {
         let out = net.add_node("outlet", Volume::Fixed(setup.volume));
         let tank = net.add_boundary("tank", setup.tank_pressure);
         let p = &rig.pump.pumps[pump];
-        net.add_element("pump", out, tank, ElementKind::Pump { displacement: p.displacement, leakage: p.leakage.clone() });
+        net.add_element(
+            "pump",
+            out,
+            tank,
+            ElementKind::Pump { displacement: p.displacement, leakage: p.leakage.clone() },
+        );
         let relief = net.add_element(
             "pressure-setting valve",
             out,

@@ -16,7 +16,7 @@ pub fn leakage(leak: &PumpLeakage, dp: f64) -> (f64, f64) {
 
 fn table_leakage(points: &[(f64, f64)], dp: f64) -> (f64, f64) {
     // Segment list with an implicit (0, 0) origin when the table starts above zero.
-    let origin = points.first().map_or(true, |p| p.0 > 0.0);
+    let origin = points.first().is_none_or(|p| p.0 > 0.0);
     let at = |i: usize| -> (f64, f64) {
         if origin {
             if i == 0 {

@@ -93,13 +93,25 @@ pub struct SeatValve {
 impl SeatValve {
     /// A de-energised valve at rest (NC: closed; NO: open).
     pub fn new(params: SeatValveParams) -> SeatValve {
-        SeatValve { params, commanded: false, pending: Vec::with_capacity(4), seg: Segment::at_rest(0.0, 0.0), energised: false }
+        SeatValve {
+            params,
+            commanded: false,
+            pending: Vec::with_capacity(4),
+            seg: Segment::at_rest(0.0, 0.0),
+            energised: false,
+        }
     }
 
     /// A valve at rest in the given solenoid state at time t (initial conditions).
     pub fn at_rest(params: SeatValveParams, energised: bool, t: f64) -> SeatValve {
         let x = if energised { params.x_vmax } else { 0.0 };
-        SeatValve { params, commanded: energised, pending: Vec::with_capacity(4), seg: Segment::at_rest(t, x), energised }
+        SeatValve {
+            params,
+            commanded: energised,
+            pending: Vec::with_capacity(4),
+            seg: Segment::at_rest(t, x),
+            energised,
+        }
     }
 
     /// The last command received (1 = energised).
@@ -137,7 +149,7 @@ impl SeatValve {
             let edge = self.pending.first().copied().filter(|p| p.0 <= t);
             let hit = self.seg.t_hit.filter(|&th| th <= t);
             match (edge, hit) {
-                (Some((te, en)), h) if h.map_or(true, |th| te <= th) => {
+                (Some((te, en)), h) if h.is_none_or(|th| te <= th) => {
                     self.pending.remove(0);
                     self.start_motion(te, en);
                 }

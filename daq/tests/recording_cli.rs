@@ -1,0 +1,94 @@
+//! `daq export` and `daq recover` from the command line: files written, exit codes,
+//! messages that name the file.
+
+use assert_cmd::Command;
+use bench::recording::{synthetic, Recording, RecordingWriter};
+use predicates::prelude::*;
+use std::path::Path;
+
+fn write_run(path: &Path, seconds: f64) {
+    let run = synthetic::run(seconds, 1_700_000_000_000_000_000, 9);
+    let mut w = RecordingWriter::create(path, &run.metadata, &run.attachments, &run.channels).unwrap();
+    for m in run.messages() {
+        while w.free_slots() == 0 {
+            std::thread::yield_now();
+        }
+        w.push(m);
+    }
+    w.finish().unwrap();
+}
+
+#[test]
+fn export_writes_one_file_per_topic() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("r.mcap");
+    write_run(&f, 2.0);
+    for fmt in ["csv", "parquet"] {
+        let out = dir.path().join(fmt);
+        Command::cargo_bin("daq")
+            .unwrap()
+            .args(["export", f.to_str().unwrap(), "--format", fmt, "--out", out.to_str().unwrap()])
+            .assert()
+            .success()
+            .stdout(predicate::str::is_empty());
+        for t in ["sensors", "command", "controller", "setpoint", "events", "health"] {
+            assert!(out.join(format!("{t}.{fmt}")).exists(), "{t}.{fmt}");
+        }
+    }
+    let csv = std::fs::read_to_string(dir.path().join("csv/sensors.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 2001);
+    assert!(csv.starts_with("seq,t,p_A,"));
+}
+
+#[test]
+fn export_of_bad_input_exits_2_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("junk.mcap");
+    std::fs::write(&f, b"this is not a recording").unwrap();
+    Command::cargo_bin("daq")
+        .unwrap()
+        .args(["export", f.to_str().unwrap(), "--format", "csv", "--out", dir.path().join("o").to_str().unwrap()])
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("junk.mcap").and(predicate::str::contains("not an MCAP file")));
+}
+
+#[test]
+fn recover_rebuilds_a_cut_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("r.mcap");
+    write_run(&f, 3.0);
+    let data = std::fs::read(&f).unwrap();
+    let active = dir.path().join("cut.mcap.active");
+    std::fs::write(&active, &data[..data.len() / 2]).unwrap();
+    // Export refuses a truncated file and says what to do.
+    Command::cargo_bin("daq")
+        .unwrap()
+        .args(["export", active.to_str().unwrap(), "--format", "csv", "--out", dir.path().join("o").to_str().unwrap()])
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("cut short").and(predicate::str::contains("daq recover")));
+    Command::cargo_bin("daq")
+        .unwrap()
+        .args(["recover", active.to_str().unwrap()])
+        .assert()
+        .success()
+        .stderr(predicate::str::contains("kept").and(predicate::str::contains("messages")));
+    let rec = Recording::open(dir.path().join("cut.mcap")).unwrap();
+    assert!(rec.complete && rec.sensors.len() > 500);
+    // Never overwrites.
+    Command::cargo_bin("daq")
+        .unwrap()
+        .args(["recover", active.to_str().unwrap()])
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("already exists"));
+    // --out elsewhere works.
+    let g = dir.path().join("g.mcap");
+    Command::cargo_bin("daq")
+        .unwrap()
+        .args(["recover", active.to_str().unwrap(), "--out", g.to_str().unwrap()])
+        .assert()
+        .success();
+    assert_eq!(Recording::open(&g).unwrap().sensors, rec.sensors);
+}
