@@ -3,7 +3,9 @@
 //! - [`units`]: unit strings at the file edges ("15.44 cm^2", "210 bar") → SI.
 //! - [`rigfile`]: rig files: parse, validate, convert into [`model::Rig`].
 //! - [`recording`]: the MCAP recording format of `shared/FORMAT.md`.
+//! - [`virtual_rig`]: virtual rigs (truth rig + sensor models) for the `sim` backend.
 
 pub mod recording;
 pub mod rigfile;
 pub mod units;
+pub mod virtual_rig;

@@ -51,15 +51,11 @@ pub struct Dim {
 
 impl Dim {
     /// A plain number.
-    pub const NONE: Dim = Dim {
-        sixths: [0; N_BASE],
-    };
+    pub const NONE: Dim = Dim { sixths: [0; N_BASE] };
 
     /// Dimension from whole exponents of m, kg, s, A and angle (rev).
     pub const fn new(m: i32, kg: i32, s: i32, a: i32, angle: i32) -> Dim {
-        Dim {
-            sixths: [6 * m, 6 * kg, 6 * s, 6 * a, 6 * angle],
-        }
+        Dim { sixths: [6 * m, 6 * kg, 6 * s, 6 * a, 6 * angle] }
     }
 
     fn mul(self, o: Dim) -> Dim {
@@ -115,10 +111,7 @@ impl Dim {
         if let Some(k) = Kind::ALL.iter().find(|k| k.dim() == self) {
             return k.description().to_string();
         }
-        if let Some(k) = Kind::ALL
-            .iter()
-            .find(|k| k.dim().without_angle() == self && k.dim() != self)
-        {
+        if let Some(k) = Kind::ALL.iter().find(|k| k.dim().without_angle() == self && k.dim() != self) {
             return k.description().to_string();
         }
         format!("a quantity in {self}")
@@ -264,9 +257,7 @@ impl Kind {
             Kind::Flow => Dim::new(3, 0, -1, 0, 0),
             Kind::LaminarCoefficient => Dim::new(4, -1, 1, 0, 0),
             // m³/(s·Pa^0.5) = m^3.5 · kg^-0.5 · s^0
-            Kind::OrificeCoefficient => Dim {
-                sixths: [21, -3, 0, 0, 0],
-            },
+            Kind::OrificeCoefficient => Dim { sixths: [21, -3, 0, 0, 0] },
             Kind::Stiffness => Dim::new(0, 1, -2, 0, 0),
             Kind::Damping => Dim::new(0, 1, -1, 0, 0),
             Kind::Voltage => Dim::new(2, 1, -3, -1, 0),
@@ -437,45 +428,21 @@ struct Scale {
 }
 
 impl Scale {
-    const ONE: Scale = Scale {
-        dec: 0,
-        other: 1.0,
-        two_pi: 0.0,
-    };
+    const ONE: Scale = Scale { dec: 0, other: 1.0, two_pi: 0.0 };
 
     fn mul(self, o: Scale) -> Scale {
-        Scale {
-            dec: self.dec + o.dec,
-            other: self.other * o.other,
-            two_pi: self.two_pi + o.two_pi,
-        }
+        Scale { dec: self.dec + o.dec, other: self.other * o.other, two_pi: self.two_pi + o.two_pi }
     }
 
     fn div(self, o: Scale) -> Scale {
-        Scale {
-            dec: self.dec - o.dec,
-            other: self.other / o.other,
-            two_pi: self.two_pi - o.two_pi,
-        }
+        Scale { dec: self.dec - o.dec, other: self.other / o.other, two_pi: self.two_pi - o.two_pi }
     }
 
     fn pow(self, p: f64) -> Scale {
         let d = self.dec as f64 * p;
-        let (dec, rest) = if d == d.round() && d.abs() < 1e4 {
-            (d as i32, 1.0)
-        } else {
-            (0, 10f64.powf(d))
-        };
-        let other = if p == p.round() && p.abs() < 64.0 {
-            self.other.powi(p as i32)
-        } else {
-            self.other.powf(p)
-        };
-        Scale {
-            dec,
-            other: other * rest,
-            two_pi: self.two_pi * p,
-        }
+        let (dec, rest) = if d == d.round() && d.abs() < 1e4 { (d as i32, 1.0) } else { (0, 10f64.powf(d)) };
+        let other = if p == p.round() && p.abs() < 64.0 { self.other.powi(p as i32) } else { self.other.powf(p) };
+        Scale { dec, other: other * rest, two_pi: self.two_pi * p }
     }
 }
 
@@ -488,134 +455,37 @@ struct UnitDef {
 }
 
 const fn dec(d: i32) -> Scale {
-    Scale {
-        dec: d,
-        other: 1.0,
-        two_pi: 0.0,
-    }
+    Scale { dec: d, other: 1.0, two_pi: 0.0 }
 }
 
 const fn by(other: f64) -> Scale {
-    Scale {
-        dec: 0,
-        other,
-        two_pi: 0.0,
-    }
+    Scale { dec: 0, other, two_pi: 0.0 }
 }
 
 const UNITS: &[UnitDef] = &[
-    UnitDef {
-        name: "m",
-        scale: dec(0),
-        dim: Dim::new(1, 0, 0, 0, 0),
-        prefixable: true,
-    },
-    UnitDef {
-        name: "g",
-        scale: dec(-3),
-        dim: Dim::new(0, 1, 0, 0, 0),
-        prefixable: true,
-    },
-    UnitDef {
-        name: "s",
-        scale: dec(0),
-        dim: Dim::new(0, 0, 1, 0, 0),
-        prefixable: true,
-    },
-    UnitDef {
-        name: "min",
-        scale: by(60.0),
-        dim: Dim::new(0, 0, 1, 0, 0),
-        prefixable: false,
-    },
-    UnitDef {
-        name: "h",
-        scale: by(3600.0),
-        dim: Dim::new(0, 0, 1, 0, 0),
-        prefixable: false,
-    },
-    UnitDef {
-        name: "A",
-        scale: dec(0),
-        dim: Dim::new(0, 0, 0, 1, 0),
-        prefixable: true,
-    },
-    UnitDef {
-        name: "V",
-        scale: dec(0),
-        dim: Dim::new(2, 1, -3, -1, 0),
-        prefixable: true,
-    },
-    UnitDef {
-        name: "N",
-        scale: dec(0),
-        dim: Dim::new(1, 1, -2, 0, 0),
-        prefixable: true,
-    },
-    UnitDef {
-        name: "Pa",
-        scale: dec(0),
-        dim: Dim::new(-1, 1, -2, 0, 0),
-        prefixable: true,
-    },
-    UnitDef {
-        name: "bar",
-        scale: dec(5),
-        dim: Dim::new(-1, 1, -2, 0, 0),
-        prefixable: true,
-    },
-    UnitDef {
-        name: "L",
-        scale: dec(-3),
-        dim: Dim::new(3, 0, 0, 0, 0),
-        prefixable: true,
-    },
-    UnitDef {
-        name: "l",
-        scale: dec(-3),
-        dim: Dim::new(3, 0, 0, 0, 0),
-        prefixable: true,
-    },
-    UnitDef {
-        name: "Hz",
-        scale: dec(0),
-        dim: Dim::new(0, 0, -1, 0, 1),
-        prefixable: true,
-    },
-    UnitDef {
-        name: "rev",
-        scale: dec(0),
-        dim: Dim::new(0, 0, 0, 0, 1),
-        prefixable: false,
-    },
+    UnitDef { name: "m", scale: dec(0), dim: Dim::new(1, 0, 0, 0, 0), prefixable: true },
+    UnitDef { name: "g", scale: dec(-3), dim: Dim::new(0, 1, 0, 0, 0), prefixable: true },
+    UnitDef { name: "s", scale: dec(0), dim: Dim::new(0, 0, 1, 0, 0), prefixable: true },
+    UnitDef { name: "min", scale: by(60.0), dim: Dim::new(0, 0, 1, 0, 0), prefixable: false },
+    UnitDef { name: "h", scale: by(3600.0), dim: Dim::new(0, 0, 1, 0, 0), prefixable: false },
+    UnitDef { name: "A", scale: dec(0), dim: Dim::new(0, 0, 0, 1, 0), prefixable: true },
+    UnitDef { name: "V", scale: dec(0), dim: Dim::new(2, 1, -3, -1, 0), prefixable: true },
+    UnitDef { name: "N", scale: dec(0), dim: Dim::new(1, 1, -2, 0, 0), prefixable: true },
+    UnitDef { name: "Pa", scale: dec(0), dim: Dim::new(-1, 1, -2, 0, 0), prefixable: true },
+    UnitDef { name: "bar", scale: dec(5), dim: Dim::new(-1, 1, -2, 0, 0), prefixable: true },
+    UnitDef { name: "L", scale: dec(-3), dim: Dim::new(3, 0, 0, 0, 0), prefixable: true },
+    UnitDef { name: "l", scale: dec(-3), dim: Dim::new(3, 0, 0, 0, 0), prefixable: true },
+    UnitDef { name: "Hz", scale: dec(0), dim: Dim::new(0, 0, -1, 0, 1), prefixable: true },
+    UnitDef { name: "rev", scale: dec(0), dim: Dim::new(0, 0, 0, 0, 1), prefixable: false },
     UnitDef {
         name: "rad",
-        scale: Scale {
-            dec: 0,
-            other: 1.0,
-            two_pi: -1.0,
-        },
+        scale: Scale { dec: 0, other: 1.0, two_pi: -1.0 },
         dim: Dim::new(0, 0, 0, 0, 1),
         prefixable: true,
     },
-    UnitDef {
-        name: "deg",
-        scale: by(1.0 / 360.0),
-        dim: Dim::new(0, 0, 0, 0, 1),
-        prefixable: false,
-    },
-    UnitDef {
-        name: "rpm",
-        scale: by(1.0 / 60.0),
-        dim: Dim::new(0, 0, -1, 0, 1),
-        prefixable: false,
-    },
-    UnitDef {
-        name: "%",
-        scale: dec(-2),
-        dim: Dim::NONE,
-        prefixable: false,
-    },
+    UnitDef { name: "deg", scale: by(1.0 / 360.0), dim: Dim::new(0, 0, 0, 0, 1), prefixable: false },
+    UnitDef { name: "rpm", scale: by(1.0 / 60.0), dim: Dim::new(0, 0, -1, 0, 1), prefixable: false },
+    UnitDef { name: "%", scale: dec(-2), dim: Dim::NONE, prefixable: false },
 ];
 
 const PREFIXES: &[(&str, i32)] = &[
@@ -658,10 +528,7 @@ struct UnitParser<'a> {
 
 impl UnitParser<'_> {
     fn syntax(&self, reason: impl Into<String>) -> UnitError {
-        UnitError::Syntax {
-            input: self.input.to_string(),
-            reason: reason.into(),
-        }
+        UnitError::Syntax { input: self.input.to_string(), reason: reason.into() }
     }
 
     fn skip_ws(&mut self) {
@@ -719,9 +586,7 @@ impl UnitParser<'_> {
         match p {
             None => Ok((s, d)),
             Some(p) => {
-                let d = d
-                    .pow(p)
-                    .ok_or_else(|| self.syntax(format!("exponent {p} is not a multiple of 1/6")))?;
+                let d = d.pow(p).ok_or_else(|| self.syntax(format!("exponent {p} is not a multiple of 1/6")))?;
                 Ok((s.pow(p), d))
             }
         }
@@ -758,21 +623,14 @@ impl UnitParser<'_> {
         if matches!(self.chars.get(self.pos), Some('-') | Some('+')) {
             self.pos += 1;
         }
-        while self.pos < self.chars.len()
-            && (self.chars[self.pos].is_ascii_digit() || self.chars[self.pos] == '.')
-        {
+        while self.pos < self.chars.len() && (self.chars[self.pos].is_ascii_digit() || self.chars[self.pos] == '.') {
             self.pos += 1;
         }
         let text: String = self.chars[start..self.pos].iter().collect();
         text.parse::<f64>()
             .ok()
             .filter(|v| v.is_finite())
-            .ok_or_else(|| {
-                self.syntax(format!(
-                    "expected an exponent at {:?}",
-                    self.rest_from(start)
-                ))
-            })
+            .ok_or_else(|| self.syntax(format!("expected an exponent at {:?}", self.rest_from(start))))
     }
 
     fn rest_from(&self, start: usize) -> String {
@@ -793,11 +651,7 @@ impl UnitParser<'_> {
             }
             Some('1') => {
                 self.pos += 1;
-                if self
-                    .chars
-                    .get(self.pos)
-                    .is_some_and(|c| c.is_ascii_digit() || *c == '.')
-                {
+                if self.chars.get(self.pos).is_some_and(|c| c.is_ascii_digit() || *c == '.') {
                     return Err(self.syntax("only the number 1 may stand for a unit (as in 1/s)"));
                 }
                 Ok((Scale::ONE, Dim::NONE))
@@ -816,15 +670,9 @@ impl UnitParser<'_> {
                     self.pos += 1;
                 }
                 let name: String = self.chars[start..self.pos].iter().collect();
-                lookup(&name).ok_or_else(|| UnitError::UnknownUnit {
-                    input: self.input.to_string(),
-                    unit: name,
-                })
+                lookup(&name).ok_or_else(|| UnitError::UnknownUnit { input: self.input.to_string(), unit: name })
             }
-            Some(c) => Err(self.syntax(format!(
-                "unexpected {c:?} at {:?}",
-                self.rest_from(self.pos)
-            ))),
+            Some(c) => Err(self.syntax(format!("unexpected {c:?} at {:?}", self.rest_from(self.pos)))),
         }
     }
 }
@@ -844,9 +692,7 @@ impl Parsed {
     /// Value with extra angle factor: powers of ten applied to the decimal text first.
     fn value(&self, extra_two_pi: f64) -> f64 {
         let e = self.exp10 as i64 + self.scale.dec as i64;
-        let base: f64 = format!("{}e{}", self.mantissa, e)
-            .parse()
-            .unwrap_or(f64::NAN);
+        let base: f64 = format!("{}e{}", self.mantissa, e).parse().unwrap_or(f64::NAN);
         let mut v = base * self.scale.other;
         let tp = self.scale.two_pi + extra_two_pi;
         if tp != 0.0 {
@@ -877,9 +723,7 @@ fn parse_parts(input: &str) -> Result<Parsed, UnitError> {
         n_digits += i - f;
     }
     if n_digits == 0 {
-        return Err(UnitError::NoNumber {
-            input: input.to_string(),
-        });
+        return Err(UnitError::NoNumber { input: input.to_string() });
     }
     let mantissa = s[..i].to_string();
     let mut exp10: i32 = 0;
@@ -897,40 +741,22 @@ fn parse_parts(input: &str) -> Result<Parsed, UnitError> {
                 .parse::<i32>()
                 .ok()
                 .filter(|e| e.abs() < 100_000)
-                .ok_or_else(|| UnitError::NotFinite {
-                    input: input.to_string(),
-                })?;
+                .ok_or_else(|| UnitError::NotFinite { input: input.to_string() })?;
             i = j;
         }
     }
     let rest = s[i..].trim();
     if rest.is_empty() {
-        return Ok(Parsed {
-            mantissa,
-            exp10,
-            scale: Scale::ONE,
-            dim: Dim::NONE,
-            has_unit: false,
-        });
+        return Ok(Parsed { mantissa, exp10, scale: Scale::ONE, dim: Dim::NONE, has_unit: false });
     }
-    let mut p = UnitParser {
-        input,
-        chars: rest.chars().collect(),
-        pos: 0,
-    };
+    let mut p = UnitParser { input, chars: rest.chars().collect(), pos: 0 };
     let (scale, dim) = p.expr()?;
     p.skip_ws();
     if p.pos < p.chars.len() {
         let tail = p.rest_from(p.pos);
         return Err(p.syntax(format!("unexpected {tail:?} after the unit")));
     }
-    Ok(Parsed {
-        mantissa,
-        exp10,
-        scale,
-        dim,
-        has_unit: true,
-    })
+    Ok(Parsed { mantissa, exp10, scale, dim, has_unit: true })
 }
 
 /// Parse a quantity string into SI (angles in revolutions) and its dimension.
@@ -940,9 +766,7 @@ pub fn parse(input: &str) -> Result<Quantity, UnitError> {
     let p = parse_parts(input)?;
     let value = p.value(0.0);
     if !value.is_finite() {
-        return Err(UnitError::NotFinite {
-            input: input.to_string(),
-        });
+        return Err(UnitError::NotFinite { input: input.to_string() });
     }
     Ok(Quantity { value, dim: p.dim })
 }
@@ -958,10 +782,7 @@ pub fn parse_as(input: &str, kind: Kind) -> Result<f64, UnitError> {
     let p = parse_parts(input)?;
     let want = kind.dim();
     if !p.has_unit && kind != Kind::Dimensionless {
-        return Err(UnitError::NoUnit {
-            input: input.to_string(),
-            expected: kind,
-        });
+        return Err(UnitError::NoUnit { input: input.to_string(), expected: kind });
     }
     let extra_two_pi = if p.dim == want {
         match kind.angle_unit() {
@@ -972,17 +793,11 @@ pub fn parse_as(input: &str, kind: Kind) -> Result<f64, UnitError> {
     } else if want.angle_sixths() != 0 && p.dim == want.without_angle() {
         0.0
     } else {
-        return Err(UnitError::Mismatch {
-            input: input.to_string(),
-            expected: kind,
-            got: p.dim,
-        });
+        return Err(UnitError::Mismatch { input: input.to_string(), expected: kind, got: p.dim });
     };
     let v = p.value(extra_two_pi);
     if !v.is_finite() {
-        return Err(UnitError::NotFinite {
-            input: input.to_string(),
-        });
+        return Err(UnitError::NotFinite { input: input.to_string() });
     }
     Ok(v)
 }
@@ -1046,10 +861,7 @@ mod tests {
         assert_eq!(q("1e-16 m^3/(s*Pa)", Kind::LaminarCoefficient), 1e-16);
         assert_eq!(q("1e-9 m^3/(s*Pa)", Kind::LaminarCoefficient), 1e-9);
         assert_eq!(q("7.5e-7 m^3/(s*Pa^0.5)", Kind::OrificeCoefficient), 7.5e-7);
-        assert_eq!(
-            q("2.970e-7 m^3/(s*Pa^(1/2))", Kind::OrificeCoefficient),
-            2.970e-7
-        );
+        assert_eq!(q("2.970e-7 m^3/(s*Pa^(1/2))", Kind::OrificeCoefficient), 2.970e-7);
         assert_eq!(q("2.5 cm^3/rev", Kind::Displacement), 2.5e-6);
         assert_eq!(q("2.5 cm³/rev", Kind::Displacement), 2.5e-6);
         assert_eq!(q("2.5 cm^3", Kind::Displacement), 2.5e-6);
@@ -1067,17 +879,11 @@ mod tests {
         assert_eq!(q("10 rev/s", Kind::RotationalSpeed), 10.0);
         assert_eq!(q("10 1/s", Kind::RotationalSpeed), 10.0);
         assert_eq!(q("10 Hz", Kind::RotationalSpeed), 10.0);
-        assert!(close(
-            q("62.83185307179586 rad/s", Kind::RotationalSpeed),
-            10.0
-        ));
+        assert!(close(q("62.83185307179586 rad/s", Kind::RotationalSpeed), 10.0));
         assert_eq!(q("2000 rad/s", Kind::AngularFrequency), 2000.0);
         assert_eq!(q("206.9 rad/s", Kind::AngularFrequency), 206.9);
         assert_eq!(q("2000 1/s", Kind::AngularFrequency), 2000.0);
-        assert!(close(
-            q("50 Hz", Kind::AngularFrequency),
-            100.0 * std::f64::consts::PI
-        ));
+        assert!(close(q("50 Hz", Kind::AngularFrequency), 100.0 * std::f64::consts::PI));
         assert!(close(q("360 deg/s", Kind::AngularFrequency), TAU));
         assert!(close(q("1 cm^3/rad", Kind::Displacement), 1e-6 * TAU));
         assert_eq!(parse("600 rpm").unwrap().value, 10.0);
@@ -1110,20 +916,8 @@ mod tests {
     fn dimension_mismatch_names_both_sides() {
         let e = parse_as("15 cm^2", Kind::Pressure).unwrap_err();
         let msg = e.to_string();
-        assert!(
-            matches!(
-                e,
-                UnitError::Mismatch {
-                    expected: Kind::Pressure,
-                    ..
-                }
-            ),
-            "{msg}"
-        );
-        assert!(
-            msg.contains("an area") && msg.contains("a pressure") && msg.contains("bar"),
-            "{msg}"
-        );
+        assert!(matches!(e, UnitError::Mismatch { expected: Kind::Pressure, .. }), "{msg}");
+        assert!(msg.contains("an area") && msg.contains("a pressure") && msg.contains("bar"), "{msg}");
         let e = parse_as("210 bar", Kind::Area).unwrap_err();
         assert!(e.to_string().contains("\"15.44 cm^2\""), "{e}");
         assert!(parse_as("2.75 Hz", Kind::Rate).is_err());
@@ -1133,71 +927,23 @@ mod tests {
 
     #[test]
     fn malformed_inputs_are_errors() {
-        assert!(matches!(
-            parse_as("bar", Kind::Pressure),
-            Err(UnitError::NoNumber { .. })
-        ));
-        assert!(matches!(
-            parse_as("", Kind::Pressure),
-            Err(UnitError::NoNumber { .. })
-        ));
-        assert!(matches!(
-            parse_as("nan bar", Kind::Pressure),
-            Err(UnitError::NoNumber { .. })
-        ));
-        assert!(matches!(
-            parse_as("inf", Kind::Dimensionless),
-            Err(UnitError::NoNumber { .. })
-        ));
-        assert!(matches!(
-            parse_as("125", Kind::Pressure),
-            Err(UnitError::NoUnit { .. })
-        ));
-        assert!(matches!(
-            parse_as("12 furlong", Kind::Length),
-            Err(UnitError::UnknownUnit { .. })
-        ));
-        assert!(matches!(
-            parse_as("12 kmin", Kind::Time),
-            Err(UnitError::UnknownUnit { .. })
-        ));
-        assert!(matches!(
-            parse_as("12 krpm", Kind::RotationalSpeed),
-            Err(UnitError::UnknownUnit { .. })
-        ));
-        assert!(matches!(
-            parse_as("1 m^", Kind::Length),
-            Err(UnitError::Syntax { .. })
-        ));
-        assert!(matches!(
-            parse_as("1 cm^^2", Kind::Area),
-            Err(UnitError::Syntax { .. })
-        ));
-        assert!(matches!(
-            parse_as("1 m^3/(s*Pa", Kind::LaminarCoefficient),
-            Err(UnitError::Syntax { .. })
-        ));
-        assert!(matches!(
-            parse_as("1 m m", Kind::Area),
-            Err(UnitError::Syntax { .. })
-        ));
-        assert!(matches!(
-            parse_as("1 m^0.1", Kind::Length),
-            Err(UnitError::Syntax { .. })
-        ));
-        assert!(matches!(
-            parse_as("1e999 Pa", Kind::Pressure),
-            Err(UnitError::NotFinite { .. })
-        ));
+        assert!(matches!(parse_as("bar", Kind::Pressure), Err(UnitError::NoNumber { .. })));
+        assert!(matches!(parse_as("", Kind::Pressure), Err(UnitError::NoNumber { .. })));
+        assert!(matches!(parse_as("nan bar", Kind::Pressure), Err(UnitError::NoNumber { .. })));
+        assert!(matches!(parse_as("inf", Kind::Dimensionless), Err(UnitError::NoNumber { .. })));
+        assert!(matches!(parse_as("125", Kind::Pressure), Err(UnitError::NoUnit { .. })));
+        assert!(matches!(parse_as("12 furlong", Kind::Length), Err(UnitError::UnknownUnit { .. })));
+        assert!(matches!(parse_as("12 kmin", Kind::Time), Err(UnitError::UnknownUnit { .. })));
+        assert!(matches!(parse_as("12 krpm", Kind::RotationalSpeed), Err(UnitError::UnknownUnit { .. })));
+        assert!(matches!(parse_as("1 m^", Kind::Length), Err(UnitError::Syntax { .. })));
+        assert!(matches!(parse_as("1 cm^^2", Kind::Area), Err(UnitError::Syntax { .. })));
+        assert!(matches!(parse_as("1 m^3/(s*Pa", Kind::LaminarCoefficient), Err(UnitError::Syntax { .. })));
+        assert!(matches!(parse_as("1 m m", Kind::Area), Err(UnitError::Syntax { .. })));
+        assert!(matches!(parse_as("1 m^0.1", Kind::Length), Err(UnitError::Syntax { .. })));
+        assert!(matches!(parse_as("1e999 Pa", Kind::Pressure), Err(UnitError::NotFinite { .. })));
         assert!(parse_as("1e300 TPa^2", Kind::Pressure).is_err());
-        assert!(matches!(
-            parse_as("12 /s", Kind::Rate),
-            Err(UnitError::Syntax { .. })
-        ));
-        assert!(matches!(
-            parse_as("1 2/s", Kind::Rate),
-            Err(UnitError::Syntax { .. })
-        ));
+        assert!(matches!(parse_as("12 /s", Kind::Rate), Err(UnitError::Syntax { .. })));
+        assert!(matches!(parse_as("1 2/s", Kind::Rate), Err(UnitError::Syntax { .. })));
     }
 
     #[test]
@@ -1220,19 +966,10 @@ mod tests {
 
     #[test]
     fn to_unit_for_reports() {
-        assert!(close(
-            to_unit(20e-3 / 60.0, Kind::Flow, "L/min").unwrap(),
-            20.0
-        ));
+        assert!(close(to_unit(20e-3 / 60.0, Kind::Flow, "L/min").unwrap(), 20.0));
         assert!(close(to_unit(9.07e-4, Kind::Area, "cm^2").unwrap(), 9.07));
-        assert!(close(
-            to_unit(10.0, Kind::RotationalSpeed, "rpm").unwrap(),
-            600.0
-        ));
-        assert!(close(
-            to_unit(2000.0, Kind::AngularFrequency, "rad/s").unwrap(),
-            2000.0
-        ));
+        assert!(close(to_unit(10.0, Kind::RotationalSpeed, "rpm").unwrap(), 600.0));
+        assert!(close(to_unit(2000.0, Kind::AngularFrequency, "rad/s").unwrap(), 2000.0));
         assert!(to_unit(1.0, Kind::Flow, "bar").is_err());
     }
 

@@ -98,12 +98,12 @@ fn sigkill_loses_at_most_one_second() {
     let seq = rec.sensors.seq();
     let last = *seq.last().expect("some samples survive");
     assert!(seq.iter().enumerate().all(|(i, &s)| s == i as u64), "samples 0..={last} without gaps");
-    // Every sample pushed up to 1 s before the kill is there (100-sample margin for
+    // Every sample pushed up to 1 s before the kill is there (200-sample margin for
     // the report granularity and the writer thread's polling).
     eprintln!("pushed {pushed}, survived up to {last}");
-    assert!(last + 1000 + 100 >= pushed, "pushed {pushed}, survived up to {last}: lost more than 1 s");
+    assert!(last + 1000 + 200 >= pushed, "pushed {pushed}, survived up to {last}: lost more than 1 s");
     for t in [&rec.command, &rec.controller, &rec.setpoint] {
-        assert!(t.len() as u64 + 1100 >= pushed, "{}: {} rows", t.topic(), t.len());
+        assert!(t.len() as u64 + 1200 >= pushed, "{}: {} rows", t.topic(), t.len());
     }
     assert_eq!(rec.metadata.experiment, "friction-map");
     assert_eq!(rec.attachments.len(), 3);

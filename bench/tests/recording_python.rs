@@ -43,7 +43,12 @@ fn python_reads_everything_the_writer_writes() {
     assert_eq!(common::topic_counts(&report), rust_counts);
     assert_eq!(rust_counts["/bench/sensors"], 8000);
     for t in Topic::ALL {
-        assert_eq!(report["schemas"][t.name()], serde_json::json!([t.schema_name(), "jsonschema", "json"]), "{}", t.name());
+        assert_eq!(
+            report["schemas"][t.name()],
+            serde_json::json!([t.schema_name(), "jsonschema", "json"]),
+            "{}",
+            t.name()
+        );
     }
     let md: BTreeMap<String, String> = serde_json::from_value(report["metadata"]["run"].clone()).unwrap();
     assert_eq!(md, run.metadata.to_map());
@@ -135,7 +140,8 @@ fn python_fixture_cut_short_is_read_and_recovered() {
     let Some(py) = common::python("python_fixture_cut_short_is_read_and_recovered") else { return };
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("py.mcap");
-    let (ok, _, stderr) = common::run(&py, "write_fixture.py", &[path.as_os_str(), OsStr::new("--seconds"), OsStr::new("4")]);
+    let (ok, _, stderr) =
+        common::run(&py, "write_fixture.py", &[path.as_os_str(), OsStr::new("--seconds"), OsStr::new("4")]);
     assert!(ok, "{stderr}");
     let data = std::fs::read(&path).unwrap();
     let cut = dir.path().join("cut.mcap.active");

@@ -129,30 +129,15 @@ fn controller_defaults() {
     assert_eq!((c.k_p, c.k_i, c.k_d, c.k_v), (1.0, 0.0, 0.0, 2.75));
     assert_eq!(c.dt_min, None);
     assert_eq!(c.dt_v, None);
-    assert_eq!(
-        c.lcu_delay,
-        UnitDelays {
-            opening: None,
-            closing: None
-        }
-    );
-    assert_eq!(
-        c.pump_delay,
-        UnitDelays {
-            opening: None,
-            closing: None
-        }
-    );
+    assert_eq!(c.lcu_delay, UnitDelays { opening: None, closing: None });
+    assert_eq!(c.pump_delay, UnitDelays { opening: None, closing: None });
 }
 
 #[test]
 fn sensors_and_boosters() {
     let rf = load();
     let names: Vec<&str> = rf.sensors.iter().map(|s| s.name.as_str()).collect();
-    assert_eq!(
-        names,
-        ["p_A", "p_B", "p_C", "p_D", "p_1", "p_2", "p_3", "p_S", "p_T", "x", "F_L"]
-    );
+    assert_eq!(names, ["p_A", "p_B", "p_C", "p_D", "p_1", "p_2", "p_3", "p_S", "p_T", "x", "F_L"]);
     for n in ["p_A", "p_B", "p_C", "p_D"] {
         let s = rf.sensor(n).unwrap();
         assert_eq!(s.transmitter, "IFM PU5401");
@@ -176,11 +161,9 @@ fn sensors_and_boosters() {
     assert_eq!((f.min, f.max), (-50e3, 50e3));
 
     let b = rf.boosters.expect("documented rig has boosters");
-    assert_eq!(
-        (b.v_peak, b.t_peak, b.v_hold, b.t_rev),
-        (24.0, 0.009, 5.0, 0.009)
-    );
-    assert_eq!(rf.virtual_twin, None);
+    assert_eq!((b.v_peak, b.t_peak, b.v_hold, b.t_rev), (24.0, 0.009, 5.0, 0.009));
+    let twin = rf.virtual_twin.as_ref().expect("the documented rig names its virtual twin");
+    assert!(twin.ends_with("rigs/virtual/ufsc-deha.toml") && twin.exists());
     assert!(rf.text.contains("[cylinder]"));
 }
 

@@ -97,13 +97,7 @@ fn summary(rf: &RigFile) -> String {
         .pumps
         .iter()
         .enumerate()
-        .map(|(i, p)| {
-            format!(
-                "P{} {}",
-                i + 1,
-                num(shown(p.displacement, Kind::Displacement, "cm^3/rev"))
-            )
-        })
+        .map(|(i, p)| format!("P{} {}", i + 1, num(shown(p.displacement, Kind::Displacement, "cm^3/rev"))))
         .collect();
     let suction = match r.pump.suction {
         model::rig::PumpSuction::Tank => "tank",
@@ -134,12 +128,7 @@ fn summary(rf: &RigFile) -> String {
 
 fn describe_entry(e: Option<&VelocityEntry>) -> String {
     match e {
-        Some(e) => format!(
-            "{:+.4} ({} {})",
-            e.velocity,
-            e.chamber_mode.name(),
-            e.pump_label()
-        ),
+        Some(e) => format!("{:+.4} ({} {})", e.velocity, e.chamber_mode.name(), e.pump_label()),
         None => "-".into(),
     }
 }
@@ -150,11 +139,7 @@ fn velocities_table(set: &VelocitySet) -> String {
         "index", "velocity [m/s]", "mode", "pumps", "area [cm^2]", "flow [L/min]"
     );
     for e in &set.entries {
-        let pumps = if e.pumps == 0 {
-            "-".to_string()
-        } else {
-            e.pump_label()
-        };
+        let pumps = if e.pumps == 0 { "-".to_string() } else { e.pump_label() };
         out += &format!(
             "{:>5}  {:>14.6}  {:<4}  {:<8}  {:>11.2}  {:>12.2}\n",
             e.index,

@@ -82,18 +82,11 @@ pub fn run(args: SimulateArgs) -> Result<(), Failure> {
     let name = args.experiment.name();
 
     if std::io::stderr().is_terminal() {
-        eprintln!(
-            "daq simulate: running {name} on rig \"{}\" ({} s simulated) …",
-            rig.name, cfg.duration
-        );
+        eprintln!("daq simulate: running {name} on rig \"{}\" ({} s simulated) …", rig.name, cfg.duration);
     }
     let t0 = Instant::now();
-    let run = experiment::run_closed_loop(&rig, &cfg).map_err(|e| {
-        Failure::failed(format!(
-            "{}: {name}: simulation failed: {e}",
-            args.rig.display()
-        ))
-    })?;
+    let run = experiment::run_closed_loop(&rig, &cfg)
+        .map_err(|e| Failure::failed(format!("{}: {name}: simulation failed: {e}", args.rig.display())))?;
     let wall = t0.elapsed().as_secs_f64();
 
     let report = Report {

@@ -5,10 +5,7 @@ use assert_cmd::Command;
 use std::path::{Path, PathBuf};
 
 fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("daq/ sits in the workspace")
-        .to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("daq/ sits in the workspace").to_path_buf()
 }
 
 fn ufsc() -> PathBuf {
@@ -58,10 +55,7 @@ fn check_rejects_an_unknown_key() {
     let dir = tempfile::tempdir().unwrap();
     let (path, line) = broken_copy(dir.path(), "stroke = \"200 mm\"", "strokes = \"200 mm\"");
     let err = check_fails(&path);
-    let want = format!(
-        "{}:{line}: key cylinder.strokes: unknown key",
-        path.display()
-    );
+    let want = format!("{}:{line}: key cylinder.strokes: unknown key", path.display());
     assert!(err.contains(&want), "{err}");
 }
 
@@ -72,10 +66,7 @@ fn check_rejects_a_missing_key() {
     let text = std::fs::read_to_string(&path).unwrap();
     let line = text[..text.find("[rod]").unwrap()].matches('\n').count() + 1;
     let err = check_fails(&path);
-    let want = format!(
-        "{}:{line}: key rod.mass: missing; expected a mass",
-        path.display()
-    );
+    let want = format!("{}:{line}: key rod.mass: missing; expected a mass", path.display());
     assert!(err.contains(&want), "{err}");
 }
 
@@ -84,10 +75,8 @@ fn check_rejects_a_wrong_unit() {
     let dir = tempfile::tempdir().unwrap();
     let (path, line) = broken_copy(dir.path(), "A_A = \"15.44 cm^2\"", "A_A = \"210 bar\"");
     let err = check_fails(&path);
-    let want = format!(
-        "{}:{line}: key cylinder.A_A: expected an area (e.g. \"15.44 cm^2\"), got \"210 bar\"",
-        path.display()
-    );
+    let want =
+        format!("{}:{line}: key cylinder.A_A: expected an area (e.g. \"15.44 cm^2\"), got \"210 bar\"", path.display());
     assert!(err.contains(&want), "{err}");
 }
 
@@ -96,41 +85,27 @@ fn check_rejects_a_negative_area() {
     let dir = tempfile::tempdir().unwrap();
     let (path, line) = broken_copy(dir.path(), "A_C = \"7.07 cm^2\"", "A_C = \"-7.07 cm^2\"");
     let err = check_fails(&path);
-    let want = format!(
-        "{}:{line}: key cylinder.A_C: expected an area > 0, got \"-7.07 cm^2\"",
-        path.display()
-    );
+    let want = format!("{}:{line}: key cylinder.A_C: expected an area > 0, got \"-7.07 cm^2\"", path.display());
     assert!(err.contains(&want), "{err}");
 }
 
 #[test]
 fn check_rejects_a_missing_file() {
-    let out = daq()
-        .args(["rig", "check", "/nonexistent/rig.toml"])
-        .output()
-        .unwrap();
+    let out = daq().args(["rig", "check", "/nonexistent/rig.toml"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/rig.toml"));
 }
 
 #[test]
 fn velocities_json_is_the_sorted_set() {
-    let out = daq()
-        .args(["rig", "velocities", "--json"])
-        .arg(ufsc())
-        .output()
-        .unwrap();
+    let out = daq().args(["rig", "velocities", "--json"]).arg(ufsc()).output().unwrap();
     assert!(out.status.success(), "{out:?}");
-    let v: serde_json::Value =
-        serde_json::from_slice(&out.stdout).expect("stdout is exactly one JSON object");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("stdout is exactly one JSON object");
     let obj = v.as_object().unwrap();
     assert_eq!(obj.len(), 1);
     let list = obj["velocities"].as_array().unwrap();
     assert_eq!(list.len(), 43);
-    let vel: Vec<f64> = list
-        .iter()
-        .map(|e| e["velocity"].as_f64().unwrap())
-        .collect();
+    let vel: Vec<f64> = list.iter().map(|e| e["velocity"].as_f64().unwrap()).collect();
     assert!(vel.windows(2).all(|w| w[0] <= w[1]), "{vel:?}");
     for (i, e) in list.iter().enumerate() {
         assert_eq!(e["index"].as_u64(), Some(i as u64));
@@ -144,23 +119,11 @@ fn velocities_json_is_the_sorted_set() {
     let max = list.last().unwrap();
     assert_eq!(max["chamber_mode"], "FD");
     assert_eq!(max["pumps"], "P1+P2+P3");
-    assert!(
-        (max["velocity"].as_f64().unwrap() - 0.1378).abs() < 1e-4,
-        "{max}"
-    );
-    assert!(
-        (max["area"].as_f64().unwrap() - 9.07e-4).abs() < 1e-12,
-        "{max}"
-    );
+    assert!((max["velocity"].as_f64().unwrap() - 0.1378).abs() < 1e-4, "{max}");
+    assert!((max["area"].as_f64().unwrap() - 9.07e-4).abs() < 1e-12, "{max}");
     // 12.5 cm³/rev at 10 rev/s, in m³/s.
-    assert!(
-        (max["flow"].as_f64().unwrap() - 1.25e-4).abs() < 1e-15,
-        "{max}"
-    );
-    let stops: Vec<&serde_json::Value> = list
-        .iter()
-        .filter(|e| e["chamber_mode"] == "stop")
-        .collect();
+    assert!((max["flow"].as_f64().unwrap() - 1.25e-4).abs() < 1e-15, "{max}");
+    let stops: Vec<&serde_json::Value> = list.iter().filter(|e| e["chamber_mode"] == "stop").collect();
     assert_eq!(stops.len(), 1);
     assert_eq!(stops[0]["velocity"].as_f64(), Some(0.0));
     assert_eq!(stops[0]["pumps"], "");
@@ -169,48 +132,25 @@ fn velocities_json_is_the_sorted_set() {
 
 #[test]
 fn velocities_table_has_units_and_43_rows() {
-    let out = daq()
-        .args(["rig", "velocities"])
-        .arg(ufsc())
-        .output()
-        .unwrap();
+    let out = daq().args(["rig", "velocities"]).arg(ufsc()).output().unwrap();
     assert!(out.status.success(), "{out:?}");
     let text = String::from_utf8(out.stdout).unwrap();
     let mut lines = text.lines();
     let header = lines.next().unwrap();
-    for h in [
-        "index",
-        "velocity [m/s]",
-        "mode",
-        "pumps",
-        "area [cm^2]",
-        "flow [L/min]",
-    ] {
+    for h in ["index", "velocity [m/s]", "mode", "pumps", "area [cm^2]", "flow [L/min]"] {
         assert!(header.contains(h), "{header}");
     }
     let rows: Vec<&str> = lines.collect();
     assert_eq!(rows.len(), 43);
-    assert!(
-        rows[42].contains("FD") && rows[42].contains("0.137817"),
-        "{}",
-        rows[42]
-    );
+    assert!(rows[42].contains("FD") && rows[42].contains("0.137817"), "{}", rows[42]);
     assert!(rows[21].contains("stop"), "{}", rows[21]);
 }
 
 #[test]
 fn velocities_on_a_bad_file_exits_2_with_nothing_on_stdout() {
     let dir = tempfile::tempdir().unwrap();
-    let (path, _) = broken_copy(
-        dir.path(),
-        "density = \"870 kg/m^3\"",
-        "density = \"870 kg/m^4\"",
-    );
-    let out = daq()
-        .args(["rig", "velocities", "--json"])
-        .arg(&path)
-        .output()
-        .unwrap();
+    let (path, _) = broken_copy(dir.path(), "density = \"870 kg/m^3\"", "density = \"870 kg/m^4\"");
+    let out = daq().args(["rig", "velocities", "--json"]).arg(&path).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(out.stdout.is_empty());
     assert!(String::from_utf8_lossy(&out.stderr).contains("key fluid.density"));

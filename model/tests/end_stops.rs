@@ -37,3 +37,25 @@ fn full_speed_into_both_stops_stays_finite_inside_and_below_relief() {
         assert!(bench.integ.stats.stop_contacts >= 1);
     }
 }
+
+#[test]
+fn dynamic_check_valves_everywhere_run_and_stay_one_way() {
+    // The virtual rig uses lagged poppets; every check valve dynamic must still run.
+    let mut rig = ufsc();
+    rig.pump_check.dynamic = Some((314.15, 0.7));
+    rig.anticavitation_check.dynamic = Some((314.15, 0.7));
+    let set = VelocitySet::from_rig(&rig);
+    let e = set.entries.iter().find(|e| e.chamber_mode.name() == "F0" && e.pumps == 1).unwrap();
+    let mut bench = DehaBench::new(&rig, 0.05, 0.0, SolverOptions::default());
+    assert_eq!(bench.net.state_len(), 11 + 2 * 7);
+    bench.command(&e.valve_commands());
+    bench.advance(0.6).unwrap();
+    let s = bench.state();
+    assert!(s.x > 0.051 && s.v > 0.0, "{s:?}");
+    let q = bench.net.element_flows(bench.time(), &bench.integ.y);
+    for (el, q) in bench.net.elements.iter().zip(q) {
+        if el.name.starts_with("check") || el.name.starts_with("anti") {
+            assert!(q >= 0.0, "{} passes reverse flow {q}", el.name);
+        }
+    }
+}

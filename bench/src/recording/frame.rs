@@ -20,9 +20,13 @@ fn num_series(name: &str, v: &[f64]) -> Column {
 }
 
 fn int_series(name: &str, v: &[f64]) -> Column {
-    Int64Chunked::from_iter_options(name.into(), v.iter().map(|&x| (!x.is_nan()).then_some(x as i64)))
-        .into_series()
-        .into()
+    if v.iter().any(|x| x.is_nan()) {
+        Int64Chunked::from_iter_options(name.into(), v.iter().map(|&x| (!x.is_nan()).then_some(x as i64)))
+            .into_series()
+            .into()
+    } else {
+        Int64Chunked::from_vec(name.into(), v.iter().map(|&x| x as i64).collect()).into_series().into()
+    }
 }
 
 impl Table {
@@ -39,7 +43,9 @@ impl Table {
             let col = match (c.kind(), c.data()) {
                 (ColumnKind::Integer | ColumnKind::Binary, ColumnData::Num(v)) => int_series(c.name(), v),
                 (_, ColumnData::Num(v)) => num_series(c.name(), v),
-                (_, ColumnData::Text(t)) => StringChunked::from_iter_options(c.name().into(), t.iter()).into_series().into(),
+                (_, ColumnData::Text(t)) => {
+                    StringChunked::from_iter_options(c.name().into(), t.iter()).into_series().into()
+                }
             };
             cols.push(col);
         }
@@ -96,7 +102,9 @@ impl Recording {
         let mut out = Vec::new();
         for info in &self.topics {
             match super::schema::Topic::from_name(&info.topic) {
-                Some(super::schema::Topic::Events) => out.push((info.topic.clone(), events_dataframe(&self.events).map_err(err)?)),
+                Some(super::schema::Topic::Events) => {
+                    out.push((info.topic.clone(), events_dataframe(&self.events).map_err(err)?))
+                }
                 Some(t) => {
                     if let Some(tb) = self.table(t) {
                         out.push((info.topic.clone(), tb.to_dataframe().map_err(err)?));

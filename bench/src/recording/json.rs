@@ -58,8 +58,9 @@ pub(crate) fn push_str(out: &mut Vec<u8>, s: &str) {
 /// One scalar value of a flat object, as the per-tick decoders need it.
 #[derive(Debug)]
 pub(crate) enum Scalar<'a> {
-    /// A number; `text` is its JSON token (for exact integer parsing).
-    Num { value: f64, text: &'a str },
+    /// A number; `text` is its JSON token, `int` its value when written as a
+    /// non-negative integer (no sign, fraction or exponent) that fits in u64.
+    Num { value: f64, text: &'a str, int: Option<u64> },
     /// A string.
     Str(Cow<'a, str>),
     /// `true` / `false`.
@@ -78,12 +79,8 @@ impl Scalar<'_> {
     /// no exponent, no sign).
     pub(crate) fn as_u64(&self) -> Option<u64> {
         match self {
-            Scalar::Num { text, .. } if text.bytes().all(|b| b.is_ascii_digit()) => {
-                text.parse().ok()
-            }
-            Scalar::Num { value, .. }
-                if value.fract() == 0.0 && *value >= 0.0 && *value < 9.007_199_254_740_992e15 =>
-            {
+            Scalar::Num { int: Some(i), .. } => Some(*i),
+            Scalar::Num { value, .. } if value.fract() == 0.0 && *value >= 0.0 && *value < 9.007_199_254_740_992e15 => {
                 // Written as 3.0 or 3e0: still an exact non-negative integer.
                 Some(*value as u64)
             }
@@ -103,15 +100,43 @@ pub(crate) struct JsonError {
 
 type JResult<T> = Result<T, JsonError>;
 
-/// Cursor over one JSON text.
+/// Cursor over one JSON text. The text is checked to be UTF-8 once, up front;
+/// keys and tokens are then slices of it (cut at ASCII delimiters, so always on
+/// character boundaries).
 pub(crate) struct Parser<'a> {
+    s: &'a str,
     b: &'a [u8],
     pub(crate) pos: usize,
+    bad_utf8: Option<usize>,
 }
+
+/// Powers of ten exactly representable as f64 (Clinger's fast path).
+const POW10: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20,
+    1e21, 1e22,
+];
 
 impl<'a> Parser<'a> {
     pub(crate) fn new(b: &'a [u8]) -> Self {
-        Parser { b, pos: 0 }
+        match std::str::from_utf8(b) {
+            Ok(s) => Parser { s, b, pos: 0, bad_utf8: None },
+            Err(e) => Parser { s: "", b: &[], pos: 0, bad_utf8: Some(e.valid_up_to()) },
+        }
+    }
+
+    /// Fails if the text was not UTF-8 (checked at every entry point).
+    fn utf8(&self) -> JResult<()> {
+        match self.bad_utf8 {
+            None => Ok(()),
+            Some(at) => Err(JsonError { pos: at, field: None, detail: "message is not valid UTF-8".into() }),
+        }
+    }
+
+    fn slice(&self, start: usize, end: usize) -> JResult<&'a str> {
+        match self.s.get(start..end) {
+            Some(t) => Ok(t),
+            None => self.err("text is not valid UTF-8"),
+        }
     }
 
     fn err<T>(&self, detail: impl Into<String>) -> JResult<T> {
@@ -166,12 +191,9 @@ impl<'a> Parser<'a> {
             match self.peek() {
                 None => return self.err("unterminated string"),
                 Some(b'"') => {
-                    let s = &self.b[start..self.pos];
+                    let text = self.slice(start, self.pos)?;
                     self.pos += 1;
-                    return match std::str::from_utf8(s) {
-                        Ok(s) => Ok(Cow::Borrowed(s)),
-                        Err(_) => self.err("string is not valid UTF-8"),
-                    };
+                    return Ok(Cow::Borrowed(text));
                 }
                 Some(b'\\') => break,
                 Some(c) if c < 0x20 => return self.err("control character in string"),
@@ -203,9 +225,7 @@ impl<'a> Parser<'a> {
                         b'u' => {
                             let hi = self.hex4()?;
                             let code = if (0xD800..0xDC00).contains(&hi) {
-                                if self.b.get(self.pos) != Some(&b'\\')
-                                    || self.b.get(self.pos + 1) != Some(&b'u')
-                                {
+                                if self.b.get(self.pos) != Some(&b'\\') || self.b.get(self.pos + 1) != Some(&b'u') {
                                     return self.err("unpaired surrogate in \\u escape");
                                 }
                                 self.pos += 2;
@@ -256,18 +276,32 @@ impl<'a> Parser<'a> {
         Ok(v)
     }
 
-    /// Reads a number token (JSON grammar, strictly).
-    fn number(&mut self) -> JResult<(f64, &'a str)> {
+    /// Reads a number token (JSON grammar, strictly). Numbers of at most 15
+    /// significant digits with a small exponent are computed exactly here (one
+    /// correctly rounded operation on exact operands); the rest go to
+    /// `str::parse::<f64>`, which is correctly rounded too.
+    fn number(&mut self) -> JResult<(f64, &'a str, Option<u64>)> {
         let start = self.pos;
         let b = self.b;
         let mut i = self.pos;
-        if b.get(i) == Some(&b'-') {
+        let neg = b.get(i) == Some(&b'-');
+        if neg {
             i += 1;
         }
+        let mut mant: u64 = 0;
+        let mut sig = 0u32; // significant digits in `mant`
+        let mut frac = 0i32; // digits after the point that went into `mant`
+        let mut simple = true; // small enough for the fast path
         match b.get(i) {
             Some(b'0') => i += 1,
             Some(b'1'..=b'9') => {
-                while matches!(b.get(i), Some(b'0'..=b'9')) {
+                while let Some(&c @ b'0'..=b'9') = b.get(i) {
+                    if sig < 19 {
+                        mant = mant * 10 + (c - b'0') as u64;
+                        sig += 1;
+                    } else {
+                        simple = false;
+                    }
                     i += 1;
                 }
             }
@@ -276,34 +310,71 @@ impl<'a> Parser<'a> {
                 return self.err("invalid number");
             }
         }
+        let int_end = i;
         if b.get(i) == Some(&b'.') {
             i += 1;
             if !matches!(b.get(i), Some(b'0'..=b'9')) {
                 self.pos = i;
                 return self.err("invalid number: digit expected after '.'");
             }
-            while matches!(b.get(i), Some(b'0'..=b'9')) {
+            while let Some(&c @ b'0'..=b'9') = b.get(i) {
+                if mant == 0 && c == b'0' {
+                    frac += 1; // leading zeros of 0.00x
+                } else if sig < 19 {
+                    mant = mant * 10 + (c - b'0') as u64;
+                    sig += 1;
+                    frac += 1;
+                } else {
+                    simple = false;
+                }
                 i += 1;
             }
         }
+        let mut exp: i32 = 0;
+        let mut has_exp = false;
         if matches!(b.get(i), Some(b'e' | b'E')) {
+            has_exp = true;
             i += 1;
-            if matches!(b.get(i), Some(b'+' | b'-')) {
-                i += 1;
-            }
+            let eneg = match b.get(i) {
+                Some(b'-') => {
+                    i += 1;
+                    true
+                }
+                Some(b'+') => {
+                    i += 1;
+                    false
+                }
+                _ => false,
+            };
             if !matches!(b.get(i), Some(b'0'..=b'9')) {
                 self.pos = i;
                 return self.err("invalid number: digit expected in exponent");
             }
-            while matches!(b.get(i), Some(b'0'..=b'9')) {
+            while let Some(&c @ b'0'..=b'9') = b.get(i) {
+                exp = exp.saturating_mul(10).saturating_add((c - b'0') as i32);
                 i += 1;
             }
+            if eneg {
+                exp = -exp;
+            }
         }
-        // The token is ASCII by construction.
-        let text = std::str::from_utf8(&b[start..i]).unwrap_or("0");
+        let text = self.slice(start, i)?;
         self.pos = i;
+        let int = if neg || has_exp || int_end != i {
+            None
+        } else if simple {
+            Some(mant)
+        } else {
+            text.parse::<u64>().ok()
+        };
+        let e10 = exp.saturating_sub(frac);
+        if simple && sig <= 15 && (-22..=22).contains(&e10) {
+            let m = mant as f64;
+            let v = if e10 >= 0 { m * POW10[e10 as usize] } else { m / POW10[(-e10) as usize] };
+            return Ok((if neg { -v } else { v }, text, int));
+        }
         match text.parse::<f64>() {
-            Ok(v) if v.is_finite() => Ok((v, text)),
+            Ok(v) if v.is_finite() => Ok((v, text, int)),
             _ => {
                 self.pos = start;
                 self.err("number out of range (not a finite double)")
@@ -385,8 +456,8 @@ impl<'a> Parser<'a> {
                 Ok(Scalar::NonFinite("-Infinity"))
             }
             Some(b'-' | b'0'..=b'9') => {
-                let (value, text) = self.number()?;
-                Ok(Scalar::Num { value, text })
+                let (value, text, int) = self.number()?;
+                Ok(Scalar::Num { value, text, int })
             }
             Some(b't') => self.literal("true").map(|_| Scalar::Bool(true)),
             Some(b'f') => self.literal("false").map(|_| Scalar::Bool(false)),
@@ -407,6 +478,7 @@ impl<'a> Parser<'a> {
         &mut self,
         mut f: impl FnMut(&str, Scalar<'a>) -> Result<(), E>,
     ) -> Result<(), E> {
+        self.utf8()?;
         self.expect(b'{')?;
         self.ws();
         if self.peek() == Some(b'}') {
@@ -502,7 +574,7 @@ impl<'a> Parser<'a> {
             _ => {
                 let at = self.pos;
                 match self.scalar()? {
-                    Scalar::Num { value, text } => Ok(Value::Number(number_from(value, text))),
+                    Scalar::Num { value, text, .. } => Ok(Value::Number(number_from(value, text))),
                     Scalar::Str(s) => Ok(Value::String(s.into_owned())),
                     Scalar::Bool(b) => Ok(Value::Bool(b)),
                     Scalar::Null => Ok(Value::Null),
@@ -522,6 +594,7 @@ impl<'a> Parser<'a> {
     /// Collects the keys of the object at `path` (nested object keys), in document
     /// order; used to order sensor columns as the schema lists them.
     pub(crate) fn keys_at(&mut self, path: &[&str]) -> JResult<Vec<String>> {
+        self.utf8()?;
         self.expect(b'{')?;
         let mut keys = Vec::new();
         self.ws();
@@ -574,6 +647,7 @@ fn number_from(value: f64, text: &str) -> Number {
 /// Parses a whole JSON text into a `Value`.
 pub(crate) fn parse_value(b: &[u8]) -> JResult<Value> {
     let mut p = Parser::new(b);
+    p.utf8()?;
     let v = p.value(0)?;
     p.end()?;
     Ok(v)
@@ -597,9 +671,58 @@ mod tests {
             let mut out = Vec::new();
             push_f64(&mut out, v);
             let mut p = Parser::new(&out);
-            let (back, _) = p.number().unwrap();
+            let (back, _, _) = p.number().unwrap();
             assert_eq!(back.to_bits(), v.to_bits(), "{}", String::from_utf8_lossy(&out));
         }
+    }
+
+    #[test]
+    fn fast_number_path_matches_std() {
+        let cases = [
+            "0",
+            "-0",
+            "1",
+            "12.345",
+            "0.001",
+            "3599.999",
+            "-2.5e-3",
+            "1e22",
+            "1e23",
+            "123456789012345",
+            "1234567890123456",
+            "0.1",
+            "7e-22",
+            "9007199254740993",
+            "1.7976931348623157e308",
+            "5e-324",
+            "0.000123",
+            "100000000000000000000",
+            "18446744073709551615",
+            "18446744073709551616",
+        ];
+        for c in cases {
+            let mut p = Parser::new(c.as_bytes());
+            let (v, t, int) = p.number().unwrap();
+            assert_eq!(t, c);
+            assert_eq!(v.to_bits(), c.parse::<f64>().unwrap().to_bits(), "{c}");
+            let want_int = if c.bytes().all(|b| b.is_ascii_digit()) { c.parse::<u64>().ok() } else { None };
+            assert_eq!(int, want_int, "{c}");
+        }
+        let mut rng = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..20000 {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            let digits = rng % 1_000_000_000_000_000;
+            let e = (rng >> 50) as i32 % 40 - 20;
+            let c = format!("{digits}e{e}");
+            let (v, _, _) = Parser::new(c.as_bytes()).number().unwrap();
+            assert_eq!(v.to_bits(), c.parse::<f64>().unwrap().to_bits(), "{c}");
+            let c = format!("{}.{:03}", digits % 100_000, rng % 1000);
+            let (v, _, _) = Parser::new(c.as_bytes()).number().unwrap();
+            assert_eq!(v.to_bits(), c.parse::<f64>().unwrap().to_bits(), "{c}");
+        }
+        assert!(Parser::new(b"\xff").flat_object(|_, _| Ok::<(), JsonError>(())).is_err());
     }
 
     #[test]
@@ -616,8 +739,7 @@ mod tests {
 
     #[test]
     fn strings_and_values() {
-        let v = parse_value(br#"{"a":"x\u00e9\ud83d\ude00\n","b":[1,-2,3.5,true,null],"c":{}}"#)
-            .unwrap();
+        let v = parse_value(br#"{"a":"x\u00e9\ud83d\ude00\n","b":[1,-2,3.5,true,null],"c":{}}"#).unwrap();
         assert_eq!(v["a"], "xé😀\n");
         assert_eq!(v["b"][1], -2);
         assert_eq!(v["b"][2], 3.5);

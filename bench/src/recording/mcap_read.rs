@@ -29,6 +29,7 @@ pub(crate) mod op {
     pub const MESSAGE: u8 = 0x05;
     pub const CHUNK: u8 = 0x06;
     pub const ATTACHMENT: u8 = 0x09;
+    pub const STATISTICS: u8 = 0x0B;
     pub const METADATA: u8 = 0x0C;
     pub const DATA_END: u8 = 0x0F;
 }
@@ -219,6 +220,27 @@ pub(crate) fn parse_attachment(body: &[u8]) -> PResult<AttachmentRec> {
     Ok(AttachmentRec { log_time, create_time, name, media_type, data: data.to_vec() })
 }
 
+/// Message count per channel id, from a Statistics record.
+pub(crate) fn parse_statistics(body: &[u8]) -> PResult<BTreeMap<u16, u64>> {
+    let mut c = Cur::new(body);
+    c.u64("statistics")?; // message_count
+    c.u16("statistics")?; // schema_count
+    c.u32("statistics")?; // channel_count
+    c.u32("statistics")?; // attachment_count
+    c.u32("statistics")?; // metadata_count
+    c.u32("statistics")?; // chunk_count
+    c.u64("statistics")?; // message_start_time
+    c.u64("statistics")?; // message_end_time
+    let map = c.bytes32("statistics channel counts")?;
+    let mut m = Cur::new(map);
+    let mut out = BTreeMap::new();
+    while m.pos < m.b.len() {
+        let id = m.u16("statistics channel counts")?;
+        out.insert(id, m.u64("statistics channel counts")?);
+    }
+    Ok(out)
+}
+
 pub(crate) fn parse_metadata(body: &[u8]) -> PResult<MetadataRec> {
     let mut c = Cur::new(body);
     Ok(MetadataRec { name: c.string("metadata name")?, map: c.map("metadata map")? })
@@ -255,17 +277,10 @@ pub(crate) fn decompress_chunk(
                 d.decompress_to_buffer(data, out).map_err(|e| format!("zstd data is corrupt: {e}"))?;
             }
         }
-        other => {
-            return Err(format!(
-                "chunk compression {other:?} is not supported (FORMAT.md: zstd)"
-            ))
-        }
+        other => return Err(format!("chunk compression {other:?} is not supported (FORMAT.md: zstd)")),
     }
     if out.len() as u64 != usize_ {
-        return Err(format!(
-            "chunk decompressed to {} bytes, header says {usize_}",
-            out.len()
-        ));
+        return Err(format!("chunk decompressed to {} bytes, header says {usize_}", out.len()));
     }
     if crc != 0 {
         let calc = crc32fast::hash(out);
@@ -365,10 +380,7 @@ impl Scanner {
         let offset = self.pos;
         let remaining = self.len - self.pos;
         if remaining == 0 {
-            return Ok(Step::Truncated {
-                offset,
-                detail: "ends after a complete record, without a footer".into(),
-            });
+            return Ok(Step::Truncated { offset, detail: "ends after a complete record, without a footer".into() });
         }
         if remaining < 9 {
             return Ok(Step::Truncated { offset, detail: "ends inside a record header".into() });

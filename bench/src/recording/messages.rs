@@ -14,9 +14,7 @@ use std::fmt;
 pub const MAX_CHANNELS: usize = 32;
 
 /// Valve field names of `deha.Command`, in the order of [`Command::valves`].
-pub const VALVES: [&str; 11] = [
-    "V_PA", "V_RA", "V_PB", "V_RB", "V_PC", "V_RC", "V_PD", "V_RD", "1V1", "1V2", "1V3",
-];
+pub const VALVES: [&str; 11] = ["V_PA", "V_RA", "V_PB", "V_RB", "V_PC", "V_RC", "V_PD", "V_RD", "1V1", "1V2", "1V3"];
 
 /// One sample of every channel (`/bench/sensors`).
 ///
@@ -483,17 +481,17 @@ impl RunMetadata {
         let seed = match extra.remove("seed") {
             None => None,
             Some(s) if s.is_empty() => None,
-            Some(s) => Some(s.trim().parse::<u64>().map_err(|_| {
-                format!("metadata `run` key `seed` = {s:?}: expected a non-negative integer")
-            })?),
+            Some(s) => Some(
+                s.trim()
+                    .parse::<u64>()
+                    .map_err(|_| format!("metadata `run` key `seed` = {s:?}: expected a non-negative integer"))?,
+            ),
         };
         let backend = Backend::parse(&backend_raw).ok_or_else(|| {
             format!("metadata `run` key `backend` = {backend_raw:?}: expected \"sim\" or \"hardware\"")
         })?;
         if unix_ns_from_rfc3339(&started_utc).is_none() {
-            return Err(format!(
-                "metadata `run` key `started_utc` = {started_utc:?}: expected an RFC 3339 time"
-            ));
+            return Err(format!("metadata `run` key `started_utc` = {started_utc:?}: expected an RFC 3339 time"));
         }
         let software = match serde_json::from_str::<Value>(&software_raw) {
             Ok(Value::Object(o)) => {
@@ -537,12 +535,7 @@ pub fn rfc3339_from_unix_ns(ns: u64) -> String {
     let days = secs.div_euclid(86_400);
     let sod = secs.rem_euclid(86_400);
     let (y, m, d) = civil_from_days(days);
-    format!(
-        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}.{frac:09}Z",
-        sod / 3600,
-        (sod / 60) % 60,
-        sod % 60
-    )
+    format!("{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}.{frac:09}Z", sod / 3600, (sod / 60) % 60, sod % 60)
 }
 
 /// Parses RFC 3339 (`Z` or `±hh:mm` offset, optional fraction) into Unix ns; `None`

@@ -67,6 +67,8 @@
 //! It uses its own bounds-checked record parser (see `mcap_read.rs` for why), and
 //! catches panics of the code it calls as a last resort ([`RecordingError::Internal`]).
 
+#![warn(missing_docs)]
+
 mod error;
 #[cfg(feature = "polars")]
 mod frame;
@@ -88,8 +90,8 @@ pub use error::RecordingError;
 pub use frame::{events_dataframe, export, phases_dataframe, ExportFormat};
 pub use messages::{
     rfc3339_from_unix_ns, unix_ns_from_rfc3339, Attachment, Backend, ChamberMode, Command, Controller, Event,
-    EventKind, Health, Message, Mode, Pumps, RunMetadata, Sensors, Setpoint, Software, MAX_CHANNELS,
-    METADATA_NAME, METADATA_REQUIRED, VALVES,
+    EventKind, Health, Message, Mode, Pumps, RunMetadata, Sensors, Setpoint, Software, MAX_CHANNELS, METADATA_NAME,
+    METADATA_REQUIRED, VALVES,
 };
 pub use reader::{ReadOptions, Recording, TopicInfo, Truncation};
 pub use recover::{default_output as default_recover_output, recover, recover_leftovers, RecoverReport};

@@ -10,12 +10,12 @@
 use super::error::{panic_text, RecordingError};
 use super::json::{parse_value, JsonError, Parser, Scalar};
 use super::mcap_read::{
-    decompress_chunk, op, parse_attachment, parse_channel, parse_message, parse_metadata,
-    parse_schema, read_footer, ChannelRec, OpenProblem, Records, Scanner, SchemaRec, Step,
+    decompress_chunk, op, parse_attachment, parse_channel, parse_message, parse_metadata, parse_schema,
+    parse_statistics, read_footer, ChannelRec, OpenProblem, Records, Scanner, SchemaRec, Step,
 };
 use super::messages::{
-    Attachment, ChamberMode, Command, Controller, Event, EventKind, Health, Mode, Pumps,
-    RunMetadata, Sensors, Setpoint, MAX_CHANNELS, METADATA_NAME, VALVES,
+    Attachment, ChamberMode, Command, Controller, Event, EventKind, Health, Mode, Pumps, RunMetadata, Sensors,
+    Setpoint, MAX_CHANNELS, METADATA_NAME, VALVES,
 };
 use super::schema::{field_kind, fields, FieldKind, Topic};
 use super::table::{phases, ColumnKind, Phase, Table, TableBuilder};
@@ -24,7 +24,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{mpsc, Arc, Mutex};
 
 /// How strictly to read.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct ReadOptions {
     /// Accept a file that stops early (killed writer, `.active` file): read every
     /// complete chunk and report the cut in [`Recording::truncation`] instead of
@@ -33,12 +33,6 @@ pub struct ReadOptions {
     pub allow_truncated: bool,
     /// Decoding threads (0: one per core, at most 4; 1: decode on the calling thread).
     pub threads: usize,
-}
-
-impl Default for ReadOptions {
-    fn default() -> Self {
-        ReadOptions { allow_truncated: false, threads: 0 }
-    }
 }
 
 /// Where a file read with `allow_truncated` stops.
@@ -200,7 +194,10 @@ impl Recording {
                     u1: u1[i],
                     index: index[i] as u32,
                     v_sel: v_sel[i],
-                    chamber_mode: cm.get(i).and_then(ChamberMode::parse).ok_or_else(|| missing(tb, "chamber_mode", i))?,
+                    chamber_mode: cm
+                        .get(i)
+                        .and_then(ChamberMode::parse)
+                        .ok_or_else(|| missing(tb, "chamber_mode", i))?,
                     pumps: pumps.get(i).and_then(Pumps::parse).ok_or_else(|| RecordingError::InvalidValue {
                         file: self.path.clone(),
                         topic: tb.topic().into(),
@@ -330,7 +327,9 @@ fn decode_flat_inner(topic: Topic, data: &[u8], tb: &mut TableBuilder) -> Result
                     Ok(())
                 }
                 None if matches!(val, Scalar::Null) => Err(RowErr::NotFinite(key.into(), "null".into())),
-                None => Err(RowErr::WrongType(key.into(), format!("a non-negative integer, found {}", scalar_desc(&val)))),
+                None => {
+                    Err(RowErr::WrongType(key.into(), format!("a non-negative integer, found {}", scalar_desc(&val))))
+                }
             };
         }
         if key == "t" {
@@ -362,12 +361,13 @@ fn decode_flat_inner(topic: Topic, data: &[u8], tb: &mut TableBuilder) -> Result
         let col = tb.col(idx);
         match (col.kind, val) {
             (ColumnKind::Text, Scalar::Str(s)) => {
+                if let Some(code) = col.known_text(&s) {
+                    col.push_code(code);
+                    return Ok(());
+                }
                 if let Some(FieldKind::Text(allowed)) = field_kind(topic, key) {
                     if !allowed.is_empty() && !allowed.contains(&&*s) {
-                        return Err(RowErr::Invalid(
-                            key.into(),
-                            format!("{s:?} is not one of {}", allowed.join(", ")),
-                        ));
+                        return Err(RowErr::Invalid(key.into(), format!("{s:?} is not one of {}", allowed.join(", "))));
                     }
                 }
                 col.push_text(&s);
@@ -469,8 +469,12 @@ enum UnitError {
 
 impl Unit {
     fn new() -> Unit {
+        Self::with_hint(&[0; 6])
+    }
+    /// A unit expecting `rows[i]` rows of topic `i` (the previous chunk's counts).
+    fn with_hint(rows: &[u64; 6]) -> Unit {
         Unit {
-            tables: std::array::from_fn(|_| TableBuilder::new()),
+            tables: std::array::from_fn(|i| TableBuilder::with_capacity(rows[i] as usize)),
             events: Vec::new(),
             other: HashMap::new(),
             counts: [0; 6],
@@ -514,9 +518,13 @@ impl Catalog {
         }
         let topic = Topic::from_name(&rec.topic);
         if let Some(t) = topic {
-            let wrong = |detail: String| RecordingError::WrongSchema { file: file.into(), topic: rec.topic.clone(), detail };
+            let wrong =
+                |detail: String| RecordingError::WrongSchema { file: file.into(), topic: rec.topic.clone(), detail };
             if rec.message_encoding != "json" {
-                return Err(wrong(format!("message encoding is {:?}, FORMAT.md requires \"json\"", rec.message_encoding)));
+                return Err(wrong(format!(
+                    "message encoding is {:?}, FORMAT.md requires \"json\"",
+                    rec.message_encoding
+                )));
             }
             if rec.schema_id == 0 {
                 return Err(wrong(format!("has no schema; FORMAT.md requires {} (jsonschema)", t.schema_name())));
@@ -610,7 +618,10 @@ fn decode_record(file: &Path, opc: u8, body: &[u8], cat: &mut Catalog, unit: &mu
         op::MESSAGE => {
             let m = parse_message(body).map_err(corrupt)?;
             let Some(ch) = cat.channel(m.channel_id) else {
-                return Err(corrupt(format!("message refers to channel {}, which no Channel record defines", m.channel_id)));
+                return Err(corrupt(format!(
+                    "message refers to channel {}, which no Channel record defines",
+                    m.channel_id
+                )));
             };
             match ch.topic {
                 None => {
@@ -649,12 +660,14 @@ fn chunk_unit(
     cat: &mut Catalog,
     scratch: &mut Vec<u8>,
     dctx: &mut Option<zstd::bulk::Decompressor<'static>>,
+    hint: &mut [u64; 6],
 ) -> Unit {
-    let mut unit = Unit::new();
+    let mut unit = Unit::with_hint(hint);
     match decompress_chunk(body, scratch, dctx) {
         Ok(_) => decode_records(file, scratch, offset, cat, &mut unit),
         Err(detail) => unit.error = Some(UnitError::Corrupt { offset, detail: format!("chunk: {detail}") }),
     }
+    *hint = unit.counts;
     unit
 }
 
@@ -702,7 +715,8 @@ impl Merger {
                     self.error = Some(RecordingError::Corrupt { file: (*self.file).clone(), offset, detail });
                 }
                 UnitError::Row { topic, local, err } => {
-                    let before = if topic == Topic::Events { self.events.len() } else { self.tables[topic.index()].rows() };
+                    let before =
+                        if topic == Topic::Events { self.events.len() } else { self.tables[topic.index()].rows() };
                     self.error = Some(err.into_error(&self.file, topic.name(), before + local));
                 }
                 UnitError::Fatal(e) => self.error = Some(e),
@@ -755,6 +769,7 @@ fn read(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError>
     };
     let len = sc.len;
     let mut cat = Catalog::default();
+    let mut expected = [0u64; 6];
     // The summary (if any) names every channel up front: then chunks can be decoded
     // in parallel.
     let footer = read_footer(path).map_err(|e| RecordingError::io(path, e))?;
@@ -763,16 +778,31 @@ fn read(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError>
             let bytes = sc.read_range(ss, fo).map_err(|e| RecordingError::io(path, e))?;
             let mut probe = cat.clone();
             let mut ok = true;
+            let mut counts = BTreeMap::new();
             for r in Records::new(&bytes) {
                 let parsed = match r {
                     Ok((_, op::SCHEMA, body)) => parse_schema(body)
-                        .map_err(|d| RecordingError::Corrupt { file: path.into(), offset: ss, detail: format!("summary: {d}") })
+                        .map_err(|d| RecordingError::Corrupt {
+                            file: path.into(),
+                            offset: ss,
+                            detail: format!("summary: {d}"),
+                        })
                         .and_then(|s| probe.add_schema(path, s)),
                     Ok((_, op::CHANNEL, body)) => parse_channel(body)
-                        .map_err(|d| RecordingError::Corrupt { file: path.into(), offset: ss, detail: format!("summary: {d}") })
+                        .map_err(|d| RecordingError::Corrupt {
+                            file: path.into(),
+                            offset: ss,
+                            detail: format!("summary: {d}"),
+                        })
                         .and_then(|c| probe.add_channel(path, c)),
+                    Ok((_, op::STATISTICS, body)) => {
+                        counts = parse_statistics(body).unwrap_or_default();
+                        Ok(())
+                    }
                     Ok(_) => Ok(()),
-                    Err(d) => Err(RecordingError::Corrupt { file: path.into(), offset: ss, detail: format!("summary: {d}") }),
+                    Err(d) => {
+                        Err(RecordingError::Corrupt { file: path.into(), offset: ss, detail: format!("summary: {d}") })
+                    }
                 };
                 if let Err(e) = parsed {
                     match e {
@@ -787,6 +817,12 @@ fn read(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError>
             }
             if ok {
                 cat = probe;
+                for (id, n) in counts {
+                    if let Some(t) = cat.channel(id).and_then(|c| c.topic) {
+                        // Capped: a corrupt count must not make us allocate the moon.
+                        expected[t.index()] += n.min(len / 16);
+                    }
+                }
             }
         }
     }
@@ -801,7 +837,7 @@ fn read(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError>
         lenient,
         next: 0,
         pending: BTreeMap::new(),
-        tables: std::array::from_fn(|_| TableBuilder::new()),
+        tables: std::array::from_fn(|i| TableBuilder::with_capacity(expected[i] as usize)),
         events: Vec::new(),
         counts: [0; 6],
         other: HashMap::new(),
@@ -829,13 +865,14 @@ fn read(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError>
                 scope.spawn(move || {
                     let mut scratch = Vec::new();
                     let mut dctx = None;
+                    let mut hint = [0u64; 6];
                     loop {
                         let job = match rx.lock() {
                             Ok(g) => g.recv(),
                             Err(_) => break,
                         };
                         let Ok(job) = job else { break };
-                        let unit = chunk_unit(&f, job.offset, &job.body, &mut wcat, &mut scratch, &mut dctx);
+                        let unit = chunk_unit(&f, job.offset, &job.body, &mut wcat, &mut scratch, &mut dctx, &mut hint);
                         if tx.send((job.idx, unit)).is_err() {
                             break;
                         }
@@ -848,6 +885,7 @@ fn read(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError>
         let mut loose: Option<Unit> = None;
         let mut scratch = Vec::new();
         let mut dctx = None;
+        let mut hint = [0u64; 6];
         let mut buf = Vec::new();
         let mut in_summary = false;
         let corrupt = |offset: u64, detail: String| RecordingError::Corrupt { file: path.into(), offset, detail };
@@ -923,7 +961,7 @@ fn read(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError>
                             merger.push(i, u);
                         }
                     } else {
-                        let u = chunk_unit(path, offset, &buf, &mut cat, &mut scratch, &mut dctx);
+                        let u = chunk_unit(path, offset, &buf, &mut cat, &mut scratch, &mut dctx, &mut hint);
                         merger.push(next_idx, u);
                         next_idx += 1;
                     }
@@ -1005,10 +1043,15 @@ fn read(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError>
         file: path.into(),
         detail: format!(
             "no `run` metadata record (FORMAT.md: operator, started_utc, host, software, backend, experiment, rig){}",
-            if metadata.is_empty() { String::new() } else { format!("; found: {}", metadata.iter().map(|m| m.0.as_str()).collect::<Vec<_>>().join(", ")) }
+            if metadata.is_empty() {
+                String::new()
+            } else {
+                format!("; found: {}", metadata.iter().map(|m| m.0.as_str()).collect::<Vec<_>>().join(", "))
+            }
         ),
     })?;
-    let metadata = RunMetadata::from_map(&run.1).map_err(|detail| RecordingError::Metadata { file: path.into(), detail })?;
+    let metadata =
+        RunMetadata::from_map(&run.1).map_err(|detail| RecordingError::Metadata { file: path.into(), detail })?;
 
     let mut topics = Vec::new();
     for &id in &cat.order {

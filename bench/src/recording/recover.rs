@@ -11,8 +11,8 @@
 
 use super::error::{panic_text, RecordingError};
 use super::mcap_read::{
-    decompress_chunk, op, parse_attachment, parse_channel, parse_message, parse_metadata,
-    parse_schema, OpenProblem, Records, Scanner, Step,
+    decompress_chunk, op, parse_attachment, parse_channel, parse_message, parse_metadata, parse_schema, OpenProblem,
+    Records, Scanner, Step,
 };
 use super::writer::{commit, open_mcap, ACTIVE_SUFFIX};
 use std::collections::HashSet;
@@ -74,7 +74,9 @@ pub fn recover(input: &Path, output: Option<&Path>) -> Result<RecoverReport, Rec
     let r = std::panic::catch_unwind(|| rebuild(input, &output));
     match r {
         Ok(r) => r,
-        Err(p) => Err(RecordingError::Internal { file: input.into(), detail: format!("mcap writer: {}", panic_text(&*p)) }),
+        Err(p) => {
+            Err(RecordingError::Internal { file: input.into(), detail: format!("mcap writer: {}", panic_text(&*p)) })
+        }
     }
 }
 

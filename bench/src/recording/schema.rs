@@ -250,8 +250,7 @@ pub(crate) fn schema_document(topic: Topic, channels: &[String]) -> String {
             );
         }
         Topic::Events => {
-            let kinds: Vec<&str> =
-                super::messages::EventKind::ALL.iter().map(|k| k.as_str()).collect();
+            let kinds: Vec<&str> = super::messages::EventKind::ALL.iter().map(|k| k.as_str()).collect();
             props.insert("kind".into(), json!({"type": "string", "enum": kinds}));
             props.insert("name".into(), json!({"type": "string"}));
             props.insert("data".into(), json!({"type": "object"}));

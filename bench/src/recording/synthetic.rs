@@ -106,7 +106,7 @@ impl SyntheticRun {
         let phase = (i / 50) % 11;
         let mut valves = [0u8; 11];
         for (k, v) in valves.iter_mut().enumerate() {
-            *v = ((phase as usize + k) % 3 == 0) as u8;
+            *v = (phase as usize + k).is_multiple_of(3) as u8;
         }
         out.push(Message::Command(Command { seq: i, t, valves, mode: if i < 10 { Mode::Idle } else { Mode::Run } }));
         let x_ref = 0.25 + 0.2 * (0.5 * t).sin();
@@ -126,8 +126,8 @@ impl SyntheticRun {
             t,
             x_ref: Some(x_ref),
             f_l_set: Some(1_000.0),
-            p_ac_set: if (i / 5000) % 2 == 0 { Some(5e6) } else { None },
-            p_bd_set: if (i / 5000) % 2 == 0 { Some(2.5e6) } else { None },
+            p_ac_set: if (i / 5000).is_multiple_of(2) { Some(5e6) } else { None },
+            p_bd_set: if (i / 5000).is_multiple_of(2) { Some(2.5e6) } else { None },
             valve_cmd: if i % 2000 < 1000 { Some(1) } else { Some(0) },
             ..Setpoint::default()
         }));
@@ -160,7 +160,7 @@ impl SyntheticRun {
                 name: format!("friction-{n}"),
                 data: json!({
                     "experiment": "friction",
-                    "direction": if n % 2 == 0 { "+" } else { "-" },
+                    "direction": if n.is_multiple_of(2) { "+" } else { "-" },
                     "p_AC": 5e6 + n as f64 * 1e5,
                     "p_BD": 2.5e6,
                 })
@@ -173,7 +173,9 @@ impl SyntheticRun {
             ev.push(Event::new(t, EventKind::PhaseEnd, format!("friction-{}", i / 5000)));
         }
         if i % 7000 == 3500 {
-            ev.push(Event::new(t, EventKind::Note, "checkpoint").with("nested", json!({"a": [1, 2.5, "x"], "b": null})));
+            ev.push(
+                Event::new(t, EventKind::Note, "checkpoint").with("nested", json!({"a": [1, 2.5, "x"], "b": null})),
+            );
         }
         if i + 1 == self.ticks {
             ev.push(Event::new(t, EventKind::RunEnd, "friction-map"));

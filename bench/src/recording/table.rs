@@ -402,19 +402,41 @@ pub(crate) struct ColBuilder {
 }
 
 impl ColBuilder {
-    fn new(name: &str, kind: ColumnKind, rows: usize) -> ColBuilder {
+    /// A column that is absent in the first `rows` rows, with room for `capacity`.
+    fn new(name: &str, kind: ColumnKind, rows: usize, capacity: usize) -> ColBuilder {
+        let cap = capacity.max(rows);
         let data = if kind == ColumnKind::Text {
-            ColumnData::Text(TextColumn { dict: Vec::new(), codes: vec![ABSENT; rows] })
+            let mut codes = Vec::with_capacity(cap);
+            codes.resize(rows, ABSENT);
+            ColumnData::Text(TextColumn { dict: Vec::new(), codes })
         } else {
-            ColumnData::Num(vec![f64::NAN; rows])
+            let mut v = Vec::with_capacity(cap);
+            v.resize(rows, f64::NAN);
+            ColumnData::Num(v)
         };
         ColBuilder { name: name.into(), kind, data, lookup: HashMap::new() }
     }
     pub(crate) fn len(&self) -> usize {
         self.data.len()
     }
+    /// Code of a value already in the dictionary (a short linear scan first: text
+    /// columns have a handful of distinct values).
+    #[inline]
+    pub(crate) fn known_text(&self, s: &str) -> Option<u32> {
+        let ColumnData::Text(t) = &self.data else { return None };
+        if t.dict.len() <= 16 {
+            return t.dict.iter().position(|d| d == s).map(|i| i as u32);
+        }
+        self.lookup.get(s).copied()
+    }
+    #[inline]
+    pub(crate) fn push_code(&mut self, c: u32) {
+        if let ColumnData::Text(t) = &mut self.data {
+            t.codes.push(c);
+        }
+    }
     fn code(&mut self, s: &str) -> u32 {
-        if let Some(&c) = self.lookup.get(s) {
+        if let Some(c) = self.known_text(s) {
             return c;
         }
         let ColumnData::Text(t) = &mut self.data else { return ABSENT };
@@ -456,6 +478,8 @@ pub(crate) struct TableBuilder {
     pub cols: Vec<ColBuilder>,
     index: HashMap<String, usize>,
     hint: usize,
+    /// Rows expected (capacity of new columns), to avoid regrowing big vectors.
+    capacity: usize,
 }
 
 /// A column kind clash found while merging: (field, existing kind, new kind).
@@ -463,7 +487,19 @@ pub(crate) type KindClash = (String, ColumnKind, ColumnKind);
 
 impl TableBuilder {
     pub(crate) fn new() -> TableBuilder {
-        TableBuilder { seq: Vec::new(), t: Vec::new(), cols: Vec::new(), index: HashMap::new(), hint: 0 }
+        Self::with_capacity(0)
+    }
+
+    /// A builder expecting about `rows` rows.
+    pub(crate) fn with_capacity(rows: usize) -> TableBuilder {
+        TableBuilder {
+            seq: Vec::with_capacity(rows),
+            t: Vec::with_capacity(rows),
+            cols: Vec::new(),
+            index: HashMap::new(),
+            hint: 0,
+            capacity: rows,
+        }
     }
 
     pub(crate) fn rows(&self) -> usize {
@@ -487,7 +523,7 @@ impl TableBuilder {
 
     pub(crate) fn add(&mut self, name: &str, kind: ColumnKind) -> usize {
         let i = self.cols.len();
-        self.cols.push(ColBuilder::new(name, kind, self.rows()));
+        self.cols.push(ColBuilder::new(name, kind, self.rows(), self.capacity));
         self.index.insert(name.to_string(), i);
         self.hint = i + 1;
         i
@@ -541,7 +577,7 @@ impl TableBuilder {
                 Some(&i) => i,
                 None => {
                     let i = self.cols.len();
-                    self.cols.push(ColBuilder::new(&oc.name, oc.kind, rows));
+                    self.cols.push(ColBuilder::new(&oc.name, oc.kind, rows, self.capacity));
                     self.index.insert(oc.name.clone(), i);
                     i
                 }
@@ -584,7 +620,8 @@ impl TableBuilder {
             perm.sort_by(|&a, &b| table.t[a].total_cmp(&table.t[b]));
             let idx: Vec<Option<usize>> = perm.iter().copied().map(Some).collect();
             let t = perm.iter().map(|&i| table.t[i]).collect();
-            let seq = if table.seq.len() == perm.len() { perm.iter().map(|&i| table.seq[i]).collect() } else { Vec::new() };
+            let seq =
+                if table.seq.len() == perm.len() { perm.iter().map(|&i| table.seq[i]).collect() } else { Vec::new() };
             table = table.take(&idx, t, seq);
         }
         table

@@ -24,7 +24,10 @@ fn write_run(path: &Path, seconds: f64) -> synthetic::SyntheticRun {
     run
 }
 
-fn split(run: &synthetic::SyntheticRun) -> (Vec<Sensors>, Vec<Command>, Vec<Controller>, Vec<Setpoint>, Vec<Event>, Vec<Health>) {
+/// The run's messages by topic.
+type ByTopic = (Vec<Sensors>, Vec<Command>, Vec<Controller>, Vec<Setpoint>, Vec<Event>, Vec<Health>);
+
+fn split(run: &synthetic::SyntheticRun) -> ByTopic {
     let (mut s, mut c, mut k, mut p, mut e, mut h) = Default::default();
     for m in run.messages() {
         match m {
@@ -95,30 +98,31 @@ fn chunk_table(path: &Path) -> Vec<ChunkInfo> {
     let mut scratch = Vec::new();
     let mut d = None;
     let start_s = START as f64 / 1e9;
-    loop {
-        match sc.next(&mut buf).unwrap() {
-            Step::Record { offset, op: o } => {
-                if o == op::CHUNK {
-                    let compression = decompress_chunk(&buf, &mut scratch, &mut d).unwrap();
-                    let mut info =
-                        ChunkInfo { start: offset, end: sc.pos, messages: 0, t_min: f64::MAX, t_max: f64::MIN, compression };
-                    for r in Records::new(&scratch) {
-                        let (_, o, body) = r.unwrap();
-                        if o == op::MESSAGE {
-                            let m = parse_message(body).unwrap();
-                            info.messages += 1;
-                            let t = m.log_time as f64 / 1e9 - start_s;
-                            info.t_min = info.t_min.min(t);
-                            info.t_max = info.t_max.max(t);
-                        }
-                    }
-                    out.push(info);
-                }
-                if o == op::DATA_END {
-                    break;
+    while let Step::Record { offset, op: o } = sc.next(&mut buf).unwrap() {
+        if o == op::CHUNK {
+            let compression = decompress_chunk(&buf, &mut scratch, &mut d).unwrap();
+            let mut info = ChunkInfo {
+                start: offset,
+                end: sc.pos,
+                messages: 0,
+                t_min: f64::MAX,
+                t_max: f64::MIN,
+                compression,
+            };
+            for r in Records::new(&scratch) {
+                let (_, o, body) = r.unwrap();
+                if o == op::MESSAGE {
+                    let m = parse_message(body).unwrap();
+                    info.messages += 1;
+                    let t = m.log_time as f64 / 1e9 - start_s;
+                    info.t_min = info.t_min.min(t);
+                    info.t_max = info.t_max.max(t);
                 }
             }
-            _ => break,
+            out.push(info);
+        }
+        if o == op::DATA_END {
+            break;
         }
     }
     out
@@ -199,7 +203,9 @@ fn truncation_at_arbitrary_bytes_never_panics() {
                 assert!(n <= 2000 * 4 + 10);
                 last = last.max(n);
             }
-            Err(RecordingError::Metadata { .. } | RecordingError::Truncated { .. } | RecordingError::NotMcap { .. }) => {}
+            Err(
+                RecordingError::Metadata { .. } | RecordingError::Truncated { .. } | RecordingError::NotMcap { .. },
+            ) => {}
             Err(e) => panic!("cut at {cut}: {e}"),
         }
     }
@@ -262,7 +268,13 @@ fn flipped_bytes_give_errors_not_panics() {
 /// Writes a file with the `mcap` crate directly, as another program would:
 /// `(topic, schema name, schema encoding, message encoding)` and messages by topic
 /// index. No chunking when `chunked` is false, no summary when `summary` is false.
-fn raw_file(path: &Path, topics: &[(&str, &str, &str, &str)], messages: &[(usize, String)], chunked: bool, summary: bool) {
+fn raw_file(
+    path: &Path,
+    topics: &[(&str, &str, &str, &str)],
+    messages: &[(usize, String)],
+    chunked: bool,
+    summary: bool,
+) {
     let f = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
     let mut opts = mcap::WriteOptions::new().use_chunks(chunked).compression_threads(0);
     if !summary {
@@ -277,7 +289,12 @@ fn raw_file(path: &Path, topics: &[(&str, &str, &str, &str)], messages: &[(usize
         ids.push(w.add_channel(sid, topic, menc, &BTreeMap::new()).unwrap());
     }
     for (i, (k, text)) in messages.iter().enumerate() {
-        let h = mcap::records::MessageHeader { channel_id: ids[*k], sequence: i as u32, log_time: START + i as u64, publish_time: START + i as u64 };
+        let h = mcap::records::MessageHeader {
+            channel_id: ids[*k],
+            sequence: i as u32,
+            log_time: START + i as u64,
+            publish_time: START + i as u64,
+        };
         w.write_to_known_channel(&h, text.as_bytes()).unwrap();
     }
     w.finish().unwrap();
@@ -390,8 +407,15 @@ fn nan_in_a_field_is_not_finite_error() {
 fn missing_run_metadata_is_reported() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("nometa.mcap");
-    let mut w = mcap::WriteOptions::new().compression_threads(0).create(std::io::BufWriter::new(std::fs::File::create(&p).unwrap())).unwrap();
-    w.write_metadata(&mcap::records::Metadata { name: "run".into(), metadata: [("operator".to_string(), "x".to_string())].into() }).unwrap();
+    let mut w = mcap::WriteOptions::new()
+        .compression_threads(0)
+        .create(std::io::BufWriter::new(std::fs::File::create(&p).unwrap()))
+        .unwrap();
+    w.write_metadata(&mcap::records::Metadata {
+        name: "run".into(),
+        metadata: [("operator".to_string(), "x".to_string())].into(),
+    })
+    .unwrap();
     w.finish().unwrap();
     drop(w);
     let e = Recording::open(&p).unwrap_err();
@@ -411,7 +435,17 @@ fn non_finite_values_are_omitted_and_reported() {
         let x = if i == 50 { f64::INFINITY } else { 0.1 };
         w.push(Sensors::new(i, t, &[pa, x]));
         let bad = if i == 30 { f64::NAN } else { 0.2 };
-        w.push(Controller { seq: i, t, x_ref: bad, e: 0.0, u1: 0.0, index: 1, v_sel: 0.0, chamber_mode: ChamberMode::Stop, pumps: Pumps(0) });
+        w.push(Controller {
+            seq: i,
+            t,
+            x_ref: bad,
+            e: 0.0,
+            u1: 0.0,
+            index: 1,
+            v_sel: 0.0,
+            chamber_mode: ChamberMode::Stop,
+            pumps: Pumps(0),
+        });
         w.push(Setpoint { seq: i, t, x_ref: Some(bad), ..Default::default() });
     }
     w.finish().unwrap();
@@ -442,7 +476,8 @@ fn full_queue_is_counted_reported_and_never_blocks() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("full.mcap");
     let run = synthetic::run(1.0, START, 3);
-    let opts = WriterOptions { queue_capacity: 16, poll_interval: std::time::Duration::from_millis(20), ..Default::default() };
+    let opts =
+        WriterOptions { queue_capacity: 16, poll_interval: std::time::Duration::from_millis(20), ..Default::default() };
     let mut w = RecordingWriter::create_with(&path, &run.metadata, &[], &run.channels, opts).unwrap();
     let mut refused = 0;
     for i in 0..5000u64 {
@@ -462,12 +497,8 @@ fn full_queue_is_counted_reported_and_never_blocks() {
     assert_eq!(s.dropped[0], refused);
     let rec = Recording::open(&path).unwrap();
     assert_eq!(rec.sensors.len() as u64, 5001 - refused);
-    let reported: u64 = rec
-        .events
-        .iter()
-        .filter(|e| e.name == "logger_queue_full")
-        .map(|e| e.data["dropped"].as_u64().unwrap())
-        .sum();
+    let reported: u64 =
+        rec.events.iter().filter(|e| e.name == "logger_queue_full").map(|e| e.data["dropped"].as_u64().unwrap()).sum();
     assert_eq!(reported, refused);
     assert_eq!(rec.health_messages().unwrap()[0].dropped, refused);
     assert_eq!(rec.sensors.seq_gaps().len(), 1);
@@ -513,7 +544,10 @@ fn writer_refuses_to_overwrite_and_checks_channels() {
     ));
     let p2 = dir.path().join("y.mcap");
     for bad in [vec!["t".to_string()], vec!["a".into(), "a".into()], (0..40).map(|i| format!("c{i}")).collect()] {
-        assert!(matches!(RecordingWriter::create(&p2, &run.metadata, &[], &bad), Err(RecordingError::InvalidInput { .. })));
+        assert!(matches!(
+            RecordingWriter::create(&p2, &run.metadata, &[], &bad),
+            Err(RecordingError::InvalidInput { .. })
+        ));
     }
     let mut md = run.metadata.clone();
     md.started_utc = "now".into();

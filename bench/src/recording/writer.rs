@@ -19,8 +19,8 @@
 use super::error::{panic_text, RecordingError};
 use super::json::{push_f64, push_str, push_u64};
 use super::messages::{
-    Attachment, Command, Controller, Event, EventKind, Health, Message, RunMetadata, Sensors,
-    Setpoint, MAX_CHANNELS, METADATA_NAME, VALVES,
+    Attachment, Command, Controller, Event, EventKind, Health, Message, RunMetadata, Sensors, Setpoint, MAX_CHANNELS,
+    METADATA_NAME, VALVES,
 };
 use super::schema::{schema_document, Topic};
 use std::collections::{BTreeMap, HashMap};
@@ -38,7 +38,8 @@ pub const ACTIVE_SUFFIX: &str = ".active";
 /// Tuning of the writer; the defaults suit a 1 kHz bench.
 #[derive(Clone, Debug)]
 pub struct WriterOptions {
-    /// Messages the queue holds (about 2 s of a 1 kHz loop at 4 messages per tick).
+    /// Messages the queue holds: 32768 (about 8 s of a 1 kHz loop at 4 messages per
+    /// tick, 9 MB), so a disk stall of several seconds costs nothing.
     pub queue_capacity: usize,
     /// zstd level (1..=19; 3 is zstd's default and keeps up easily).
     pub zstd_level: u32,
@@ -53,7 +54,7 @@ pub struct WriterOptions {
 impl Default for WriterOptions {
     fn default() -> Self {
         WriterOptions {
-            queue_capacity: 8192,
+            queue_capacity: 32_768,
             zstd_level: 3,
             sync_interval: Duration::from_secs(1),
             rotate_after_s: Some(86_400.0),
@@ -128,11 +129,8 @@ pub(crate) type McapSink = mcap::Writer<mcap::write::NoSeek<BufWriter<File>>>;
 /// Opens `active` (must not exist) for an MCAP writer; returns the writer and a
 /// second handle to the file for `fsync`.
 pub(crate) fn open_mcap(active: &Path, level: u32) -> Result<(McapSink, File), RecordingError> {
-    let file = OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(active)
-        .map_err(|e| RecordingError::io(active, e))?;
+    let file =
+        OpenOptions::new().write(true).create_new(true).open(active).map_err(|e| RecordingError::io(active, e))?;
     let sync = file.try_clone().map_err(|e| RecordingError::io(active, e))?;
     let w = mcap_options(level)
         .create(mcap::write::NoSeek::new(BufWriter::with_capacity(1 << 18, file)))
@@ -205,7 +203,10 @@ impl RecordingWriter {
             });
         };
         if options.queue_capacity < 2 {
-            return Err(RecordingError::InvalidInput { file: path, detail: "queue capacity must be at least 2".into() });
+            return Err(RecordingError::InvalidInput {
+                file: path,
+                detail: "queue capacity must be at least 2".into(),
+            });
         }
         if path.exists() {
             return Err(RecordingError::AlreadyExists {
@@ -217,7 +218,10 @@ impl RecordingWriter {
         if active.exists() {
             return Err(RecordingError::AlreadyExists {
                 file: active.clone(),
-                hint: format!("it is left over from a run that did not finish: run `daq recover {}` first", active.display()),
+                hint: format!(
+                    "it is left over from a run that did not finish: run `daq recover {}` first",
+                    active.display()
+                ),
             });
         }
         let shared = Arc::new(Shared {
@@ -405,10 +409,7 @@ fn field_name(topic: Topic, i: usize, channels: &[String]) -> String {
     match topic {
         Topic::Sensors => channels.get(i).cloned().unwrap_or_default(),
         Topic::Command => VALVES.get(i).copied().unwrap_or("mode").to_string(),
-        _ => super::schema::fields(topic)
-            .get(i)
-            .map(|s| s.name.to_string())
-            .unwrap_or_else(|| "t".into()),
+        _ => super::schema::fields(topic).get(i).map(|s| s.name.to_string()).unwrap_or_else(|| "t".into()),
     }
 }
 
@@ -657,7 +658,13 @@ impl WriterState {
         let n = self.faults.entry(key).or_insert(0);
         *n += 1;
         if *n == 1 {
-            let value = if v.is_nan() { "NaN" } else if v > 0.0 { "Infinity" } else { "-Infinity" };
+            let value = if v.is_nan() {
+                "NaN"
+            } else if v > 0.0 {
+                "Infinity"
+            } else {
+                "-Infinity"
+            };
             let mut ev = if topic == Topic::Sensors {
                 Event::new(self.last_t, EventKind::Warning, "sensor_fault").with("channel", name)
             } else {
@@ -842,7 +849,11 @@ impl WriterState {
     }
 
     fn write_health(&mut self, h: &Health) -> Result<(), RecordingError> {
-        let fields = [(0, "period_p50_us", h.period_p50_us), (1, "period_p99_us", h.period_p99_us), (2, "period_max_us", h.period_max_us)];
+        let fields = [
+            (0, "period_p50_us", h.period_p50_us),
+            (1, "period_p99_us", h.period_p99_us),
+            (2, "period_max_us", h.period_max_us),
+        ];
         if !self.required_finite(Topic::Health, None, &fields) {
             return Ok(());
         }

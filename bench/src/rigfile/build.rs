@@ -10,8 +10,8 @@ use super::sensors::{self, SensorSpec};
 use super::BoosterSpec;
 use crate::units::Kind;
 use model::rig::{
-    CheckValveParams, ControllerParams, Cylinder, DigitalPump, Fluid, Friction, LuGreSet,
-    NodeVolumes, Pump, PumpLeakage, PumpSuction, ReliefParams, SeatValveParams, UnitDelays,
+    CheckValveParams, ControllerParams, Cylinder, DigitalPump, Fluid, Friction, LuGreSet, NodeVolumes, Pump,
+    PumpLeakage, PumpSuction, ReliefParams, SeatValveParams, UnitDelays,
 };
 use model::{Rig, Valve};
 use std::path::Path;
@@ -34,48 +34,23 @@ const ROOT_KEYS: &[&str] = &[
     "sensors",
 ];
 const RIG_KEYS: &[&str] = &["name", "virtual_twin"];
-const FLUID_KEYS: &[&str] = &[
-    "bulk_modulus",
-    "density",
-    "vapour_pressure",
-    "laminar_transition",
-];
-const CYLINDER_KEYS: &[&str] = &[
-    "A_A", "A_B", "A_C", "A_D", "stroke", "V0A", "V0B", "V0C", "V0D", "C_LAB", "C_LBC", "C_LCD",
-];
+const FLUID_KEYS: &[&str] = &["bulk_modulus", "density", "vapour_pressure", "laminar_transition"];
+const CYLINDER_KEYS: &[&str] =
+    &["A_A", "A_B", "A_C", "A_D", "stroke", "V0A", "V0B", "V0C", "V0D", "C_LAB", "C_LBC", "C_LCD"];
 const ROD_KEYS: &[&str] = &["mass"];
 const FRICTION_KEYS: &[&str] = &["positive", "negative"];
 const LUGRE_KEYS: &[&str] = &["sigma0", "sigma1", "sigma2", "F_S", "F_C", "v_s", "alpha"];
 const PUMPS_KEYS: &[&str] = &["speed", "suction", "pump"];
-const PUMP_KEYS: &[&str] = &[
-    "name",
-    "displacement",
-    "leakage_coefficient",
-    "leakage_table",
-];
-const VALVE_KEYS: &[&str] = &[
-    "t_SOD",
-    "t_SCD",
-    "t_SOR",
-    "t_SCR",
-    "c_d12",
-    "c_d21",
-    "d",
-    "x_vmax",
-    "f",
-    "omega_on",
-    "omega_off",
-    "zeta",
-];
+const PUMP_KEYS: &[&str] = &["name", "displacement", "leakage_coefficient", "leakage_table"];
+const VALVE_KEYS: &[&str] =
+    &["t_SOD", "t_SCD", "t_SOR", "t_SCR", "c_d12", "c_d21", "d", "x_vmax", "f", "omega_on", "omega_off", "zeta"];
 const CHECK_FAMILIES: &[&str] = &["pump", "anticavitation"];
 const CHECK_KEYS: &[&str] = &["k", "p_crack", "p_span", "dynamic", "omega", "zeta"];
 const RELIEF_KEYS: &[&str] = &["p_set", "k"];
 const VOLUME_KEYS: &[&str] = &["pump_outlet", "pump_line"];
 const TANK_KEYS: &[&str] = &["pressure"];
 const BOOSTER_KEYS: &[&str] = &["V_peak", "t_peak", "V_hold", "t_rev"];
-const CONTROLLER_KEYS: &[&str] = &[
-    "period", "K_p", "K_i", "K_d", "K_v", "dT_min", "dT_v", "delay",
-];
+const CONTROLLER_KEYS: &[&str] = &["period", "K_p", "K_i", "K_d", "K_v", "dT_min", "dT_v", "delay"];
 const DELAY_UNITS: &[&str] = &["lcu", "pump"];
 const DELAY_KEYS: &[&str] = &["opening", "closing"];
 
@@ -98,10 +73,7 @@ pub(crate) fn rig_file(src: &Source<'_>, root: &Table) -> Result<Parts, RigError
     let meta = root.section("rig", RIG_KEYS)?;
     let name = meta.string("name", "the rig's name, e.g. \"ufsc-deha\"")?;
     let virtual_twin = if meta.has("virtual_twin") {
-        let p = meta.string(
-            "virtual_twin",
-            "a path to the virtual-rig file, relative to this file",
-        )?;
+        let p = meta.string("virtual_twin", "a path to the virtual-rig file, relative to this file")?;
         Some((p, meta.at("virtual_twin")))
     } else {
         None
@@ -109,9 +81,7 @@ pub(crate) fn rig_file(src: &Source<'_>, root: &Table) -> Result<Parts, RigError
 
     let fluid = fluid(&root.section("fluid", FLUID_KEYS)?)?;
     let cylinder = cylinder(&root.section("cylinder", CYLINDER_KEYS)?)?;
-    let mass = root
-        .section("rod", ROD_KEYS)?
-        .quantity("mass", Kind::Mass, Rule::Positive)?;
+    let mass = root.section("rod", ROD_KEYS)?.quantity("mass", Kind::Mass, Rule::Positive)?;
     let fr = root.section("friction", FRICTION_KEYS)?;
     let friction = Friction {
         positive: lugre(&fr.section("positive", LUGRE_KEYS)?)?,
@@ -137,10 +107,7 @@ pub(crate) fn rig_file(src: &Source<'_>, root: &Table) -> Result<Parts, RigError
     let tank = root.section("tank", TANK_KEYS)?;
     let tank_pressure = tank.quantity("pressure", Kind::Pressure, Rule::NonNegative)?;
     if relief.p_set <= tank_pressure {
-        return Err(rs.non_physical(
-            "p_set",
-            format!("a pressure above tank.pressure = {}", tank.raw("pressure")),
-        ));
+        return Err(rs.non_physical("p_set", format!("a pressure above tank.pressure = {}", tank.raw("pressure"))));
     }
 
     let boosters = match root.section_opt("boosters", BOOSTER_KEYS)? {
@@ -165,22 +132,14 @@ pub(crate) fn rig_file(src: &Source<'_>, root: &Table) -> Result<Parts, RigError
         tank_pressure,
         controller,
     };
-    Ok(Parts {
-        rig,
-        sensors,
-        boosters,
-        virtual_twin,
-    })
+    Ok(Parts { rig, sensors, boosters, virtual_twin })
 }
 
 fn fluid(s: &Section<'_>) -> Result<Fluid, RigError> {
     let vapour_pressure = s.quantity("vapour_pressure", Kind::Pressure, Rule::Any)?;
     // Gauge pressure: between absolute vacuum (−1.01325 bar) and atmosphere.
     if !(-1.01325e5..=0.0).contains(&vapour_pressure) {
-        return Err(s.non_physical(
-            "vapour_pressure",
-            "a gauge pressure between -1.01325 bar (vacuum) and 0 bar",
-        ));
+        return Err(s.non_physical("vapour_pressure", "a gauge pressure between -1.01325 bar (vacuum) and 0 bar"));
     }
     Ok(Fluid {
         bulk_modulus: s.quantity("bulk_modulus", Kind::Pressure, Rule::Positive)?,
@@ -227,10 +186,7 @@ fn cylinder(s: &Section<'_>) -> Result<Cylinder, RigError> {
         if area >= resultant {
             return Err(s.non_physical(
                 key,
-                format!(
-                    "an area below {name} = {} (mode {mode} regenerates {key})",
-                    cm2(resultant)
-                ),
+                format!("an area below {name} = {} (mode {mode} regenerates {key})", cm2(resultant)),
             ));
         }
     }
@@ -251,40 +207,22 @@ fn lugre(s: &Section<'_>) -> Result<LuGreSet, RigError> {
 
 fn pumps(s: &Section<'_>) -> Result<DigitalPump, RigError> {
     let speed = s.quantity("speed", Kind::RotationalSpeed, Rule::Positive)?;
-    let suction = s.choice(
-        "suction",
-        &[
-            ("tank", PumpSuction::Tank),
-            ("atmosphere", PumpSuction::Atmosphere),
-        ],
-    )?;
+    let suction = s.choice("suction", &[("tank", PumpSuction::Tank), ("atmosphere", PumpSuction::Atmosphere)])?;
     let entries = s.entries("pump", PUMP_KEYS)?;
     if entries.is_empty() {
-        return Err(s.missing(
-            "pump",
-            format!(
-                "{N_PUMPS} [[{}]] entries (displacement, leakage)",
-                s.key("pump")
-            ),
-        ));
+        return Err(s.missing("pump", format!("{N_PUMPS} [[{}]] entries (displacement, leakage)", s.key("pump"))));
     }
     if entries.len() != N_PUMPS {
         return Err(RigError::NonPhysical {
             at: s.at("pump"),
-            requirement: format!(
-                "{N_PUMPS} [[{}]] entries (the pump valves are 1V1..1V{N_PUMPS})",
-                s.key("pump")
-            ),
+            requirement: format!("{N_PUMPS} [[{}]] entries (the pump valves are 1V1..1V{N_PUMPS})", s.key("pump")),
             got: format!("{} entries", entries.len()),
         });
     }
     let mut pumps = Vec::new();
     for (i, e) in entries.iter().enumerate() {
         let want = format!("P{}", i + 1);
-        if let Some(n) = e.string_opt(
-            "name",
-            &format!("\"{want}\" (pumps are P1, P2, … in file order)"),
-        )? {
+        if let Some(n) = e.string_opt("name", &format!("\"{want}\" (pumps are P1, P2, … in file order)"))? {
             if n != want {
                 return Err(RigError::Invalid {
                     at: e.at("name"),
@@ -296,16 +234,9 @@ fn pumps(s: &Section<'_>) -> Result<DigitalPump, RigError> {
         }
         let displacement = e.quantity("displacement", Kind::Displacement, Rule::Positive)?;
         let leakage = pump_leakage(e)?;
-        pumps.push(Pump {
-            displacement,
-            leakage,
-        });
+        pumps.push(Pump { displacement, leakage });
     }
-    Ok(DigitalPump {
-        pumps,
-        speed,
-        suction,
-    })
+    Ok(DigitalPump { pumps, speed, suction })
 }
 
 fn pump_leakage(e: &Section<'_>) -> Result<PumpLeakage, RigError> {
@@ -319,12 +250,11 @@ fn pump_leakage(e: &Section<'_>) -> Result<PumpLeakage, RigError> {
             ),
         )),
         (true, true) => {
-            let (first, second) =
-                if e.key_line("leakage_coefficient") <= e.key_line("leakage_table") {
-                    ("leakage_coefficient", "leakage_table")
-                } else {
-                    ("leakage_table", "leakage_coefficient")
-                };
+            let (first, second) = if e.key_line("leakage_coefficient") <= e.key_line("leakage_table") {
+                ("leakage_coefficient", "leakage_table")
+            } else {
+                ("leakage_table", "leakage_coefficient")
+            };
             Err(RigError::Invalid {
                 at: e.at(second),
                 expected: "exactly one of leakage_coefficient or leakage_table".into(),
@@ -332,28 +262,24 @@ fn pump_leakage(e: &Section<'_>) -> Result<PumpLeakage, RigError> {
                 note: None,
             })
         }
-        (true, false) => Ok(PumpLeakage::Laminar(e.quantity(
-            "leakage_coefficient",
-            Kind::LaminarCoefficient,
-            Rule::NonNegative,
-        )?)),
+        (true, false) => {
+            Ok(PumpLeakage::Laminar(e.quantity("leakage_coefficient", Kind::LaminarCoefficient, Rule::NonNegative)?))
+        }
         (false, true) => {
-            let a = e
-                .array_opt("leakage_table", table_expected)?
-                .expect("key is present");
+            let a = e.array_opt("leakage_table", table_expected)?.expect("key is present");
             let mut points: Vec<(f64, f64)> = Vec::new();
             for (i, v) in a.iter().enumerate() {
                 let at = e.element_at("leakage_table", i, v);
                 let pair = match v {
                     Value::Array(p) if p.len() == 2 => p,
-                    _ => return Err(RigError::Invalid {
-                        at,
-                        expected:
-                            "a pair [pressure rise, leakage flow], e.g. [\"10 bar\", \"0.1 L/min\"]"
-                                .into(),
-                        got: e.src().raw(v),
-                        note: None,
-                    }),
+                    _ => {
+                        return Err(RigError::Invalid {
+                            at,
+                            expected: "a pair [pressure rise, leakage flow], e.g. [\"10 bar\", \"0.1 L/min\"]".into(),
+                            got: e.src().raw(v),
+                            note: None,
+                        })
+                    }
                 };
                 let dp = super::reader::quantity_value(
                     e.src(),
@@ -421,18 +347,8 @@ fn seat_valve(
         d: get("d", Kind::Length, Rule::Positive, b(|v| v.d))?,
         x_vmax: get("x_vmax", Kind::Length, Rule::Positive, b(|v| v.x_vmax))?,
         f: get("f", Kind::Dimensionless, Rule::Fraction, b(|v| v.f))?,
-        omega_on: get(
-            "omega_on",
-            Kind::AngularFrequency,
-            Rule::Positive,
-            b(|v| v.omega_on),
-        )?,
-        omega_off: get(
-            "omega_off",
-            Kind::AngularFrequency,
-            Rule::Positive,
-            b(|v| v.omega_off),
-        )?,
+        omega_on: get("omega_on", Kind::AngularFrequency, Rule::Positive, b(|v| v.omega_on))?,
+        omega_off: get("omega_off", Kind::AngularFrequency, Rule::Positive, b(|v| v.omega_off))?,
         zeta: get("zeta", Kind::Dimensionless, Rule::Positive, b(|v| v.zeta))?,
     })
 }
@@ -474,30 +390,15 @@ fn check_valve(s: &Section<'_>) -> Result<CheckValveParams, RigError> {
     let zeta = s.quantity_opt("zeta", Kind::Dimensionless, Rule::Positive)?;
     let dynamic = if dynamic {
         let omega = omega.ok_or_else(|| {
-            s.missing(
-                "omega",
-                format!(
-                    "{}, required when dynamic = true",
-                    Kind::AngularFrequency.expectation()
-                ),
-            )
+            s.missing("omega", format!("{}, required when dynamic = true", Kind::AngularFrequency.expectation()))
         })?;
-        let zeta = zeta.ok_or_else(|| {
-            s.missing(
-                "zeta",
-                "a damping ratio > 0 (e.g. 0.7), required when dynamic = true",
-            )
-        })?;
+        let zeta =
+            zeta.ok_or_else(|| s.missing("zeta", "a damping ratio > 0 (e.g. 0.7), required when dynamic = true"))?;
         Some((omega, zeta))
     } else {
         None
     };
-    Ok(CheckValveParams {
-        k,
-        p_crack,
-        p_span,
-        dynamic,
-    })
+    Ok(CheckValveParams { k, p_crack, p_span, dynamic })
 }
 
 fn boosters(s: &Section<'_>) -> Result<BoosterSpec, RigError> {
@@ -508,10 +409,7 @@ fn boosters(s: &Section<'_>) -> Result<BoosterSpec, RigError> {
         t_rev: s.quantity("t_rev", Kind::Time, Rule::NonNegative)?,
     };
     if b.v_hold > b.v_peak {
-        return Err(s.non_physical(
-            "V_hold",
-            format!("a voltage <= V_peak = {}", s.raw("V_peak")),
-        ));
+        return Err(s.non_physical("V_hold", format!("a voltage <= V_peak = {}", s.raw("V_peak"))));
     }
     Ok(b)
 }

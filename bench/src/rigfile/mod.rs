@@ -73,10 +73,7 @@ pub struct BoosterSpec {
 /// Read, parse and validate a rig file. Also checks that the virtual twin, if named,
 /// exists.
 pub fn load(path: &Path) -> Result<RigFile, RigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| RigError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let text = std::fs::read_to_string(path).map_err(|source| RigError::Io { path: path.to_path_buf(), source })?;
     let (rf, twin_at) = parse_located(&text, path)?;
     if let (Some(twin), Some(at)) = (&rf.virtual_twin, twin_at) {
         if !twin.is_file() {
@@ -97,17 +94,11 @@ fn parse_located(text: &str, path: &Path) -> Result<(RigFile, Option<Box<Locatio
     let src = reader::Source::new(path, text);
     let doc = toml_edit::Document::parse(text).map_err(|e| {
         let line = e.span().map(|s| src.line(s.start)).unwrap_or(1);
-        RigError::Syntax {
-            at: src.at(line, ""),
-            message: e.message().trim().to_string(),
-        }
+        RigError::Syntax { at: src.at(line, ""), message: e.message().trim().to_string() }
     })?;
     let parts = build::rig_file(&src, doc.as_table())?;
     let (virtual_twin, twin_at) = match parts.virtual_twin {
-        Some((v, at)) => (
-            Some(path.parent().unwrap_or(Path::new("")).join(v)),
-            Some(at),
-        ),
+        Some((v, at)) => (Some(path.parent().unwrap_or(Path::new("")).join(v)), Some(at)),
         None => (None, None),
     };
     let rf = RigFile {

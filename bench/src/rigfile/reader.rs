@@ -22,11 +22,7 @@ impl<'t> Source<'t> {
     pub(crate) fn new(path: &'t Path, text: &'t str) -> Source<'t> {
         let mut line_starts = vec![0];
         line_starts.extend(text.match_indices('\n').map(|(i, _)| i + 1));
-        Source {
-            path,
-            text,
-            line_starts,
-        }
+        Source { path, text, line_starts }
     }
 
     /// 1-based line of a byte offset.
@@ -40,22 +36,14 @@ impl<'t> Source<'t> {
 
     /// A location in this file.
     pub(crate) fn at(&self, line: usize, key: impl Into<String>) -> Box<Location> {
-        Box::new(Location {
-            file: self.path.to_path_buf(),
-            line,
-            key: key.into(),
-        })
+        Box::new(Location { file: self.path.to_path_buf(), line, key: key.into() })
     }
 
     /// The value as written in the file (`"210 bar"` with its quotes), for messages.
     /// Multi-line values are joined into one line and long ones shortened, so a
     /// message stays one paragraph.
     pub(crate) fn raw(&self, v: &Value) -> String {
-        let text = v
-            .span()
-            .and_then(|s| self.text.get(s))
-            .map(|s| s.to_string())
-            .unwrap_or_else(|| v.to_string());
+        let text = v.span().and_then(|s| self.text.get(s)).map(|s| s.to_string()).unwrap_or_else(|| v.to_string());
         let one_line = if text.contains('\n') {
             text.split_whitespace().collect::<Vec<_>>().join(" ")
         } else {
@@ -204,12 +192,7 @@ impl<'t> Section<'t> {
         table: &'t dyn TableLike,
         allowed: &[&str],
     ) -> Result<Section<'t>, RigError> {
-        let s = Section {
-            src,
-            table,
-            path: String::new(),
-            line: 1,
-        };
+        let s = Section { src, table, path: String::new(), line: 1 };
         s.check_keys(allowed)?;
         Ok(s)
     }
@@ -226,11 +209,7 @@ impl<'t> Section<'t> {
     /// Line of a key of this section (the section's line if absent).
     pub(crate) fn key_line(&self, k: &str) -> usize {
         match self.table.get_key_value(k) {
-            Some((key, item)) => self
-                .src
-                .line_of(key.span())
-                .or_else(|| self.src.item_line(item))
-                .unwrap_or(self.line),
+            Some((key, item)) => self.src.line_of(key.span()).or_else(|| self.src.item_line(item)).unwrap_or(self.line),
             None => self.line,
         }
     }
@@ -248,10 +227,7 @@ impl<'t> Section<'t> {
     fn check_keys(&self, allowed: &[&str]) -> Result<(), RigError> {
         for (k, _) in self.table.iter() {
             if !allowed.contains(&k) {
-                return Err(RigError::Unknown {
-                    at: self.at(k),
-                    allowed: allowed.join(", "),
-                });
+                return Err(RigError::Unknown { at: self.at(k), allowed: allowed.join(", ") });
             }
         }
         Ok(())
@@ -264,28 +240,18 @@ impl<'t> Section<'t> {
 
     /// Error for a missing key.
     pub(crate) fn missing(&self, k: &str, expected: impl Into<String>) -> RigError {
-        RigError::Missing {
-            at: self.src.at(self.line, self.key(k)),
-            expected: expected.into(),
-        }
+        RigError::Missing { at: self.src.at(self.line, self.key(k)), expected: expected.into() }
     }
 
     /// Error for a value that breaks a cross-field condition.
     pub(crate) fn non_physical(&self, k: &str, requirement: impl Into<String>) -> RigError {
         let got = self.raw(k);
-        RigError::NonPhysical {
-            at: self.at(k),
-            requirement: requirement.into(),
-            got,
-        }
+        RigError::NonPhysical { at: self.at(k), requirement: requirement.into(), got }
     }
 
     /// The value of a key as written (for messages).
     pub(crate) fn raw(&self, k: &str) -> String {
-        self.table
-            .get(k)
-            .map(|i| self.src.raw_item(i))
-            .unwrap_or_default()
+        self.table.get(k).map(|i| self.src.raw_item(i)).unwrap_or_default()
     }
 
     fn value(&self, k: &str, expected: &dyn Fn() -> String) -> Result<Option<&'t Value>, RigError> {
@@ -303,17 +269,11 @@ impl<'t> Section<'t> {
 
     /// A required quantity in SI.
     pub(crate) fn quantity(&self, k: &str, kind: Kind, rule: Rule) -> Result<f64, RigError> {
-        self.quantity_opt(k, kind, rule)?
-            .ok_or_else(|| self.missing(k, kind.expectation()))
+        self.quantity_opt(k, kind, rule)?.ok_or_else(|| self.missing(k, kind.expectation()))
     }
 
     /// An optional quantity in SI.
-    pub(crate) fn quantity_opt(
-        &self,
-        k: &str,
-        kind: Kind,
-        rule: Rule,
-    ) -> Result<Option<f64>, RigError> {
+    pub(crate) fn quantity_opt(&self, k: &str, kind: Kind, rule: Rule) -> Result<Option<f64>, RigError> {
         match self.value(k, &|| kind.expectation())? {
             None => Ok(None),
             Some(v) => quantity_value(self.src, self.at(k), v, kind, rule).map(Some),
@@ -329,23 +289,15 @@ impl<'t> Section<'t> {
         rule: Rule,
     ) -> Result<Option<f64>, RigError> {
         let expected = || {
-            format!("\"{word}\" or {}{}", kind.description(), rule.phrase())
-                + &format!(" (e.g. {})", kind.example())
+            format!("\"{word}\" or {}{}", kind.description(), rule.phrase()) + &format!(" (e.g. {})", kind.example())
         };
         match self.value(k, &expected)? {
             None => Err(self.missing(k, expected())),
             Some(Value::String(s)) if s.value().trim() == word => Ok(None),
-            Some(v) => quantity_value(self.src, self.at(k), v, kind, rule)
-                .map(Some)
-                .map_err(|e| match e {
-                    RigError::Invalid { at, got, note, .. } => RigError::Invalid {
-                        at,
-                        expected: expected(),
-                        got,
-                        note,
-                    },
-                    other => other,
-                }),
+            Some(v) => quantity_value(self.src, self.at(k), v, kind, rule).map(Some).map_err(|e| match e {
+                RigError::Invalid { at, got, note, .. } => RigError::Invalid { at, expected: expected(), got, note },
+                other => other,
+            }),
         }
     }
 
@@ -365,9 +317,7 @@ impl<'t> Section<'t> {
 
     /// A required non-empty string.
     pub(crate) fn string(&self, k: &str, expected: &str) -> Result<String, RigError> {
-        let s = self
-            .string_opt(k, expected)?
-            .ok_or_else(|| self.missing(k, expected))?;
+        let s = self.string_opt(k, expected)?.ok_or_else(|| self.missing(k, expected))?;
         if s.trim().is_empty() {
             return Err(RigError::Invalid {
                 at: self.at(k),
@@ -380,29 +330,14 @@ impl<'t> Section<'t> {
     }
 
     /// An optional string from a fixed set of choices.
-    pub(crate) fn choice_opt<T: Copy>(
-        &self,
-        k: &str,
-        choices: &[(&str, T)],
-    ) -> Result<Option<T>, RigError> {
-        let expected = format!(
-            "one of {}",
-            choices
-                .iter()
-                .map(|(n, _)| format!("\"{n}\""))
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
+    pub(crate) fn choice_opt<T: Copy>(&self, k: &str, choices: &[(&str, T)]) -> Result<Option<T>, RigError> {
+        let expected =
+            format!("one of {}", choices.iter().map(|(n, _)| format!("\"{n}\"")).collect::<Vec<_>>().join(", "));
         match self.string_opt(k, &expected)? {
             None => Ok(None),
             Some(s) => match choices.iter().find(|(n, _)| *n == s) {
                 Some((_, t)) => Ok(Some(*t)),
-                None => Err(RigError::Invalid {
-                    at: self.at(k),
-                    expected,
-                    got: self.raw(k),
-                    note: None,
-                }),
+                None => Err(RigError::Invalid { at: self.at(k), expected, got: self.raw(k), note: None }),
             },
         }
     }
@@ -450,22 +385,13 @@ impl<'t> Section<'t> {
         line: usize,
         allowed: &[&str],
     ) -> Result<Section<'t>, RigError> {
-        let s = Section {
-            src: self.src,
-            table,
-            path,
-            line,
-        };
+        let s = Section { src: self.src, table, path, line };
         s.check_keys(allowed)?;
         Ok(s)
     }
 
     /// An optional sub-table `[path.k]` allowing `allowed` keys.
-    pub(crate) fn section_opt(
-        &self,
-        k: &str,
-        allowed: &[&str],
-    ) -> Result<Option<Section<'t>>, RigError> {
+    pub(crate) fn section_opt(&self, k: &str, allowed: &[&str]) -> Result<Option<Section<'t>>, RigError> {
         match self.table.get(k) {
             None => Ok(None),
             Some(item) => match item.as_table_like() {
@@ -485,12 +411,8 @@ impl<'t> Section<'t> {
 
     /// A required sub-table `[path.k]`.
     pub(crate) fn section(&self, k: &str, allowed: &[&str]) -> Result<Section<'t>, RigError> {
-        self.section_opt(k, allowed)?.ok_or_else(|| {
-            self.missing(
-                k,
-                format!("a table [{}] with keys {}", self.key(k), allowed.join(", ")),
-            )
-        })
+        self.section_opt(k, allowed)?
+            .ok_or_else(|| self.missing(k, format!("a table [{}] with keys {}", self.key(k), allowed.join(", "))))
     }
 
     /// Entries of `[[path.k]]` (or `k = [{…}, …]`); absent = none. Entry keys are
@@ -510,10 +432,9 @@ impl<'t> Section<'t> {
                 for (i, v) in a.iter().enumerate() {
                     let Value::InlineTable(t) = v else {
                         return Err(RigError::Invalid {
-                            at: self.src.at(
-                                self.src.line_of(v.span()).unwrap_or(self.line),
-                                format!("{}[{i}]", self.key(k)),
-                            ),
+                            at: self
+                                .src
+                                .at(self.src.line_of(v.span()).unwrap_or(self.line), format!("{}[{i}]", self.key(k))),
                             expected: expected(),
                             got: self.src.raw(v),
                             note: None,
@@ -537,10 +458,7 @@ impl<'t> Section<'t> {
 
     /// Location of an element of an array value of key `k`.
     pub(crate) fn element_at(&self, k: &str, i: usize, v: &Value) -> Box<Location> {
-        let line = self
-            .src
-            .line_of(v.span())
-            .unwrap_or_else(|| self.key_line(k));
+        let line = self.src.line_of(v.span()).unwrap_or_else(|| self.key_line(k));
         self.src.at(line, format!("{}[{i}]", self.key(k)))
     }
 }

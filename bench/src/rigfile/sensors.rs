@@ -76,69 +76,33 @@ pub struct SensorSpec {
 }
 
 /// Keys of one `[[sensors]]` entry.
-pub(crate) const SENSOR_KEYS: &[&str] = &[
-    "name",
-    "transmitter",
-    "min",
-    "max",
-    "signal",
-    "response_time",
-];
+pub(crate) const SENSOR_KEYS: &[&str] = &["name", "transmitter", "min", "max", "signal", "response_time"];
 
 /// Read the `[[sensors]]` entries (already opened with [`SENSOR_KEYS`]).
 pub(crate) fn read(entries: &[Section<'_>]) -> Result<Vec<SensorSpec>, RigError> {
-    let names: Vec<String> = SENSOR_NAMES
-        .iter()
-        .map(|(n, _)| format!("\"{n}\""))
-        .collect();
+    let names: Vec<String> = SENSOR_NAMES.iter().map(|(n, _)| format!("\"{n}\"")).collect();
     let name_choices: Vec<(&str, Kind)> = SENSOR_NAMES.to_vec();
     let mut seen: HashMap<String, usize> = HashMap::new();
     let mut out = Vec::new();
     for e in entries {
-        let quantity = e.choice_opt("name", &name_choices)?.ok_or_else(|| {
-            e.missing(
-                "name",
-                format!("a reserved sensor name (one of {})", names.join(", ")),
-            )
-        })?;
+        let quantity = e
+            .choice_opt("name", &name_choices)?
+            .ok_or_else(|| e.missing("name", format!("a reserved sensor name (one of {})", names.join(", "))))?;
         let name = e.string("name", "a sensor name")?;
         if let Some(&first_line) = seen.get(&name) {
-            return Err(RigError::DuplicateSensor {
-                at: e.at("name"),
-                name,
-                first_line,
-            });
+            return Err(RigError::DuplicateSensor { at: e.at("name"), name, first_line });
         }
         seen.insert(name.clone(), e.key_line("name"));
-        let transmitter = e.string(
-            "transmitter",
-            "the transmitter's make and model, e.g. \"IFM PU5401\"",
-        )?;
+        let transmitter = e.string("transmitter", "the transmitter's make and model, e.g. \"IFM PU5401\"")?;
         let min = e.quantity("min", quantity, Rule::Any)?;
         let max = e.quantity("max", quantity, Rule::Any)?;
         if max <= min {
-            return Err(e.non_physical(
-                "max",
-                format!("{} above min = {}", quantity.description(), e.raw("min")),
-            ));
+            return Err(e.non_physical("max", format!("{} above min = {}", quantity.description(), e.raw("min"))));
         }
-        let signal = e.choice_opt(
-            "signal",
-            &[
-                ("4-20 mA", Signal::Current4To20mA),
-                ("0-10 V", Signal::Voltage0To10V),
-            ],
-        )?;
+        let signal =
+            e.choice_opt("signal", &[("4-20 mA", Signal::Current4To20mA), ("0-10 V", Signal::Voltage0To10V)])?;
         let response_time = e.quantity_opt("response_time", Kind::Time, Rule::NonNegative)?;
-        out.push(SensorSpec {
-            name,
-            quantity,
-            transmitter,
-            min,
-            max,
-            signal,
-            response_time,
-        });
+        out.push(SensorSpec { name, quantity, transmitter, min, max, signal, response_time });
     }
     Ok(out)
 }

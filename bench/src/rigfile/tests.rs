@@ -14,19 +14,13 @@ fn parse_text(text: &str) -> Result<RigFile, RigError> {
 
 /// The UFSC file with one exact text replaced (the text must occur exactly once).
 fn edited(from: &str, to: &str) -> String {
-    assert_eq!(
-        UFSC.matches(from).count(),
-        1,
-        "{from:?} must occur once in the fixture"
-    );
+    assert_eq!(UFSC.matches(from).count(), 1, "{from:?} must occur once in the fixture");
     UFSC.replacen(from, to, 1)
 }
 
 /// 1-based line of the first occurrence of `needle` in `text`.
 fn line_of(text: &str, needle: &str) -> usize {
-    let off = text
-        .find(needle)
-        .unwrap_or_else(|| panic!("{needle:?} not in text"));
+    let off = text.find(needle).unwrap_or_else(|| panic!("{needle:?} not in text"));
     text[..off].matches('\n').count() + 1
 }
 
@@ -38,15 +32,8 @@ fn error_at(text: &str, line: usize, key: &str) -> (RigError, String) {
     assert_eq!(loc.file, Path::new(FILE), "{msg}");
     assert_eq!(loc.key, key, "{msg}");
     assert_eq!(loc.line, line, "{msg}");
-    let prefix = if key.is_empty() {
-        format!("{FILE}:{line}: ")
-    } else {
-        format!("{FILE}:{line}: key {key}: ")
-    };
-    assert!(
-        msg.starts_with(&prefix),
-        "{msg:?} should start with {prefix:?}"
-    );
+    let prefix = if key.is_empty() { format!("{FILE}:{line}: ") } else { format!("{FILE}:{line}: key {key}: ") };
+    assert!(msg.starts_with(&prefix), "{msg:?} should start with {prefix:?}");
     (e, msg)
 }
 
@@ -68,10 +55,7 @@ fn syntax_error_has_a_line() {
 
 #[test]
 fn duplicate_key_is_a_syntax_error() {
-    let t = edited(
-        "A_B = \"11.02 cm^2\"",
-        "A_B = \"11.02 cm^2\"\nA_B = \"11 cm^2\"",
-    );
+    let t = edited("A_B = \"11.02 cm^2\"", "A_B = \"11.02 cm^2\"\nA_B = \"11 cm^2\"");
     let e = parse_text(&t).expect_err("duplicate key");
     assert!(matches!(e, RigError::Syntax { .. }), "{e}");
     assert!(e.to_string().starts_with(FILE), "{e}");
@@ -80,10 +64,7 @@ fn duplicate_key_is_a_syntax_error() {
 #[test]
 fn unknown_keys_everywhere() {
     // In a section (a typo).
-    let t = edited(
-        "A_D = \"13.44 cm^2\"",
-        "A_D = \"13.44 cm^2\"\nA_E = \"1 cm^2\"",
-    );
+    let t = edited("A_D = \"13.44 cm^2\"", "A_D = \"13.44 cm^2\"\nA_E = \"1 cm^2\"");
     let (e, msg) = error_at(&t, line_of(&t, "A_E"), "cylinder.A_E");
     assert!(matches!(e, RigError::Unknown { .. }));
     assert!(msg.contains("A_A, A_B"), "{msg}");
@@ -106,11 +87,7 @@ fn unknown_keys_everywhere() {
     assert!(msg.contains("V_PA") && msg.contains("1V3"), "{msg}");
     // normally_open is decided by the family, not settable.
     let t = format!("{UFSC}\n[valves.V_PA]\nnormally_open = true\n");
-    error_at(
-        &t,
-        line_of(&t, "normally_open"),
-        "valves.V_PA.normally_open",
-    );
+    error_at(&t, line_of(&t, "normally_open"), "valves.V_PA.normally_open");
 }
 
 #[test]
@@ -118,10 +95,7 @@ fn missing_keys_and_sections() {
     let t = edited("A_A = \"15.44 cm^2\"\n", "");
     let (e, msg) = error_at(&t, line_of(&t, "[cylinder]"), "cylinder.A_A");
     assert!(matches!(e, RigError::Missing { .. }));
-    assert!(
-        msg.contains("expected an area (e.g. \"15.44 cm^2\")"),
-        "{msg}"
-    );
+    assert!(msg.contains("expected an area (e.g. \"15.44 cm^2\")"), "{msg}");
 
     let t = edited("[rod]\nmass = \"27 kg\"", "");
     let (_, msg) = error_at(&t, 1, "rod");
@@ -135,15 +109,8 @@ fn missing_keys_and_sections() {
     error_at(&t, line_of(&t, "[rig]"), "rig.name");
 
     // A missing key of the second sensor entry is reported at that entry.
-    let t = edited(
-        "name = \"p_B\"\ntransmitter = \"IFM PU5401\"",
-        "name = \"p_B\"",
-    );
-    error_at(
-        &t,
-        line_of(&t, "name = \"p_B\"") - 1,
-        "sensors[1].transmitter",
-    );
+    let t = edited("name = \"p_B\"\ntransmitter = \"IFM PU5401\"", "name = \"p_B\"");
+    error_at(&t, line_of(&t, "name = \"p_B\"") - 1, "sensors[1].transmitter");
 }
 
 #[test]
@@ -154,25 +121,20 @@ fn wrong_unit_names_both_dimensions() {
     assert!(matches!(e, RigError::Invalid { .. }));
     assert_eq!(
         msg,
-        format!("{FILE}:{line}: key cylinder.A_A: expected an area (e.g. \"15.44 cm^2\"), got \"210 bar\" (a pressure)")
+        format!(
+            "{FILE}:{line}: key cylinder.A_A: expected an area (e.g. \"15.44 cm^2\"), got \"210 bar\" (a pressure)"
+        )
     );
 
     let t = edited("p_set = \"125 bar\"", "p_set = \"15 cm^2\"");
     let (_, msg) = error_at(&t, line_of(&t, "p_set ="), "relief.p_set");
-    assert!(
-        msg.contains("expected a pressure") && msg.contains("bar") && msg.contains("Pa"),
-        "{msg}"
-    );
+    assert!(msg.contains("expected a pressure") && msg.contains("bar") && msg.contains("Pa"), "{msg}");
 
     let t = edited("speed = \"600 rpm\"", "speed = \"600 rad\"");
     error_at(&t, line_of(&t, "speed ="), "pumps.speed");
 
     let t = edited("min = \"0 mm\"", "min = \"0 bar\"");
-    let (_, msg) = error_at(
-        &t,
-        line_of(&t, "min = \"0 bar\"\nmax = \"200 mm\""),
-        "sensors[9].min",
-    );
+    let (_, msg) = error_at(&t, line_of(&t, "min = \"0 bar\"\nmax = \"200 mm\""), "sensors[9].min");
     assert!(msg.contains("a length"), "{msg}");
 }
 
@@ -194,10 +156,7 @@ fn unreadable_quantities() {
         let t = edited("A_A = \"15.44 cm^2\"", &format!("A_A = {value}"));
         let (e, msg) = error_at(&t, line_of(&t, "A_A ="), "cylinder.A_A");
         assert!(matches!(e, RigError::Invalid { .. }), "{msg}");
-        assert!(
-            msg.contains("expected an area") && msg.contains(note),
-            "{value}: {msg}"
-        );
+        assert!(msg.contains("expected an area") && msg.contains(note), "{value}: {msg}");
         assert!(msg.contains(&format!("got {value}")), "{msg}");
     }
 }
@@ -236,9 +195,12 @@ fn non_physical_values() {
         ("p_set = \"125 bar\"", "p_set = \"-1 bar\"", "relief.p_set", "a pressure > 0"),
         ("pressure = \"0 bar\"", "pressure = \"-0.5 bar\"", "tank.pressure", "a pressure >= 0"),
         ("V_hold = \"5 V\"", "V_hold = \"30 V\"", "boosters.V_hold", "V_peak"),
-        ("max = \"250 bar\"\nsignal = \"4-20 mA\"\nresponse_time = \"1 ms\"\n\n[[sensors]]\nname = \"p_B\"",
-         "max = \"-1 bar\"\nsignal = \"4-20 mA\"\nresponse_time = \"1 ms\"\n\n[[sensors]]\nname = \"p_B\"",
-         "sensors[0].max", "above min"),
+        (
+            "max = \"250 bar\"\nsignal = \"4-20 mA\"\nresponse_time = \"1 ms\"\n\n[[sensors]]\nname = \"p_B\"",
+            "max = \"-1 bar\"\nsignal = \"4-20 mA\"\nresponse_time = \"1 ms\"\n\n[[sensors]]\nname = \"p_B\"",
+            "sensors[0].max",
+            "above min",
+        ),
     ];
     for (from, to, key, requirement) in cases {
         let t = edited(from, to);
@@ -267,7 +229,8 @@ fn regenerating_area_must_leave_a_positive_area() {
 
 #[test]
 fn pump_leakage_exactly_one_form() {
-    let coeff = "leakage_coefficient = \"0 m^3/(s*Pa)\"   # ASSUMPTION (curves not available)\n\n[[pumps.pump]]\nname = \"P3\"";
+    let coeff =
+        "leakage_coefficient = \"0 m^3/(s*Pa)\"   # ASSUMPTION (curves not available)\n\n[[pumps.pump]]\nname = \"P3\"";
     // A table instead of the coefficient.
     let t = edited(
         coeff,
@@ -293,75 +256,34 @@ fn pump_leakage_exactly_one_form() {
             "\nleakage_table = [[\"10 bar\", \"0.1 L/min\"], [\"100 bar\", \"1 L/min\"]]",
         ),
     );
-    let (_, msg) = error_at(
-        &t,
-        line_of(&t, "\nleakage_table = [[") + 1,
-        "pumps.pump[1].leakage_table",
-    );
+    let (_, msg) = error_at(&t, line_of(&t, "\nleakage_table = [[") + 1, "pumps.pump[1].leakage_table");
     assert!(msg.contains("exactly one"), "{msg}");
     // Neither.
-    let t = edited(
-        coeff,
-        &coeff.replace("leakage_coefficient = \"0 m^3/(s*Pa)\"", ""),
-    );
-    let (e, _) = error_at(
-        &t,
-        line_of(&t, "name = \"P2\"") - 1,
-        "pumps.pump[1].leakage_coefficient",
-    );
+    let t = edited(coeff, &coeff.replace("leakage_coefficient = \"0 m^3/(s*Pa)\"", ""));
+    let (e, _) = error_at(&t, line_of(&t, "name = \"P2\"") - 1, "pumps.pump[1].leakage_coefficient");
     assert!(matches!(e, RigError::Missing { .. }));
     // Unsorted, negative, too short, malformed.
     let table = |rows: &str| {
         edited(
             coeff,
-            &coeff.replace(
-                "leakage_coefficient = \"0 m^3/(s*Pa)\"",
-                &format!("leakage_table = [\n{rows}\n]"),
-            ),
+            &coeff.replace("leakage_coefficient = \"0 m^3/(s*Pa)\"", &format!("leakage_table = [\n{rows}\n]")),
         )
     };
     let t = table("  [\"50 bar\", \"0.5 L/min\"],\n  [\"10 bar\", \"0.1 L/min\"],");
-    let (e, msg) = error_at(
-        &t,
-        line_of(&t, "  [\"10 bar\""),
-        "pumps.pump[1].leakage_table[1]",
-    );
-    assert!(
-        matches!(e, RigError::NonPhysical { .. }) && msg.contains("increasing"),
-        "{msg}"
-    );
+    let (e, msg) = error_at(&t, line_of(&t, "  [\"10 bar\""), "pumps.pump[1].leakage_table[1]");
+    assert!(matches!(e, RigError::NonPhysical { .. }) && msg.contains("increasing"), "{msg}");
     let t = table("  [\"10 bar\", \"0.1 L/min\"],\n  [\"50 bar\", \"-0.5 L/min\"],");
-    let (_, msg) = error_at(
-        &t,
-        line_of(&t, "  [\"50 bar\""),
-        "pumps.pump[1].leakage_table[1]",
-    );
+    let (_, msg) = error_at(&t, line_of(&t, "  [\"50 bar\""), "pumps.pump[1].leakage_table[1]");
     assert!(msg.contains("a volume flow >= 0"), "{msg}");
     let t = table("  [\"-10 bar\", \"0.1 L/min\"],\n  [\"50 bar\", \"0.5 L/min\"],");
-    error_at(
-        &t,
-        line_of(&t, "  [\"-10 bar\""),
-        "pumps.pump[1].leakage_table[0]",
-    );
+    error_at(&t, line_of(&t, "  [\"-10 bar\""), "pumps.pump[1].leakage_table[0]");
     let t = table("  [\"10 bar\", \"0.1 L/min\"],");
-    let (_, msg) = error_at(
-        &t,
-        line_of(&t, "\nleakage_table = [") + 1,
-        "pumps.pump[1].leakage_table",
-    );
+    let (_, msg) = error_at(&t, line_of(&t, "\nleakage_table = [") + 1, "pumps.pump[1].leakage_table");
     assert!(msg.contains("at least 2") && !msg.contains('\n'), "{msg}");
     let t = table("  [\"10 bar\"],\n  [\"50 bar\", \"0.5 L/min\"],");
-    error_at(
-        &t,
-        line_of(&t, "  [\"10 bar\"]"),
-        "pumps.pump[1].leakage_table[0]",
-    );
+    error_at(&t, line_of(&t, "  [\"10 bar\"]"), "pumps.pump[1].leakage_table[0]");
     let t = table("  [\"10 bar\", \"0.1 bar\"],\n  [\"50 bar\", \"0.5 L/min\"],");
-    let (_, msg) = error_at(
-        &t,
-        line_of(&t, "  [\"10 bar\""),
-        "pumps.pump[1].leakage_table[0]",
-    );
+    let (_, msg) = error_at(&t, line_of(&t, "  [\"10 bar\""), "pumps.pump[1].leakage_table[0]");
     assert!(msg.contains("expected a volume flow"), "{msg}");
 }
 
@@ -370,10 +292,7 @@ fn pump_count_and_names() {
     let third = "[[pumps.pump]]\nname = \"P3\"\ndisplacement = \"6.0 cm^3/rev\"\nleakage_coefficient = \"0 m^3/(s*Pa)\"   # ASSUMPTION (curves not available)\n";
     let t = edited(third, "");
     let (_, msg) = error_at(&t, line_of(&t, "[[pumps.pump]]"), "pumps.pump");
-    assert!(
-        msg.contains("3 [[pumps.pump]] entries") && msg.contains("got 2 entries"),
-        "{msg}"
-    );
+    assert!(msg.contains("3 [[pumps.pump]] entries") && msg.contains("got 2 entries"), "{msg}");
     let t = edited("name = \"P2\"", "name = \"P7\"");
     let (_, msg) = error_at(&t, line_of(&t, "name = \"P7\""), "pumps.pump[1].name");
     assert!(msg.contains("\"P2\""), "{msg}");
@@ -381,15 +300,13 @@ fn pump_count_and_names() {
     let (_, msg) = error_at(&t, line_of(&t, "suction ="), "pumps.suction");
     assert!(msg.contains("\"tank\", \"atmosphere\""), "{msg}");
     let t = edited("suction = \"tank\"", "suction = \"atmosphere\"");
-    assert_eq!(
-        parse_text(&t).unwrap().rig.pump.suction,
-        PumpSuction::Atmosphere
-    );
+    assert_eq!(parse_text(&t).unwrap().rig.pump.suction, PumpSuction::Atmosphere);
 }
 
 #[test]
 fn valve_overrides_apply_to_one_valve() {
-    let t = format!("{UFSC}\n[valves.V_RB]\nc_d12 = 0.70\nt_SOD = \"12 ms\"\n\n[valves.1V2]\nomega_on = \"250 rad/s\"\n");
+    let t =
+        format!("{UFSC}\n[valves.V_RB]\nc_d12 = 0.70\nt_SOD = \"12 ms\"\n\n[valves.1V2]\nomega_on = \"250 rad/s\"\n");
     let rf = parse_text(&t).unwrap();
     let r = &rf.rig;
     assert_eq!(r.valve(Valve::RB).c_d12, 0.70);
@@ -414,28 +331,11 @@ fn dynamic_check_valve_needs_omega_and_zeta() {
     );
     let rf = parse_text(&t).unwrap();
     assert_eq!(rf.rig.pump_check.dynamic, Some((314.15, 0.7)));
-    let t = edited(
-        "dynamic = false                    # ASSUMPTION: static",
-        "dynamic = true",
-    );
-    let (e, msg) = error_at(
-        &t,
-        line_of(&t, "[check_valves.anticavitation]"),
-        "check_valves.anticavitation.omega",
-    );
-    assert!(
-        matches!(e, RigError::Missing { .. }) && msg.contains("dynamic = true"),
-        "{msg}"
-    );
-    let t = edited(
-        "dynamic = false                    # ASSUMPTION: static",
-        "dynamic = \"no\"",
-    );
-    let (_, msg) = error_at(
-        &t,
-        line_of(&t, "dynamic = \"no\""),
-        "check_valves.anticavitation.dynamic",
-    );
+    let t = edited("dynamic = false                    # ASSUMPTION: static", "dynamic = true");
+    let (e, msg) = error_at(&t, line_of(&t, "[check_valves.anticavitation]"), "check_valves.anticavitation.omega");
+    assert!(matches!(e, RigError::Missing { .. }) && msg.contains("dynamic = true"), "{msg}");
+    let t = edited("dynamic = false                    # ASSUMPTION: static", "dynamic = \"no\"");
+    let (_, msg) = error_at(&t, line_of(&t, "dynamic = \"no\""), "check_valves.anticavitation.dynamic");
     assert!(msg.contains("true or false"), "{msg}");
 }
 
@@ -471,13 +371,7 @@ fn sensors_names_duplicates_and_inline_form() {
     let t = edited("name = \"p_C\"", "name = \"p_B\"");
     let (e, msg) = error_at(&t, line_of(&t, "name = \"p_B\"\ntransmitter = \"IFM PU5401\"\nmin = \"0 bar\"\nmax = \"250 bar\"\nsignal = \"4-20 mA\"\nresponse_time = \"1 ms\"\n\n[[sensors]]\nname = \"p_D\""), "sensors[2].name");
     assert!(matches!(e, RigError::DuplicateSensor { .. }));
-    assert!(
-        msg.contains(&format!(
-            "first defined at line {}",
-            line_of(&t, "name = \"p_B\"")
-        )),
-        "{msg}"
-    );
+    assert!(msg.contains(&format!("first defined at line {}", line_of(&t, "name = \"p_B\""))), "{msg}");
 
     let t = edited("name = \"p_C\"", "name = \"p_Q\"");
     let (_, msg) = error_at(&t, line_of(&t, "p_Q"), "sensors[2].name");
@@ -513,42 +407,26 @@ fn wrong_shapes() {
 
 #[test]
 fn virtual_twin_is_relative_to_the_rig_file() {
-    let t = edited(
-        "# virtual_twin = \"ufsc-deha.virtual.toml\"",
-        "virtual_twin = \"twins/v.toml\"",
-    );
+    let t = edited("virtual_twin = \"virtual/ufsc-deha.toml\"", "virtual_twin = \"twins/v.toml\"");
     let rf = parse(&t, Path::new("/lab/rigs/r.toml")).unwrap();
-    assert_eq!(
-        rf.virtual_twin.as_deref(),
-        Some(Path::new("/lab/rigs/twins/v.toml"))
-    );
+    assert_eq!(rf.virtual_twin.as_deref(), Some(Path::new("/lab/rigs/twins/v.toml")));
 
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("r.toml");
     std::fs::write(&path, &t).unwrap();
     let e = load(&path).expect_err("twin does not exist");
     let loc = e.location().unwrap();
-    assert_eq!(
-        (loc.line, loc.key.as_str()),
-        (line_of(&t, "virtual_twin ="), "rig.virtual_twin")
-    );
+    assert_eq!((loc.line, loc.key.as_str()), (line_of(&t, "virtual_twin ="), "rig.virtual_twin"));
     std::fs::create_dir(dir.path().join("twins")).unwrap();
     std::fs::write(dir.path().join("twins/v.toml"), "").unwrap();
-    assert_eq!(
-        load(&path).unwrap().virtual_twin,
-        Some(dir.path().join("twins/v.toml"))
-    );
+    assert_eq!(load(&path).unwrap().virtual_twin, Some(dir.path().join("twins/v.toml")));
 }
 
 #[test]
 fn unreadable_file_is_an_io_error() {
     let e = load(Path::new("/nonexistent/rig.toml")).expect_err("no file");
     assert!(matches!(e, RigError::Io { .. }));
-    assert!(
-        e.to_string()
-            .starts_with("/nonexistent/rig.toml: cannot read"),
-        "{e}"
-    );
+    assert!(e.to_string().starts_with("/nonexistent/rig.toml: cannot read"), "{e}");
     assert!(e.location().is_none());
 }
 

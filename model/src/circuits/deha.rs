@@ -120,14 +120,6 @@ impl DehaBench {
             );
             net.add_element(&format!("relief {}", i + 1), out, tank, ElementKind::Relief { params: rig.relief });
         }
-        for c in Chamber::ALL {
-            net.add_element(
-                &format!("anti-cavitation {}", c.name()),
-                tank,
-                chamber(c),
-                ElementKind::Check { params: rig.anticavitation_check, state: None },
-            );
-        }
         for (k, (a, b)) in
             [(Chamber::A, Chamber::B), (Chamber::B, Chamber::C), (Chamber::C, Chamber::D)].iter().enumerate()
         {
@@ -145,7 +137,15 @@ impl DehaBench {
                 .map(|&c| (c as usize, cyl.area(c), if c.grows_forward() { 1.0 } else { -1.0 }))
                 .collect(),
         });
-        // Pump check valves last: dynamic ones add states after the rod.
+        // Check valves last: dynamic ones add states after the rod.
+        for c in Chamber::ALL {
+            net.add_element(
+                &format!("anti-cavitation {}", c.name()),
+                tank,
+                chamber(c),
+                ElementKind::Check { params: rig.anticavitation_check, state: None },
+            );
+        }
         for i in 0..3 {
             net.add_element(
                 &format!("check {}", i + 1),

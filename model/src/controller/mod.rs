@@ -13,6 +13,27 @@ pub mod selector;
 
 use crate::rig::{ControllerParams, Rig};
 use crate::velocity_set::{ChamberMode, VelocitySet};
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rig::reference::ufsc;
+
+    #[test]
+    fn velocity_table_is_recomputed_every_dt_v_only_when_configured() {
+        let rig = ufsc();
+        let mut c = Controller::new(&rig, &rig.controller);
+        assert!(!c.offer_pump_flows(0.0, &[2e-5, 3e-5, 5e-5]));
+        let mut p = rig.controller.clone();
+        p.dt_v = Some(0.5);
+        let mut c = Controller::new(&rig, &p);
+        assert!(c.offer_pump_flows(0.0, &[2e-5, 3e-5, 5e-5]));
+        assert!(!c.offer_pump_flows(0.2, &[2e-5, 3e-5, 5e-5]));
+        assert!(c.offer_pump_flows(0.5, &[2e-5, 3e-5, 5e-5]));
+        let max = c.selector.set.entries.last().unwrap();
+        assert!((max.flow - 1e-4).abs() < 1e-12);
+    }
+}
 pub use delay::{DelayController, DelaySettings};
 pub use pid::Pid;
 pub use selector::Selector;
@@ -48,6 +69,9 @@ pub struct Controller {
     pub selector: Selector,
     /// Delay controller.
     pub delay: DelayController,
+    rig: Rig,
+    dt_v: Option<f64>,
+    last_table: f64,
 }
 
 impl Controller {
@@ -61,6 +85,23 @@ impl Controller {
             pid: Pid::new(params),
             selector: Selector::new(set, dt_min),
             delay: DelayController::new(rig, delays),
+            rig: rig.clone(),
+            dt_v: params.dt_v,
+            last_table: f64::NEG_INFINITY,
+        }
+    }
+
+    /// Offer measured pump flows [m³/s]: every dT_v (when the settings have one) the
+    /// velocity table is recomputed from them; otherwise the table stays static.
+    /// Returns true if the table was recomputed.
+    pub fn offer_pump_flows(&mut self, t: f64, flows: &[f64]) -> bool {
+        match self.dt_v {
+            Some(dt_v) if t - self.last_table >= dt_v - 1e-9 => {
+                self.selector.set_table(VelocitySet::with_pump_flows(&self.rig, flows));
+                self.last_table = t;
+                true
+            }
+            _ => false,
         }
     }
 

@@ -1,0 +1,556 @@
+//! Virtual rigs: the "truth" the `sim` backend simulates in place of a real bench.
+//!
+//! A virtual rig is two files side by side (rigs/README.md, "Virtual rigs"):
+//! - `<name>.toml`: a complete rig file ([`crate::rigfile`] schema) with the *true*
+//!   parameters — valve-to-valve scatter, pump leakage, entrained air, lagged check
+//!   poppets — read by the ordinary rig parser;
+//! - `<name>.sensors.toml`: the sensor models — first-order response, white noise,
+//!   mains and inverter interference, ADC resolution — one `[sensors.<name>]` table
+//!   per `[[sensors]]` entry of the truth rig, plus an `[interference]` table with the
+//!   two frequencies.
+//!
+//! [`load`] reads both and returns a [`VirtualRig`]. The measuring range and the
+//! output signal of each sensor come from the truth rig's `[[sensors]]`; the sensor
+//! file adds only what the documented rig cannot know. Errors name the file, the line
+//! and the dotted key, as rig-file errors do.
+//!
+//! Electrical ("raw") values are in the units the acquisition hardware reports:
+//! **mA** for 4–20 mA transmitters, **V** for 0–10 V ones.
+
+use crate::rigfile::{self, Location, RigError, RigFile, SensorSpec, Signal};
+use crate::units::{self, Kind};
+use std::path::{Path, PathBuf};
+use toml_edit::{Item, TableLike, Value};
+
+/// A sinusoidal interference on a sensor signal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tone {
+    /// Frequency [Hz].
+    pub frequency: f64,
+    /// Amplitude, in the sensor's quantity (SI: Pa, m, N, …).
+    pub amplitude: f64,
+}
+
+/// The model of one transmitter and its ADC channel: what turns a true physical value
+/// into the raw electrical value the daemon reads.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SensorModel {
+    /// The transmitter as the truth rig lists it (name, quantity, range).
+    pub spec: SensorSpec,
+    /// Output signal (from the truth rig; required for a simulated sensor).
+    pub signal: Signal,
+    /// Time constant of the first-order response [s] (0 = instantaneous): the
+    /// sensor file's `response_time`, else the truth rig's, else 0.
+    pub response_time: f64,
+    /// Standard deviation of the white Gaussian noise, SI.
+    pub noise: f64,
+    /// Interference at the mains frequency.
+    pub mains: Tone,
+    /// Interference at the pump-inverter frequency.
+    pub inverter: Tone,
+    /// ADC resolution [bits] over the transmitter's electrical range.
+    pub adc_bits: u32,
+}
+
+impl SensorModel {
+    /// Electrical range in raw units for `min` and `max` of the measuring range:
+    /// (4, 20) mA or (0, 10) V.
+    pub fn raw_range(&self) -> (f64, f64) {
+        raw_range(self.signal)
+    }
+
+    /// Coefficient `a` of the exact discretisation of the first-order lag for a
+    /// sample period `dt` (input held over the period): `s_k = y_k + a·(s_{k−1} − y_k)`,
+    /// `a = exp(−dt/τ)`; 0 for an instantaneous sensor.
+    pub fn lag_coefficient(&self, dt: f64) -> f64 {
+        if self.response_time > 0.0 {
+            (-dt / self.response_time).exp()
+        } else {
+            0.0
+        }
+    }
+
+    /// SI value → electrical value in raw units (linear over the measuring range;
+    /// not saturated, not quantised).
+    pub fn to_raw(&self, si: f64) -> f64 {
+        let (lo, hi) = self.raw_range();
+        lo + (si - self.spec.min) / (self.spec.max - self.spec.min) * (hi - lo)
+    }
+
+    /// Quantisation step of the ADC in raw units: electrical span / 2^bits.
+    pub fn quantisation_step(&self) -> f64 {
+        let (lo, hi) = self.raw_range();
+        (hi - lo) / 2f64.powi(self.adc_bits as i32)
+    }
+
+    /// Round an electrical value to the ADC grid (anchored at the lower end of the
+    /// electrical range).
+    pub fn quantise(&self, raw: f64) -> f64 {
+        let (lo, _) = self.raw_range();
+        let q = self.quantisation_step();
+        lo + ((raw - lo) / q).round() * q
+    }
+
+    /// Range the transmitter output saturates to while the wiring is intact, raw
+    /// units: NAMUR NE 43 for current loops (3.8–20.5 mA, so a reading below 3.6 mA
+    /// or above 21 mA is a wiring fault), 0–10.5 V for voltage outputs.
+    pub fn saturation(&self) -> (f64, f64) {
+        match self.signal {
+            Signal::Current4To20mA => (3.8, 20.5),
+            Signal::Voltage0To10V => (0.0, 10.5),
+        }
+    }
+}
+
+/// Electrical range of a signal in raw units: (4, 20) mA or (0, 10) V.
+pub fn raw_range(signal: Signal) -> (f64, f64) {
+    match signal {
+        Signal::Current4To20mA => (4.0, 20.0),
+        Signal::Voltage0To10V => (0.0, 10.0),
+    }
+}
+
+/// A virtual rig: the truth rig file and the models of its sensors.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VirtualRig {
+    /// The truth: a complete rig file with the parameters the simulation uses.
+    pub truth: RigFile,
+    /// One model per sensor of the truth rig, in the truth rig's `[[sensors]]` order.
+    pub sensors: Vec<SensorModel>,
+}
+
+impl VirtualRig {
+    /// The model of a sensor by name.
+    pub fn sensor(&self, name: &str) -> Option<&SensorModel> {
+        self.sensors.iter().find(|s| s.spec.name == name)
+    }
+}
+
+/// Why a virtual rig was rejected.
+#[derive(Debug, thiserror::Error)]
+pub enum VirtualRigError {
+    /// The truth rig file is not a valid rig file.
+    #[error("{0}")]
+    Rig(#[from] RigError),
+    /// The sensor-model file could not be read.
+    #[error("{}: cannot read the sensor-model file: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The sensor-model file is not valid TOML.
+    #[error("{at}: not valid TOML: {message}")]
+    Syntax {
+        /// Where the parser stopped.
+        at: Box<Location>,
+        /// The TOML parser's message.
+        message: String,
+    },
+    /// A required key or table is absent.
+    #[error("{at}: missing; expected {expected}")]
+    Missing {
+        /// The table lacking it and the missing key.
+        at: Box<Location>,
+        /// What the key should hold.
+        expected: String,
+    },
+    /// A key the sensor-model format does not define.
+    #[error("{at}: unknown key; expected one of: {allowed}")]
+    Unknown {
+        /// The unknown key.
+        at: Box<Location>,
+        /// The keys allowed there.
+        allowed: String,
+    },
+    /// A value of the wrong type, unit or range.
+    #[error("{at}: expected {expected}, got {got}")]
+    Invalid {
+        /// The offending key.
+        at: Box<Location>,
+        /// What the key should hold.
+        expected: String,
+        /// The value as written.
+        got: String,
+    },
+}
+
+impl VirtualRigError {
+    /// File, line and key of the error (`None` for an I/O error).
+    pub fn location(&self) -> Option<&Location> {
+        match self {
+            VirtualRigError::Rig(e) => e.location(),
+            VirtualRigError::Io { .. } => None,
+            VirtualRigError::Syntax { at, .. }
+            | VirtualRigError::Missing { at, .. }
+            | VirtualRigError::Unknown { at, .. }
+            | VirtualRigError::Invalid { at, .. } => Some(at),
+        }
+    }
+}
+
+/// The sensor-model file belonging to a truth rig file: `<name>.toml` →
+/// `<name>.sensors.toml` in the same directory.
+pub fn sensors_path(truth: &Path) -> PathBuf {
+    let stem = truth.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    truth.with_file_name(format!("{stem}.sensors.toml"))
+}
+
+/// Read a virtual rig: the truth rig file at `path` and its sensor models at
+/// [`sensors_path`]`(path)`.
+pub fn load(path: &Path) -> Result<VirtualRig, VirtualRigError> {
+    let truth = rigfile::load(path)?;
+    let spath = sensors_path(path);
+    let text = std::fs::read_to_string(&spath).map_err(|source| VirtualRigError::Io { path: spath.clone(), source })?;
+    let sensors = parse_sensors(&text, &spath, &truth)?;
+    Ok(VirtualRig { truth, sensors })
+}
+
+/// Parse sensor-model text for a truth rig; `path` names the file in errors.
+pub fn parse_sensors(text: &str, path: &Path, truth: &RigFile) -> Result<Vec<SensorModel>, VirtualRigError> {
+    let src = Src::new(path, text);
+    let doc = toml_edit::Document::parse(text).map_err(|e| {
+        let line = e.span().map(|s| src.line(s.start)).unwrap_or(1);
+        VirtualRigError::Syntax { at: src.at(line, ""), message: e.message().trim().to_string() }
+    })?;
+    let root = doc.as_table();
+    src.check_keys(root, "", &["interference", "sensors"])?;
+
+    let inter = src.table(root, "", "interference", &["mains", "inverter"])?;
+    let f_mains = src.quantity(inter, "interference", "mains", Kind::RotationalSpeed)?;
+    let f_inv = src.quantity(inter, "interference", "inverter", Kind::RotationalSpeed)?;
+
+    let names: Vec<&str> = truth.sensors.iter().map(|s| s.name.as_str()).collect();
+    let all = src.table(root, "", "sensors", &names)?;
+    const KEYS: [&str; 5] = ["noise", "mains", "inverter", "adc_bits", "response_time"];
+    let mut out = Vec::new();
+    for spec in &truth.sensors {
+        let key = format!("sensors.{}", spec.name);
+        let t = match all.get(&spec.name) {
+            Some(_) => src.table(all, "sensors", &spec.name, &KEYS)?,
+            None => {
+                return Err(VirtualRigError::Missing {
+                    at: src.at(src.key_line(root, "sensors"), key.clone()),
+                    expected: format!(
+                        "a table [{key}] with keys {} (every sensor of the truth rig needs a model)",
+                        KEYS.join(", ")
+                    ),
+                })
+            }
+        };
+        let signal = spec.signal.ok_or_else(|| VirtualRigError::Invalid {
+            at: src.at(src.key_line(all, &spec.name), key.clone()),
+            expected: format!(
+                "a sensor whose signal is given in the truth rig {} (a simulated sensor needs \"4-20 mA\" or \"0-10 V\")",
+                truth.path.display()
+            ),
+            got: format!("sensor {:?} without signal", spec.name),
+        })?;
+        let noise = src.quantity(t, &key, "noise", spec.quantity)?;
+        let mains = src.quantity(t, &key, "mains", spec.quantity)?;
+        let inverter = src.quantity(t, &key, "inverter", spec.quantity)?;
+        let response_time = match src.quantity_opt(t, &key, "response_time", Kind::Time)? {
+            Some(r) => r,
+            None => spec.response_time.unwrap_or(0.0),
+        };
+        let adc_bits = src.bits(t, &key, "adc_bits")?;
+        out.push(SensorModel {
+            spec: spec.clone(),
+            signal,
+            response_time,
+            noise,
+            mains: Tone { frequency: f_mains, amplitude: mains },
+            inverter: Tone { frequency: f_inv, amplitude: inverter },
+            adc_bits,
+        });
+    }
+    Ok(out)
+}
+
+/// What a key of `kind` should hold, for messages (frequencies are read as
+/// cycles per second, [`Kind::RotationalSpeed`], so that `"50 Hz"` is 50).
+fn expectation(kind: Kind) -> String {
+    match kind {
+        Kind::RotationalSpeed => "a frequency (e.g. \"50 Hz\")".into(),
+        k => k.expectation(),
+    }
+}
+
+/// Sensor-model file text with a line index, for error locations.
+struct Src<'t> {
+    path: &'t Path,
+    text: &'t str,
+    starts: Vec<usize>,
+}
+
+impl<'t> Src<'t> {
+    fn new(path: &'t Path, text: &'t str) -> Src<'t> {
+        let mut starts = vec![0];
+        starts.extend(text.match_indices('\n').map(|(i, _)| i + 1));
+        Src { path, text, starts }
+    }
+
+    fn line(&self, offset: usize) -> usize {
+        self.starts.partition_point(|&s| s <= offset).max(1)
+    }
+
+    fn at(&self, line: usize, key: impl Into<String>) -> Box<Location> {
+        Box::new(Location { file: self.path.to_path_buf(), line, key: key.into() })
+    }
+
+    fn key_line(&self, t: &dyn TableLike, k: &str) -> usize {
+        t.get_key_value(k).and_then(|(key, _)| key.span()).map(|s| self.line(s.start)).unwrap_or(1)
+    }
+
+    fn dotted(parent: &str, k: &str) -> String {
+        if parent.is_empty() {
+            k.to_string()
+        } else {
+            format!("{parent}.{k}")
+        }
+    }
+
+    fn raw(&self, v: &Value) -> String {
+        v.span().and_then(|s| self.text.get(s)).map(|s| s.trim().to_string()).unwrap_or_else(|| v.to_string())
+    }
+
+    fn check_keys(&self, t: &dyn TableLike, parent: &str, allowed: &[&str]) -> Result<(), VirtualRigError> {
+        for (k, _) in t.iter() {
+            if !allowed.contains(&k) {
+                return Err(VirtualRigError::Unknown {
+                    at: self.at(self.key_line(t, k), Self::dotted(parent, k)),
+                    allowed: allowed.join(", "),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// A required sub-table, its keys checked.
+    fn table<'d>(
+        &self,
+        t: &'d dyn TableLike,
+        parent: &str,
+        k: &str,
+        allowed: &[&str],
+    ) -> Result<&'d dyn TableLike, VirtualRigError> {
+        let key = Self::dotted(parent, k);
+        match t.get(k) {
+            None => Err(VirtualRigError::Missing { at: self.at(1, key.clone()), expected: format!("a table [{key}]") }),
+            Some(item) => match item.as_table_like() {
+                Some(sub) => {
+                    self.check_keys(sub, &key, allowed)?;
+                    Ok(sub)
+                }
+                None => Err(VirtualRigError::Invalid {
+                    at: self.at(self.key_line(t, k), key.clone()),
+                    expected: format!("a table [{key}]"),
+                    got: match item {
+                        Item::Value(v) => self.raw(v),
+                        _ => "an array of tables".into(),
+                    },
+                }),
+            },
+        }
+    }
+
+    fn quantity_opt(
+        &self,
+        t: &dyn TableLike,
+        parent: &str,
+        k: &str,
+        kind: Kind,
+    ) -> Result<Option<f64>, VirtualRigError> {
+        let key = Self::dotted(parent, k);
+        let Some(item) = t.get(k) else { return Ok(None) };
+        let at = || self.at(self.key_line(t, k), key.clone());
+        let bad =
+            |got: String| VirtualRigError::Invalid { at: at(), expected: format!("{} >= 0", expectation(kind)), got };
+        let Item::Value(v) = item else { return Err(bad("a table".into())) };
+        let x = match v {
+            Value::Integer(i) => *i.value() as f64,
+            Value::Float(f) => *f.value(),
+            Value::String(s) => units::parse_as(s.value(), kind).map_err(|_| bad(self.raw(v)))?,
+            _ => return Err(bad(self.raw(v))),
+        };
+        if !x.is_finite() || x < 0.0 {
+            return Err(bad(self.raw(v)));
+        }
+        Ok(Some(x))
+    }
+
+    fn quantity(&self, t: &dyn TableLike, parent: &str, k: &str, kind: Kind) -> Result<f64, VirtualRigError> {
+        self.quantity_opt(t, parent, k, kind)?.ok_or_else(|| VirtualRigError::Missing {
+            at: self.at(self.table_line(t), Self::dotted(parent, k)),
+            expected: expectation(kind),
+        })
+    }
+
+    /// Line of a table: its first key's line (1 if empty).
+    fn table_line(&self, t: &dyn TableLike) -> usize {
+        t.iter().filter_map(|(k, _)| t.get_key_value(k)?.0.span()).map(|s| self.line(s.start)).min().unwrap_or(1)
+    }
+
+    fn bits(&self, t: &dyn TableLike, parent: &str, k: &str) -> Result<u32, VirtualRigError> {
+        let key = Self::dotted(parent, k);
+        match t.get(k) {
+            None => Err(VirtualRigError::Missing {
+                at: self.at(self.table_line(t), key),
+                expected: "ADC resolution in bits, an integer 1..=32 (e.g. 16)".into(),
+            }),
+            Some(Item::Value(Value::Integer(i))) if (1..=32).contains(i.value()) => Ok(*i.value() as u32),
+            Some(item) => Err(VirtualRigError::Invalid {
+                at: self.at(self.key_line(t, k), key),
+                expected: "ADC resolution in bits, an integer 1..=32 (e.g. 16)".into(),
+                got: match item {
+                    Item::Value(v) => self.raw(v),
+                    _ => "a table".into(),
+                },
+            }),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn repo_file(rel: &str) -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(rel)
+    }
+
+    const SENSORS: &str = include_str!("../../rigs/virtual/ufsc-deha.sensors.toml");
+
+    fn truth() -> RigFile {
+        rigfile::load(&repo_file("rigs/virtual/ufsc-deha.toml")).unwrap()
+    }
+
+    fn err(text: &str) -> VirtualRigError {
+        parse_sensors(text, Path::new("v.sensors.toml"), &truth()).expect_err("must be rejected")
+    }
+
+    fn line_of(text: &str, needle: &str) -> usize {
+        text[..text.find(needle).unwrap()].matches('\n').count() + 1
+    }
+
+    #[test]
+    fn sensors_path_is_next_to_the_truth() {
+        assert_eq!(
+            sensors_path(Path::new("rigs/virtual/ufsc-deha.toml")),
+            Path::new("rigs/virtual/ufsc-deha.sensors.toml")
+        );
+    }
+
+    #[test]
+    fn the_ufsc_twin_loads_with_its_truth() {
+        let vr = load(&repo_file("rigs/virtual/ufsc-deha.toml")).unwrap();
+        let r = &vr.truth.rig;
+        assert_eq!(r.fluid.bulk_modulus, 1.0e9);
+        assert_eq!(r.pump_check.dynamic, Some((314.15, 0.7)));
+        assert_eq!(r.pump.pumps[0].leakage, model::rig::PumpLeakage::Laminar(2.5e-13));
+        // Scatter: the valves differ from each other and from the documented table,
+        // by at most 8 %.
+        let doc = model::rig::reference::lcu_valve();
+        assert_ne!(r.valves[0].t_sod, r.valves[1].t_sod);
+        for v in &r.valves[..8] {
+            for (t, d) in [(v.t_sod, doc.t_sod), (v.t_scd, doc.t_scd), (v.c_d12, doc.c_d12), (v.omega_on, doc.omega_on)]
+            {
+                assert!((t / d - 1.0).abs() <= 0.0801, "{t} vs {d}");
+            }
+        }
+        assert_eq!(vr.sensors.len(), vr.truth.sensors.len());
+        let pa = vr.sensor("p_A").unwrap();
+        assert_eq!(pa.signal, Signal::Current4To20mA);
+        assert_eq!(pa.response_time, 0.001);
+        assert!((pa.noise - 5e3).abs() < 1e-9);
+        assert_eq!((pa.mains.frequency, pa.inverter.frequency), (50.0, 20.0));
+        assert_eq!(pa.adc_bits, 16);
+        let x = vr.sensor("x").unwrap();
+        assert_eq!(x.signal, Signal::Voltage0To10V);
+        assert!((x.noise - 5e-6).abs() < 1e-15);
+    }
+
+    #[test]
+    fn electrical_scaling_and_quantisation() {
+        let vr = load(&repo_file("rigs/virtual/ufsc-deha.toml")).unwrap();
+        let pa = vr.sensor("p_A").unwrap();
+        assert!((pa.to_raw(125e5) - 12.0).abs() < 1e-12);
+        assert!((pa.to_raw(0.0) - 4.0).abs() < 1e-12);
+        assert!((pa.quantisation_step() - 16.0 / 65536.0).abs() < 1e-15);
+        let q = pa.quantise(12.0001);
+        assert!(((q - 4.0) / pa.quantisation_step()).fract().abs() < 1e-6);
+        assert!((q - 12.0001).abs() <= pa.quantisation_step() / 2.0);
+        let x = vr.sensor("x").unwrap();
+        assert!((x.to_raw(0.05) - 2.5).abs() < 1e-12);
+        assert!((x.quantisation_step() - 10.0 / 65536.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn first_order_lag_reaches_63_percent_at_tau() {
+        let vr = load(&repo_file("rigs/virtual/ufsc-deha.toml")).unwrap();
+        let mut m = vr.sensor("p_1").unwrap().clone();
+        m.response_time = 0.010;
+        let a = m.lag_coefficient(0.001);
+        let mut s = 0.0;
+        for _ in 0..10 {
+            s = 1.0 + a * (s - 1.0);
+        }
+        assert!((s - (1.0 - (-1.0f64).exp())).abs() < 1e-12, "{s}");
+        m.response_time = 0.0;
+        assert_eq!(m.lag_coefficient(0.001), 0.0);
+    }
+
+    #[test]
+    fn errors_name_file_line_and_key() {
+        let t = SENSORS.replacen("noise = \"0.05 bar\"", "noise = \"0.05 mm\"", 1);
+        let e = err(&t);
+        let loc = e.location().unwrap();
+        assert_eq!((loc.line, loc.key.as_str()), (line_of(&t, "noise = \"0.05 mm\""), "sensors.p_A.noise"));
+        assert!(e.to_string().starts_with("v.sensors.toml:"), "{e}");
+
+        let t = SENSORS.replacen("adc_bits = 16", "adc_bitz = 16", 1);
+        let e = err(&t);
+        assert!(matches!(e, VirtualRigError::Unknown { .. }), "{e}");
+        assert_eq!(e.location().unwrap().key, "sensors.p_A.adc_bitz");
+
+        let t = SENSORS.replacen("[sensors.p_B]", "[sensors.q_m]", 1);
+        let e = err(&t);
+        assert_eq!(e.location().unwrap().key, "sensors.q_m");
+
+        let t = SENSORS.replacen("noise = \"0.05 bar\"\n", "", 1);
+        let e = err(&t);
+        assert!(matches!(e, VirtualRigError::Missing { .. }), "{e}");
+        assert_eq!(e.location().unwrap().key, "sensors.p_A.noise");
+
+        let t = SENSORS.replacen("adc_bits = 16", "adc_bits = 0", 1);
+        assert_eq!(err(&t).location().unwrap().key, "sensors.p_A.adc_bits");
+
+        let t = SENSORS.replacen("mains = \"50 Hz\"", "mains = \"50 bar\"", 1);
+        let e = err(&t);
+        assert_eq!(e.location().unwrap().key, "interference.mains");
+        assert!(e.to_string().contains("a frequency"), "{e}");
+
+        let e = err("[interference\n");
+        assert!(matches!(e, VirtualRigError::Syntax { .. }), "{e}");
+    }
+
+    #[test]
+    fn a_truth_sensor_without_signal_is_an_error() {
+        let mut tr = truth();
+        tr.sensors[0].signal = None;
+        let e = parse_sensors(SENSORS, Path::new("v.sensors.toml"), &tr).unwrap_err();
+        assert_eq!(e.location().unwrap().key, "sensors.p_A");
+    }
+
+    #[test]
+    fn missing_sensor_file_is_an_io_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("t.toml");
+        std::fs::copy(repo_file("rigs/virtual/ufsc-deha.toml"), &p).unwrap();
+        let e = load(&p).unwrap_err();
+        assert!(matches!(e, VirtualRigError::Io { .. }), "{e}");
+        assert!(e.to_string().contains("t.sensors.toml"), "{e}");
+    }
+}

@@ -1,0 +1,495 @@
+//! The `sim` backend: the model ([`DehaBench`]) running a virtual rig's truth, seen
+//! through its sensor models, one 1 ms scan per tick.
+//!
+//! The time base is the tick count: scan `k` is the bench at `t = k`·1 ms. Per
+//! channel and sample the raw value is: the true physical value → first-order lag
+//! (exact discretisation, input held over the sample) → + white Gaussian noise
+//! (seeded ChaCha8, `rand_distr::Normal`) + mains and inverter sines (phases drawn
+//! from the seed) → linear scaling to 4–20 mA or 0–10 V → saturation of the
+//! transmitter (NAMUR NE 43 for current loops) → quantisation over the electrical
+//! range (`adc_bits`). Same virtual rig, seed and inputs → identical scans.
+//!
+//! Fault hooks ([`SimBackend::inject`]) act inside the backend: the layers above see
+//! only raw values and unchanged [`Health`], as they would on the real bench.
+
+use super::{Backend, BackendError, Capabilities, Health, Scan};
+use bench::rigfile::Signal;
+use bench::virtual_rig::{SensorModel, VirtualRig};
+use model::circuits::deha::DehaState;
+use model::circuits::DehaBench;
+use model::rig::Valve;
+use model::solver::SolverOptions;
+use rand_chacha::rand_core::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal, Uniform};
+use std::f64::consts::TAU;
+
+/// Sample period of the simulated acquisition [s].
+pub const PERIOD: f64 = 1e-3;
+
+/// A fault injected into the virtual rig (safety tests).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fault {
+    /// The valve's closing element sticks: open (`true`) or closed, whatever is
+    /// commanded. It moves to the stuck position through its own dynamics (if not
+    /// there already) and stays there.
+    StuckValve(Valve, bool),
+    /// The signal wire of a channel (scan index) is broken: the input reads 0 (0 mA,
+    /// below the 3.6 mA wire-break threshold; 0 V on a voltage input).
+    WireBreak(usize),
+    /// The pump line is blocked downstream: every LCU valve stays closed whatever is
+    /// commanded, so pumps switched to the system drive the pump line into the relief
+    /// setting (overpressure).
+    BlockedLine,
+}
+
+/// Where a channel's true value comes from in the model state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Source {
+    Chamber(usize),
+    PumpOutlet(usize),
+    PumpLine,
+    Tank,
+    Position,
+    Load,
+    PumpSpeed,
+}
+
+impl Source {
+    fn of(name: &str) -> Option<Source> {
+        Some(match name {
+            "p_A" => Source::Chamber(0),
+            "p_B" => Source::Chamber(1),
+            "p_C" => Source::Chamber(2),
+            "p_D" => Source::Chamber(3),
+            "p_1" => Source::PumpOutlet(0),
+            "p_2" => Source::PumpOutlet(1),
+            "p_3" => Source::PumpOutlet(2),
+            "p_S" => Source::PumpLine,
+            "p_T" => Source::Tank,
+            "x" => Source::Position,
+            "F_L" => Source::Load,
+            "n_p" => Source::PumpSpeed,
+            _ => return None,
+        })
+    }
+
+    fn value(self, s: &DehaState, pump_speed: f64) -> f64 {
+        match self {
+            Source::Chamber(i) => s.p_chambers[i],
+            Source::PumpOutlet(i) => s.p_pumps[i],
+            Source::PumpLine => s.p_line,
+            Source::Tank => s.p_tank,
+            Source::Position => s.x,
+            Source::Load => s.f_load,
+            Source::PumpSpeed => pump_speed,
+        }
+    }
+}
+
+/// The signal chain of one simulated channel: sensor model plus its state.
+#[derive(Debug, Clone)]
+pub struct SensorChain {
+    /// The sensor model.
+    pub model: SensorModel,
+    lag: f64,
+    state: Option<f64>,
+    noise: Normal<f64>,
+    phase_mains: f64,
+    phase_inverter: f64,
+}
+
+impl SensorChain {
+    /// Chain for a model, sampled every `dt`; the interference phases are drawn from
+    /// `rng`.
+    pub fn new(model: SensorModel, dt: f64, rng: &mut ChaCha8Rng) -> Result<SensorChain, BackendError> {
+        let noise = Normal::new(0.0, model.noise)
+            .map_err(|e| BackendError::BadSensor { channel: model.spec.name.clone(), reason: format!("noise: {e}") })?;
+        let phase = Uniform::new(0.0, TAU).expect("valid range");
+        let phase_mains = phase.sample(rng);
+        let phase_inverter = phase.sample(rng);
+        Ok(SensorChain { lag: model.lag_coefficient(dt), model, state: None, noise, phase_mains, phase_inverter })
+    }
+
+    /// Sensor output (SI) of the lag alone for a new true value: the first sample
+    /// starts the lag at the input.
+    pub fn respond(&mut self, y: f64) -> f64 {
+        let s = match self.state {
+            None => y,
+            Some(prev) => y + self.lag * (prev - y),
+        };
+        self.state = Some(s);
+        s
+    }
+
+    /// One raw sample (mA or V) for the true value `y` (SI) at time `t`.
+    pub fn sample(&mut self, y: f64, t: f64, rng: &mut ChaCha8Rng) -> f64 {
+        let s = self.respond(y);
+        let m = &self.model;
+        let v = s
+            + self.noise.sample(rng)
+            + m.mains.amplitude * (TAU * m.mains.frequency * t + self.phase_mains).sin()
+            + m.inverter.amplitude * (TAU * m.inverter.frequency * t + self.phase_inverter).sin();
+        let (lo, hi) = m.saturation();
+        m.quantise(m.to_raw(v).clamp(lo, hi))
+    }
+}
+
+/// The simulated bench.
+#[derive(Debug, Clone)]
+pub struct SimBackend {
+    bench: DehaBench,
+    chains: Vec<SensorChain>,
+    sources: Vec<Source>,
+    rng: ChaCha8Rng,
+    caps: Capabilities,
+    next_index: u64,
+    commanded: [bool; 11],
+    faults: Vec<Fault>,
+    failed: Option<String>,
+    pump_speed: f64,
+}
+
+impl SimBackend {
+    /// Backend for a virtual rig: the bench at rest with the rod at `x0` [m] and the
+    /// load `f_load` [N], all valves de-energised; `seed` drives the sensor noise and
+    /// interference phases. Every channel of the virtual rig must be simulable.
+    pub fn new(vr: &VirtualRig, seed: u64, x0: f64, f_load: f64) -> Result<SimBackend, BackendError> {
+        Self::with_solver(vr, seed, x0, f_load, SolverOptions::default())
+    }
+
+    /// As [`SimBackend::new`], with explicit solver options.
+    pub fn with_solver(
+        vr: &VirtualRig,
+        seed: u64,
+        x0: f64,
+        f_load: f64,
+        opts: SolverOptions,
+    ) -> Result<SimBackend, BackendError> {
+        let rig = &vr.truth.rig;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut chains = Vec::with_capacity(vr.sensors.len());
+        let mut sources = Vec::with_capacity(vr.sensors.len());
+        for m in &vr.sensors {
+            let src = Source::of(&m.spec.name)
+                .ok_or_else(|| BackendError::UnsupportedChannel { backend: "sim", channel: m.spec.name.clone() })?;
+            sources.push(src);
+            chains.push(SensorChain::new(m.clone(), PERIOD, &mut rng)?);
+        }
+        let caps = Capabilities {
+            channels: vr.sensors.iter().map(|m| m.spec.name.clone()).collect(),
+            valves: [true; 11],
+            period: PERIOD,
+        };
+        Ok(SimBackend {
+            bench: DehaBench::new(rig, x0, f_load, opts),
+            chains,
+            sources,
+            rng,
+            caps,
+            next_index: 0,
+            commanded: [false; 11],
+            faults: Vec::new(),
+            failed: None,
+            pump_speed: rig.pump.speed,
+        })
+    }
+
+    /// Set the external load [N] (positive opposes forward motion), from now on.
+    pub fn set_load(&mut self, f: f64) {
+        self.bench.set_load(f);
+    }
+
+    /// Set the reservoir pressure [Pa], from now on.
+    pub fn set_tank_pressure(&mut self, p: f64) {
+        self.bench.set_tank_pressure(p);
+    }
+
+    /// Inject a fault (it stays until [`SimBackend::clear_faults`]).
+    pub fn inject(&mut self, fault: Fault) {
+        if !self.faults.contains(&fault) {
+            self.faults.push(fault);
+        }
+        self.apply_command();
+    }
+
+    /// Remove every injected fault.
+    pub fn clear_faults(&mut self) {
+        self.faults.clear();
+        self.apply_command();
+    }
+
+    /// Faults currently injected.
+    pub fn faults(&self) -> &[Fault] {
+        &self.faults
+    }
+
+    /// The true physical state now (ground truth for tests and datasets; not part of
+    /// the [`Backend`] interface).
+    pub fn truth_state(&self) -> DehaState {
+        self.bench.state()
+    }
+
+    /// True opening of a valve now (0 closed, 1 open), ground truth.
+    pub fn valve_opening(&self, v: Valve) -> f64 {
+        self.bench.valve_opening(v)
+    }
+
+    /// The command the model receives: the commanded one with the faults applied.
+    fn effective_command(&self) -> [bool; 11] {
+        let mut c = self.commanded;
+        for f in &self.faults {
+            match *f {
+                Fault::StuckValve(v, open) => {
+                    // Normally-open pump valves are open de-energised.
+                    c[v.index()] = if v.is_pump_valve() { !open } else { open };
+                }
+                Fault::BlockedLine => Valve::LCU.iter().for_each(|v| c[v.index()] = false),
+                Fault::WireBreak(_) => {}
+            }
+        }
+        c
+    }
+
+    fn apply_command(&mut self) {
+        let c = self.effective_command();
+        self.bench.command(&c);
+    }
+
+    fn wire_broken(&self, channel: usize) -> bool {
+        self.faults.contains(&Fault::WireBreak(channel))
+    }
+}
+
+impl Backend for SimBackend {
+    fn capabilities(&self) -> &Capabilities {
+        &self.caps
+    }
+
+    fn read_scan(&mut self, scan: &mut Scan) -> Result<(), BackendError> {
+        if let Some(m) = &self.failed {
+            return Err(BackendError::Failed(m.clone()));
+        }
+        let k = self.next_index;
+        let t = k as f64 * PERIOD;
+        if k > 0 {
+            if let Err(e) = self.bench.advance(t) {
+                let message = e.to_string();
+                self.failed = Some(message.clone());
+                return Err(BackendError::Simulation { t, message });
+            }
+        }
+        let state = self.bench.state();
+        scan.index = k;
+        scan.raw.clear();
+        for i in 0..self.chains.len() {
+            let y = self.sources[i].value(&state, self.pump_speed);
+            // Always draw, so a fault does not shift the other channels' noise.
+            let raw = self.chains[i].sample(y, t, &mut self.rng);
+            scan.raw.push(if self.wire_broken(i) { 0.0 } else { raw });
+        }
+        self.next_index += 1;
+        Ok(())
+    }
+
+    fn write_command(&mut self, cmd: &[bool; 11]) -> Result<(), BackendError> {
+        if let Some(m) = &self.failed {
+            return Err(BackendError::Failed(m.clone()));
+        }
+        self.commanded = *cmd;
+        self.apply_command();
+        Ok(())
+    }
+
+    fn health(&self) -> Health {
+        match &self.failed {
+            None => Health::Ok,
+            Some(m) => Health::Failed(m.clone()),
+        }
+    }
+}
+
+/// True if a channel's signal is a current loop (wire breaks are detectable).
+pub fn is_current_loop(model: &SensorModel) -> bool {
+    model.signal == Signal::Current4To20mA
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::calibration::{Calibration, Fault as CalFault, ScanCalibration};
+    use model::velocity_set::{ChamberMode, VelocitySet};
+    use std::path::Path;
+    use std::sync::OnceLock;
+
+    fn twin() -> &'static VirtualRig {
+        static VR: OnceLock<VirtualRig> = OnceLock::new();
+        VR.get_or_init(|| {
+            let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../rigs/virtual/ufsc-deha.toml");
+            bench::virtual_rig::load(&p).unwrap()
+        })
+    }
+
+    fn run(b: &mut SimBackend, n: usize) -> Vec<Scan> {
+        (0..n)
+            .map(|_| {
+                let mut s = Scan::default();
+                b.read_scan(&mut s).unwrap();
+                s
+            })
+            .collect()
+    }
+
+    fn calibration() -> ScanCalibration {
+        let vr = twin();
+        let chans: Vec<String> = vr.sensors.iter().map(|m| m.spec.name.clone()).collect();
+        ScanCalibration::new(&chans, &vr.truth.sensors).unwrap()
+    }
+
+    fn quiet(name: &str) -> SensorModel {
+        let mut m = twin().sensor(name).unwrap().clone();
+        m.mains.amplitude = 0.0;
+        m.inverter.amplitude = 0.0;
+        m
+    }
+
+    #[test]
+    fn noise_std_matches_the_model() {
+        let m = quiet("p_A");
+        let sigma = m.noise;
+        let cal = Calibration::from_spec(&m.spec).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut ch = SensorChain::new(m, PERIOD, &mut rng).unwrap();
+        let n = 20_000;
+        let y = 50e5;
+        let xs: Vec<f64> = (0..n).map(|k| cal.to_si(ch.sample(y, k as f64 * PERIOD, &mut rng)).unwrap()).collect();
+        let mean = xs.iter().sum::<f64>() / n as f64;
+        let sd = (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
+        assert!((sd / sigma - 1.0).abs() < 0.10, "sd {sd} vs sigma {sigma}");
+        assert!((mean - y).abs() < 3.0 * sigma / (n as f64).sqrt() + 400.0, "mean {mean}");
+    }
+
+    #[test]
+    fn step_through_the_lag_reaches_63_percent_at_tau() {
+        let mut m = quiet("p_1");
+        m.noise = 0.0;
+        m.response_time = 0.005;
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut ch = SensorChain::new(m, PERIOD, &mut rng).unwrap();
+        ch.respond(0.0);
+        let ys: Vec<f64> = (0..5).map(|_| ch.respond(100e5)).collect();
+        let want = 100e5 * (1.0 - (-1.0f64).exp());
+        assert!((ys[4] - want).abs() < 1e-6 * 100e5, "{} vs {want}", ys[4]);
+        assert!(ys[3] < want);
+    }
+
+    #[test]
+    fn quantisation_step_is_range_over_2_16() {
+        let mut m = quiet("p_A");
+        m.noise = 0.0;
+        m.response_time = 0.0;
+        let step = m.quantisation_step();
+        assert!((step - 16.0 / 65536.0).abs() < 1e-15);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut ch = SensorChain::new(m, PERIOD, &mut rng).unwrap();
+        // A slow ramp over a few steps: outputs are on the grid, adjacent levels
+        // differ by exactly one step.
+        let per_pa = 16.0 / 250e5;
+        let mut levels: Vec<f64> =
+            (0..200).map(|k| ch.sample(100e5 + k as f64 * 0.05 * step / per_pa, 0.0, &mut rng)).collect();
+        levels.dedup();
+        assert!(levels.len() >= 5, "{levels:?}");
+        for w in levels.windows(2) {
+            assert!(((w[1] - w[0]) / step - 1.0).abs() < 1e-6, "{w:?}");
+        }
+        for l in &levels {
+            let codes = (l - 4.0) / step;
+            assert!((codes - codes.round()).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn same_seed_same_scans_different_seed_different() {
+        let vr = twin();
+        let a = run(&mut SimBackend::new(vr, 42, 0.1, 0.0).unwrap(), 30);
+        let b = run(&mut SimBackend::new(vr, 42, 0.1, 0.0).unwrap(), 30);
+        let c = run(&mut SimBackend::new(vr, 43, 0.1, 0.0).unwrap(), 30);
+        assert_eq!(a, b);
+        assert_ne!(a, c);
+        assert_eq!(a.iter().map(|s| s.index).collect::<Vec<_>>(), (0..30).collect::<Vec<_>>());
+        assert_eq!(a[0].raw.len(), vr.sensors.len());
+    }
+
+    #[test]
+    fn forward_entry_moves_x_forward() {
+        let vr = twin();
+        let vs = VelocitySet::from_rig(&vr.truth.rig);
+        let e = vs.entries.iter().find(|e| e.chamber_mode == ChamberMode::F0 && e.pumps == 0b111).unwrap();
+        let mut b = SimBackend::new(vr, 1, 0.05, 0.0).unwrap();
+        let cal = calibration();
+        let ix = b.capabilities().channel("x").unwrap();
+        let x_of = |s: &Scan| cal.channels[ix].to_si(s.raw[ix]).unwrap();
+        let first = run(&mut b, 5);
+        b.write_command(&e.valve_commands()).unwrap();
+        let last = run(&mut b, 300);
+        let x0 = first.iter().map(x_of).sum::<f64>() / 5.0;
+        let x1 = last[290..].iter().map(x_of).sum::<f64>() / 10.0;
+        assert!(x1 > x0 + 0.005, "x from {x0} to {x1}");
+        assert!(b.truth_state().x > 0.055);
+        assert_eq!(b.health(), Health::Ok);
+    }
+
+    #[test]
+    fn wire_break_reads_below_threshold_and_calibrates_to_a_fault() {
+        let vr = twin();
+        let mut b = SimBackend::new(vr, 3, 0.1, 0.0).unwrap();
+        let ip = b.capabilities().channel("p_S").unwrap();
+        assert!(is_current_loop(&vr.sensors[ip]));
+        let cal = calibration();
+        let before = run(&mut b, 2);
+        assert!(cal.channels[ip].to_si(before[1].raw[ip]).is_ok());
+        b.inject(Fault::WireBreak(ip));
+        let s = run(&mut b, 1).remove(0);
+        assert!(s.raw[ip] < 3.6);
+        assert!(matches!(cal.channels[ip].to_si(s.raw[ip]), Err(CalFault::WireBreak { .. })));
+        let mut out = Vec::new();
+        cal.apply(&s.raw, &mut out);
+        assert_eq!(out.iter().filter(|r| r.is_err()).count(), 1);
+        assert_eq!(b.health(), Health::Ok, "faults are invisible in health");
+    }
+
+    #[test]
+    fn stuck_valve_ignores_commands() {
+        let vr = twin();
+        let mut b = SimBackend::new(vr, 5, 0.1, 0.0).unwrap();
+        b.inject(Fault::StuckValve(Valve::PA, false));
+        b.inject(Fault::StuckValve(Valve::RB, true));
+        let mut all = [true; 11];
+        all[Valve::RB.index()] = false;
+        b.write_command(&all).unwrap();
+        run(&mut b, 60);
+        assert_eq!(b.valve_opening(Valve::PA), 0.0);
+        assert!(b.valve_opening(Valve::RB) > 0.99);
+        assert!(b.valve_opening(Valve::PC) > 0.99, "the others follow the command");
+        b.clear_faults();
+        run(&mut b, 60);
+        assert!(b.valve_opening(Valve::PA) > 0.99);
+        assert!(b.valve_opening(Valve::RB) < 0.01);
+    }
+
+    #[test]
+    fn blocked_line_builds_overpressure() {
+        let vr = twin();
+        let vs = VelocitySet::from_rig(&vr.truth.rig);
+        let e = vs.entries.iter().find(|e| e.chamber_mode == ChamberMode::F0 && e.pumps == 0b111).unwrap();
+        let mut b = SimBackend::new(vr, 9, 0.1, 0.0).unwrap();
+        b.inject(Fault::BlockedLine);
+        b.write_command(&e.valve_commands()).unwrap();
+        let scans = run(&mut b, 250);
+        let cal = calibration();
+        let ip = b.capabilities().channel("p_S").unwrap();
+        let p = cal.channels[ip].to_si(scans[249].raw[ip]).unwrap();
+        assert!(p > 100e5, "p_S = {p} Pa");
+        assert!((b.truth_state().x - 0.1).abs() < 1e-3, "rod stays put");
+    }
+}

@@ -1,0 +1,9 @@
+//! `daq` library: the layers of the DEHA bench daemon that the `daq` binary drives.
+//!
+//! - [`backend`]: the hardware boundary. A [`backend::Backend`] delivers one scan of
+//!   raw electrical values per 1 ms tick and takes one valve command; the layers above
+//!   (calibration, controller, safety, logger) never know whether the bench is real.
+//!   [`backend::sim::SimBackend`] implements it with the model running a virtual rig
+//!   ([`bench::virtual_rig`]), including fault hooks for the safety tests.
+
+pub mod backend;
