@@ -5,6 +5,7 @@
 //! - [`recording`]: the MCAP recording format of `shared/FORMAT.md`.
 //! - [`virtual_rig`]: virtual rigs (truth rig + sensor models) for the `sim` backend.
 
+pub mod experiment;
 pub mod recording;
 pub mod rigfile;
 pub mod units;

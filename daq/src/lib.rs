@@ -7,3 +7,4 @@
 //!   ([`bench::virtual_rig`]), including fault hooks for the safety tests.
 
 pub mod backend;
+pub mod runner;

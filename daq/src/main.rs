@@ -7,6 +7,7 @@ use std::process::ExitCode;
 
 mod cmd_recording;
 mod cmd_rig;
+mod cmd_run;
 mod cmd_simulate;
 
 /// The DEHA bench daemon.
@@ -19,6 +20,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run an experiment on a backend and record it (MCAP).
+    Run(cmd_run::RunArgs),
     /// Rig files: check, list the velocity set.
     Rig(cmd_rig::RigArgs),
     /// Export a recording, one file per topic.
@@ -52,6 +55,7 @@ impl Failure {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Run(args) => cmd_run::run(args),
         Command::Rig(args) => cmd_rig::run(args),
         Command::Export(args) => cmd_recording::export(args),
         Command::Recover(args) => cmd_recording::recover(args),
