@@ -5,7 +5,8 @@
 //! `cargo bench -p bench --bench recording` (release). Environment:
 //! `RECORDING_BENCH_HOURS` (default 1) length of the reader test recording,
 //! `RECORDING_BENCH_PACED_S` (default 10) length of the real-time 1 kHz run,
-//! `RECORDING_BENCH_READ=FILE` only time reading FILE (for profiling the reader),
+//! `RECORDING_BENCH_READ=FILE` only time reading FILE (for profiling the reader;
+//! `RECORDING_BENCH_THREADS` sets the decoding threads),
 //! `RECORDING_BENCH_KEEP=FILE` keep the hour-long recording as FILE.
 
 use bench::recording::*;
@@ -69,8 +70,9 @@ fn mb(bytes: u64) -> f64 {
 }
 
 fn read_only(path: &str) {
+    let threads = env_f64("RECORDING_BENCH_THREADS", 0.0) as usize;
     let t0 = Instant::now();
-    let rec = Recording::open(path).unwrap();
+    let rec = Recording::open_with(path, &ReadOptions { threads, ..Default::default() }).unwrap();
     let t_tables = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
     let dfs = rec.dataframes().unwrap();

@@ -5,6 +5,7 @@
 use super::error::RecordingError;
 use super::messages::Event;
 use super::reader::Recording;
+use super::schema::Topic;
 use super::table::{phases, ColumnData, ColumnKind, Table};
 use polars::prelude::*;
 use std::path::{Path, PathBuf};
@@ -96,24 +97,30 @@ pub fn phases_dataframe(events: &[Event]) -> PolarsResult<DataFrame> {
 
 impl Recording {
     /// Every topic as a DataFrame, keyed by topic name (events included; topics
-    /// absent from the file are left out).
+    /// absent from the file are left out). Tables are converted in parallel.
     pub fn dataframes(&self) -> Result<Vec<(String, DataFrame)>, RecordingError> {
         let err = |e: PolarsError| RecordingError::Export { file: self.path.clone(), detail: e.to_string() };
-        let mut out = Vec::new();
-        for info in &self.topics {
-            match super::schema::Topic::from_name(&info.topic) {
-                Some(super::schema::Topic::Events) => {
-                    out.push((info.topic.clone(), events_dataframe(&self.events).map_err(err)?))
-                }
-                Some(t) => {
-                    if let Some(tb) = self.table(t) {
-                        out.push((info.topic.clone(), tb.to_dataframe().map_err(err)?));
-                    }
-                }
-                None => {}
-            }
-        }
-        Ok(out)
+        let wanted: Vec<(String, Topic)> =
+            self.topics.iter().filter_map(|i| Topic::from_name(&i.topic).map(|t| (i.topic.clone(), t))).collect();
+        let results: Vec<PolarsResult<DataFrame>> = std::thread::scope(|s| {
+            let handles: Vec<_> = wanted
+                .iter()
+                .map(|(_, t)| {
+                    let t = *t;
+                    s.spawn(move || match self.table(t) {
+                        Some(tb) => tb.to_dataframe(),
+                        None => events_dataframe(&self.events),
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| {
+                    h.join().unwrap_or_else(|_| Err(PolarsError::ComputeError("DataFrame thread panicked".into())))
+                })
+                .collect()
+        });
+        wanted.into_iter().zip(results).map(|((name, _), r)| r.map(|df| (name, df)).map_err(err)).collect()
     }
 }
 

@@ -187,18 +187,25 @@ impl<'a> Parser<'a> {
         self.expect(b'"')?;
         let start = self.pos;
         // Fast path: no escapes.
-        loop {
-            match self.peek() {
-                None => return self.err("unterminated string"),
-                Some(b'"') => {
-                    let text = self.slice(start, self.pos)?;
-                    self.pos += 1;
-                    return Ok(Cow::Borrowed(text));
-                }
-                Some(b'\\') => break,
-                Some(c) if c < 0x20 => return self.err("control character in string"),
-                Some(_) => self.pos += 1,
+        let b = self.b;
+        let mut i = start;
+        while i < b.len() {
+            let c = b[i];
+            if c == b'"' {
+                let text = self.slice(start, i)?;
+                self.pos = i + 1;
+                return Ok(Cow::Borrowed(text));
             }
+            if c == b'\\' || c < 0x20 {
+                break;
+            }
+            i += 1;
+        }
+        self.pos = i;
+        match self.peek() {
+            None => return self.err("unterminated string"),
+            Some(c) if c < 0x20 => return self.err("control character in string"),
+            _ => {}
         }
         let mut out: Vec<u8> = self.b[start..self.pos].to_vec();
         loop {
@@ -283,76 +290,54 @@ impl<'a> Parser<'a> {
     fn number(&mut self) -> JResult<(f64, &'a str, Option<u64>)> {
         let start = self.pos;
         let b = self.b;
-        let mut i = self.pos;
-        let neg = b.get(i) == Some(&b'-');
+        let n = b.len();
+        let mut i = start;
+        let neg = i < n && b[i] == b'-';
         if neg {
             i += 1;
         }
-        let mut mant: u64 = 0;
-        let mut sig = 0u32; // significant digits in `mant`
-        let mut frac = 0i32; // digits after the point that went into `mant`
-        let mut simple = true; // small enough for the fast path
-        match b.get(i) {
-            Some(b'0') => i += 1,
-            Some(b'1'..=b'9') => {
-                while let Some(&c @ b'0'..=b'9') = b.get(i) {
-                    if sig < 19 {
-                        mant = mant * 10 + (c - b'0') as u64;
-                        sig += 1;
-                    } else {
-                        simple = false;
-                    }
-                    i += 1;
-                }
+        // Integer part: "0" or [1-9][0-9]*.
+        let int_start = i;
+        if i < n && b[i] == b'0' {
+            i += 1;
+        } else if i < n && b[i].is_ascii_digit() {
+            while i < n && b[i].is_ascii_digit() {
+                i += 1;
             }
-            _ => {
-                self.pos = i;
-                return self.err("invalid number");
-            }
+        } else {
+            self.pos = i;
+            return self.err("invalid number");
         }
         let int_end = i;
-        if b.get(i) == Some(&b'.') {
+        let (mut frac_start, mut frac_end) = (i, i);
+        if i < n && b[i] == b'.' {
             i += 1;
-            if !matches!(b.get(i), Some(b'0'..=b'9')) {
+            frac_start = i;
+            while i < n && b[i].is_ascii_digit() {
+                i += 1;
+            }
+            frac_end = i;
+            if frac_end == frac_start {
                 self.pos = i;
                 return self.err("invalid number: digit expected after '.'");
             }
-            while let Some(&c @ b'0'..=b'9') = b.get(i) {
-                if mant == 0 && c == b'0' {
-                    frac += 1; // leading zeros of 0.00x
-                } else if sig < 19 {
-                    mant = mant * 10 + (c - b'0') as u64;
-                    sig += 1;
-                    frac += 1;
-                } else {
-                    simple = false;
-                }
-                i += 1;
-            }
         }
         let mut exp: i32 = 0;
-        let mut has_exp = false;
-        if matches!(b.get(i), Some(b'e' | b'E')) {
-            has_exp = true;
+        let has_exp = i < n && (b[i] == b'e' || b[i] == b'E');
+        if has_exp {
             i += 1;
-            let eneg = match b.get(i) {
-                Some(b'-') => {
-                    i += 1;
-                    true
-                }
-                Some(b'+') => {
-                    i += 1;
-                    false
-                }
-                _ => false,
-            };
-            if !matches!(b.get(i), Some(b'0'..=b'9')) {
+            let eneg = i < n && b[i] == b'-';
+            if i < n && (b[i] == b'-' || b[i] == b'+') {
+                i += 1;
+            }
+            let e_start = i;
+            while i < n && b[i].is_ascii_digit() {
+                exp = exp.saturating_mul(10).saturating_add((b[i] - b'0') as i32);
+                i += 1;
+            }
+            if i == e_start {
                 self.pos = i;
                 return self.err("invalid number: digit expected in exponent");
-            }
-            while let Some(&c @ b'0'..=b'9') = b.get(i) {
-                exp = exp.saturating_mul(10).saturating_add((c - b'0') as i32);
-                i += 1;
             }
             if eneg {
                 exp = -exp;
@@ -360,18 +345,34 @@ impl<'a> Parser<'a> {
         }
         let text = self.slice(start, i)?;
         self.pos = i;
-        let int = if neg || has_exp || int_end != i {
+        // Significant digits: the integer part without leading zeros, then the
+        // fraction (its leading zeros count only when the integer part is zero).
+        let int_digits = &b[int_start..int_end];
+        let frac_digits = &b[frac_start..frac_end];
+        let int_is_zero = int_digits == b"0";
+        let frac_sig = if int_is_zero {
+            let lz = frac_digits.iter().take_while(|&&c| c == b'0').count();
+            &frac_digits[lz..]
+        } else {
+            frac_digits
+        };
+        let int_sig: &[u8] = if int_is_zero { &[] } else { int_digits };
+        let sig = int_sig.len() + frac_sig.len();
+        let int = if neg || has_exp || frac_end != frac_start {
             None
-        } else if simple {
-            Some(mant)
+        } else if int_digits.len() <= 19 {
+            Some(int_digits.iter().fold(0u64, |m, &c| m * 10 + (c - b'0') as u64))
         } else {
             text.parse::<u64>().ok()
         };
-        let e10 = exp.saturating_sub(frac);
-        if simple && sig <= 15 && (-22..=22).contains(&e10) {
-            let m = mant as f64;
-            let v = if e10 >= 0 { m * POW10[e10 as usize] } else { m / POW10[(-e10) as usize] };
-            return Ok((if neg { -v } else { v }, text, int));
+        if sig <= 15 {
+            let mant = int_sig.iter().chain(frac_sig).fold(0u64, |m, &c| m * 10 + (c - b'0') as u64);
+            let e10 = exp.saturating_sub(frac_digits.len() as i32);
+            if (-22..=22).contains(&e10) {
+                let m = mant as f64;
+                let v = if e10 >= 0 { m * POW10[e10 as usize] } else { m / POW10[(-e10) as usize] };
+                return Ok((if neg { -v } else { v }, text, int));
+            }
         }
         match text.parse::<f64>() {
             Ok(v) if v.is_finite() => Ok((v, text, int)),

@@ -403,6 +403,8 @@ impl Scanner {
             });
         }
         buf.clear();
+        // `len` is at most what the file still holds (checked above).
+        buf.reserve(len as usize);
         let got = (&mut self.r).take(len).read_to_end(buf)?;
         if got as u64 != len {
             return Ok(Step::Truncated { offset, detail: "file shrank while being read".into() });

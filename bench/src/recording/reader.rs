@@ -18,7 +18,7 @@ use super::messages::{
     Setpoint, MAX_CHANNELS, METADATA_NAME, VALVES,
 };
 use super::schema::{field_kind, fields, FieldKind, Topic};
-use super::table::{phases, ColumnKind, Phase, Table, TableBuilder};
+use super::table::{phases, short_eq, ColumnKind, Phase, Table, TableBuilder};
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 use std::sync::{mpsc, Arc, Mutex};
@@ -320,7 +320,7 @@ fn decode_flat_inner(topic: Topic, data: &[u8], tb: &mut TableBuilder) -> Result
         if let Scalar::NonFinite(tok) = val {
             return Err(RowErr::NotFinite(key.into(), tok.into()));
         }
-        if has_seq && key == "seq" {
+        if has_seq && short_eq(key, "seq") {
             return match val.as_u64() {
                 Some(s) => {
                     seq = Some(s);
@@ -332,7 +332,7 @@ fn decode_flat_inner(topic: Topic, data: &[u8], tb: &mut TableBuilder) -> Result
                 }
             };
         }
-        if key == "t" {
+        if short_eq(key, "t") {
             return match val {
                 Scalar::Num { value, .. } => {
                     t = Some(value);
@@ -853,7 +853,7 @@ fn read(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError>
 
     std::thread::scope(|scope| {
         let (job_tx, job_rx) = mpsc::sync_channel::<Job>(threads * 2);
-        let (res_tx, res_rx) = mpsc::channel::<(usize, Unit)>();
+        let (res_tx, res_rx) = mpsc::channel::<(usize, Unit, Vec<u8>)>();
         let job_rx = Arc::new(Mutex::new(job_rx));
         let mut job_tx = Some(job_tx);
         if parallel {
@@ -873,7 +873,7 @@ fn read(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError>
                         };
                         let Ok(job) = job else { break };
                         let unit = chunk_unit(&f, job.offset, &job.body, &mut wcat, &mut scratch, &mut dctx, &mut hint);
-                        if tx.send((job.idx, unit)).is_err() {
+                        if tx.send((job.idx, unit, job.body)).is_err() {
                             break;
                         }
                     }
@@ -887,6 +887,7 @@ fn read(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError>
         let mut dctx = None;
         let mut hint = [0u64; 6];
         let mut buf = Vec::new();
+        let mut spare: Vec<Vec<u8>> = Vec::new();
         let mut in_summary = false;
         let corrupt = |offset: u64, detail: String| RecordingError::Corrupt { file: path.into(), offset, detail };
         loop {
@@ -949,7 +950,8 @@ fn read(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError>
                 }
                 op::CHUNK => {
                     if parallel {
-                        let body = std::mem::take(&mut buf);
+                        // The chunk body goes to a worker; reuse a body a worker is done with.
+                        let body = std::mem::replace(&mut buf, spare.pop().unwrap_or_default());
                         if let Some(tx) = &job_tx {
                             if tx.send(Job { idx: next_idx, offset, body }).is_err() {
                                 scan_error = Some(corrupt(offset, "decoder threads stopped".into()));
@@ -957,7 +959,8 @@ fn read(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError>
                             }
                         }
                         next_idx += 1;
-                        while let Ok((i, u)) = res_rx.try_recv() {
+                        while let Ok((i, u, body)) = res_rx.try_recv() {
+                            spare.push(body);
                             merger.push(i, u);
                         }
                     } else {
@@ -993,7 +996,7 @@ fn read(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError>
         }
         job_tx.take();
         if parallel {
-            for (i, u) in res_rx.iter() {
+            for (i, u, _) in res_rx.iter() {
                 merger.push(i, u);
             }
         }

@@ -482,6 +482,14 @@ pub(crate) struct TableBuilder {
     capacity: usize,
 }
 
+/// String equality for short keys without a call to `memcmp` (field names are a
+/// few bytes; this is the reader's innermost loop).
+#[inline]
+pub(crate) fn short_eq(a: &str, b: &str) -> bool {
+    let (a, b) = (a.as_bytes(), b.as_bytes());
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x == y)
+}
+
 /// A column kind clash found while merging: (field, existing kind, new kind).
 pub(crate) type KindClash = (String, ColumnKind, ColumnKind);
 
@@ -511,7 +519,7 @@ impl TableBuilder {
     #[inline]
     pub(crate) fn find(&mut self, name: &str) -> Option<usize> {
         if let Some(c) = self.cols.get(self.hint) {
-            if c.name == name {
+            if short_eq(&c.name, name) {
                 self.hint += 1;
                 return Some(self.hint - 1);
             }

@@ -101,14 +101,8 @@ fn chunk_table(path: &Path) -> Vec<ChunkInfo> {
     while let Step::Record { offset, op: o } = sc.next(&mut buf).unwrap() {
         if o == op::CHUNK {
             let compression = decompress_chunk(&buf, &mut scratch, &mut d).unwrap();
-            let mut info = ChunkInfo {
-                start: offset,
-                end: sc.pos,
-                messages: 0,
-                t_min: f64::MAX,
-                t_max: f64::MIN,
-                compression,
-            };
+            let mut info =
+                ChunkInfo { start: offset, end: sc.pos, messages: 0, t_min: f64::MAX, t_max: f64::MIN, compression };
             for r in Records::new(&scratch) {
                 let (_, o, body) = r.unwrap();
                 if o == op::MESSAGE {
@@ -501,7 +495,9 @@ fn full_queue_is_counted_reported_and_never_blocks() {
         rec.events.iter().filter(|e| e.name == "logger_queue_full").map(|e| e.data["dropped"].as_u64().unwrap()).sum();
     assert_eq!(reported, refused);
     assert_eq!(rec.health_messages().unwrap()[0].dropped, refused);
-    assert_eq!(rec.sensors.seq_gaps().len(), 1);
+    // The samples refused are exactly the gaps in seq.
+    let missing: u64 = rec.sensors.seq_gaps().iter().map(|(a, b)| b - a - 1).sum();
+    assert_eq!(missing, refused);
 }
 
 #[test]
