@@ -383,7 +383,8 @@ impl Integrator {
 pub fn rk4_advance(net: &mut Network, t: &mut f64, y: &mut [f64], t_end: f64, h: f64) -> Result<(), SolverError> {
     let n = y.len();
     let mut s = net.scratch();
-    let (mut k1, mut k2, mut k3, mut k4, mut tmp) = (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let (mut k1, mut k2, mut k3, mut k4, mut tmp) =
+        (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     while *t < t_end {
         net.advance_valves(*t);
         let bp = net.next_breakpoint(*t).map_or(t_end, |b| b.min(t_end));
@@ -415,4 +416,3 @@ pub fn rk4_advance(net: &mut Network, t: &mut f64, y: &mut [f64], t_end: f64, h:
     net.advance_valves(*t);
     Ok(())
 }
-

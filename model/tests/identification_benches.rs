@@ -42,7 +42,12 @@ fn flow_bench_pressure_drop_follows_the_orifice_law_in_both_directions() {
             b.advance(0.2).unwrap();
             let s = b.state();
             let dp = if forward { s.p_v1 - s.p_v2 } else { s.p_v2 - s.p_v1 };
-            let k_v = if forward { p.c_d12 } else { p.c_d21 } * std::f64::consts::PI * p.d * p.x_vmax * p.f * (2.0 / rig.fluid.density).sqrt();
+            let k_v = if forward { p.c_d12 } else { p.c_d21 }
+                * std::f64::consts::PI
+                * p.d
+                * p.x_vmax
+                * p.f
+                * (2.0 / rig.fluid.density).sqrt();
             let k_meas = q / dp.sqrt();
             assert!((k_meas - k_v).abs() < 1e-3 * k_v, "{} {forward}: k_v {k_meas:e} vs {k_v:e}", valve.name());
             assert!((s.q_valve.abs() - q).abs() < 1e-6 * q);

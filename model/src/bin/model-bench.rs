@@ -11,8 +11,8 @@
 use model::circuits::DehaBench;
 use model::controller::Controller;
 use model::experiment::{loaded_friction, run_closed_loop, ClosedLoopConfig, ClosedLoopRun};
-use model::solver::rk4_advance;
 use model::rig::reference::ufsc;
+use model::solver::rk4_advance;
 use std::time::Instant;
 
 fn rms_diff(a: &ClosedLoopRun, b: &ClosedLoopRun) -> (f64, f64) {
@@ -31,7 +31,13 @@ fn rms_diff(a: &ClosedLoopRun, b: &ClosedLoopRun) -> (f64, f64) {
 /// Baseline: the same closed loop with explicit RK4 at a fixed step over `span`
 /// seconds. Returns (wall seconds, x RMS difference against the ROS2 run, or None if
 /// the explicit method blew up).
-fn rk4_baseline(rig: &model::Rig, cfg: &ClosedLoopConfig, reference: &ClosedLoopRun, span: f64, h: f64) -> (f64, Option<f64>) {
+fn rk4_baseline(
+    rig: &model::Rig,
+    cfg: &ClosedLoopConfig,
+    reference: &ClosedLoopRun,
+    span: f64,
+    h: f64,
+) -> (f64, Option<f64>) {
     let mut rig = rig.clone();
     if let Some(p) = cfg.tank_pressure {
         rig.tank_pressure = p;
