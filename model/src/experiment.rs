@@ -299,6 +299,34 @@ pub struct HoldMetrics {
     pub steady_state_error: f64,
 }
 
+impl std::fmt::Display for StepMetrics {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "step at {:>4.1} s {:.3} → {:.3} m: start delay {}, settling (2 %) {}, overshoot {:.2} mm",
+            self.t,
+            self.from,
+            self.to,
+            self.start_delay.map_or("—".into(), |d| format!("{:.0} ms", d * 1e3)),
+            self.settling_time.map_or("not settled".into(), |d| format!("{:.2} s", d)),
+            self.overshoot * 1e3
+        )
+    }
+}
+
+impl std::fmt::Display for HoldMetrics {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "hold {:>4.1}–{:>4.1} s at {:.3} m: steady-state error {:+.2} mm",
+            self.start,
+            self.end,
+            self.reference,
+            self.steady_state_error * 1e3
+        )
+    }
+}
+
 /// Result of a closed-loop run.
 #[derive(Debug, Clone)]
 pub struct ClosedLoopRun {

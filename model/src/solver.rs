@@ -343,21 +343,22 @@ impl Integrator {
             self.integrals.element_flow[e] += h * (1.5 * k1 + 0.5 * k2);
         }
         let xi = g.x_index;
-        for (stage, k) in [(1, self.k1.clone()), (2, self.k2.clone())] {
-            self.jk.copy_from(&(&self.jac * &k));
+        let Integrator { k1, k2, jac, jk, ft, q1, q2, .. } = self;
+        for (stage, k) in [(1, &*k1), (2, &*k2)] {
+            jk.gemv(1.0, jac, k, 0.0);
             for i in 0..g.comp_scale.len() {
                 let kx = xi.map_or(0.0, |x| k[x]);
                 let kv = xi.map_or(0.0, |x| k[x + 1]);
-                let gk_c = g.comp_scale[i] * self.jk[i] + g.comp_dp[i] * k[i] + g.comp_dx[i] * kx;
+                let gk_c = g.comp_scale[i] * jk[i] + g.comp_dp[i] * k[i] + g.comp_dx[i] * kx;
                 let gk_d = g.disp_dv[i] * kv;
-                let ft_c = g.comp_scale[i] * self.ft[i];
+                let ft_c = g.comp_scale[i] * ft[i];
                 if stage == 1 {
-                    self.q1.node_compression[i] += gh * (ft_c + gk_c);
-                    self.q1.node_displacement[i] += gh * gk_d;
+                    q1.node_compression[i] += gh * (ft_c + gk_c);
+                    q1.node_displacement[i] += gh * gk_d;
                 } else {
                     // k2 = g(y1) − 2·k1 − γh·g_t + γh·G·k2 (k1 already stored in q1).
-                    self.q2.node_compression[i] += -2.0 * self.q1.node_compression[i] - gh * ft_c + gh * gk_c;
-                    self.q2.node_displacement[i] += -2.0 * self.q1.node_displacement[i] + gh * gk_d;
+                    q2.node_compression[i] += -2.0 * q1.node_compression[i] - gh * ft_c + gh * gk_c;
+                    q2.node_displacement[i] += -2.0 * q1.node_displacement[i] + gh * gk_d;
                 }
             }
         }

@@ -11,16 +11,7 @@ fn check(name: &str, rig: &Rig, cfg: &ClosedLoopConfig) -> ClosedLoopRun {
     assert_eq!(run.samples.len(), 70_000, "{name}: one sample per tick for 70 s");
     eprintln!("{name}: {} steps, {} selection changes", run.stats.steps, run.selection_changes);
     for m in run.step_metrics(&cfg.reference) {
-        eprintln!(
-            "  step {:>4.1} s {:.3} → {:.3} m: start delay {:?} s, settling {:?} s, overshoot {:.2} mm, final {:.4} m",
-            m.t,
-            m.from,
-            m.to,
-            m.start_delay,
-            m.settling_time,
-            m.overshoot * 1e3,
-            m.final_value
-        );
+        eprintln!("  {m}, final {:.4} m", m.final_value);
         assert!(m.start_delay.is_some_and(|d| d < 0.5), "{name}: step at {} s never started", m.t);
         assert!(m.settling_time.is_some(), "{name}: step at {} s never settled", m.t);
         assert!(
@@ -31,13 +22,7 @@ fn check(name: &str, rig: &Rig, cfg: &ClosedLoopConfig) -> ClosedLoopRun {
         );
     }
     for h in run.hold_metrics(&cfg.reference) {
-        eprintln!(
-            "  hold {:>4.1}–{:>4.1} s at {:.3} m: steady-state error {:+.2} mm",
-            h.start,
-            h.end,
-            h.reference,
-            h.steady_state_error * 1e3
-        );
+        eprintln!("  {h}");
         assert!(h.steady_state_error.abs() < 3e-3, "{name}: hold at {} s: error {} m", h.start, h.steady_state_error);
     }
     eprintln!(

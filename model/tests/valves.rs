@@ -2,7 +2,7 @@
 
 use model::components::node::Volume;
 use model::components::seat_valve::SeatValve;
-use model::network::{ElementKind, Network, Port};
+use model::network::{ElementKind, Network};
 use model::rig::reference::ufsc;
 use model::rig::{CheckValveParams, Valve};
 use model::solver::{Integrator, SolverOptions};
@@ -51,7 +51,6 @@ fn flow_crossings(valve: Valve, energise_first: bool) -> (f64, f64, f64, f64) {
         let (ta, qa, tb, qb) = (w[0].0, w[0].1, w[1].0, w[1].1);
         ta + (target - qa) / (qb - qa) * (tb - ta) - t_cmd
     };
-    let _ = Port::Node(0);
     (cross(0.1), cross(0.9), q0, q1)
 }
 

@@ -148,24 +148,10 @@ fn main() {
         }
     }
     for m in run.step_metrics(&cfg.reference) {
-        eprintln!(
-            "  step at {:>4.1} s {:.3} → {:.3} m: start delay {}, settling (2 %) {}, overshoot {:.2} mm",
-            m.t,
-            m.from,
-            m.to,
-            m.start_delay.map_or("—".into(), |d| format!("{:.0} ms", d * 1e3)),
-            m.settling_time.map_or("not settled".into(), |d| format!("{:.2} s", d)),
-            m.overshoot * 1e3
-        );
+        eprintln!("  {m}");
     }
     for h in run.hold_metrics(&cfg.reference) {
-        eprintln!(
-            "  hold {:>4.1}–{:>4.1} s at {:.3} m: steady-state error {:+.2} mm",
-            h.start,
-            h.end,
-            h.reference,
-            h.steady_state_error * 1e3
-        );
+        eprintln!("  {h}");
     }
     println!(
         "{{\"experiment\":\"position-load\",\"simulated_s\":{:.1},\"wall_s\":{:.4},\"realtime_factor\":{:.1},\"refinement\":{{\"x_rms_m\":{:.3e},\"p_rms_pa\":{:.1}}}}}",

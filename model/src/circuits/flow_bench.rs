@@ -6,7 +6,7 @@
 
 use crate::components::node::Volume;
 use crate::components::seat_valve::SeatValve;
-use crate::network::{ElementKind, Network, Port};
+use crate::network::{ElementKind, Network};
 use crate::rig::{Rig, Valve};
 use crate::solver::{Integrator, SolverError, SolverOptions};
 
@@ -81,7 +81,6 @@ impl FlowBench {
     pub fn state(&self) -> FlowBenchState {
         let y = &self.integ.y;
         let q = self.net.element_flows(self.integ.t, y);
-        let _ = Port::Node(0);
         FlowBenchState {
             t: self.integ.t,
             p_v1: y[0],

@@ -3,7 +3,7 @@
 //! delivered flow through that valve, so `q_leak = D·n − q_measured`.
 
 use crate::components::node::Volume;
-use crate::network::{ElementKind, Network, Port};
+use crate::network::{ElementKind, Network};
 use crate::rig::{ReliefParams, Rig};
 use crate::solver::{Integrator, SolverError, SolverOptions};
 
@@ -51,7 +51,6 @@ impl LeakageBench {
         net.pump_speed = rig.pump.speed;
         let y = vec![setup.tank_pressure + p_set; net.state_len()];
         let integ = Integrator::new(&net, 0.0, y, opts);
-        let _ = Port::Node(0);
         LeakageBench { net, integ, relief, gain: setup.valve_gain }
     }
 
