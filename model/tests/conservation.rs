@@ -72,6 +72,7 @@ fn volume_balance_of_every_node_closes() {
         let disp = q.node_displacement[i];
         let residual = inflow - comp - disp;
         let scale = throughput.max(comp.abs()).max(disp.abs()).max(1e-12);
+        eprintln!("node {}: relative residual {:.1e}", node.name, residual.abs() / scale);
         assert!(residual.abs() <= 1e-9 * scale, "node {}: residual {residual:e} m³ of {scale:e} m³", node.name);
         // Displacement against the geometry; compression of fixed volumes against V/β·Δp.
         let (v0, _) = node.volume.at(x0);

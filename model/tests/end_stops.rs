@@ -33,6 +33,13 @@ fn full_speed_into_both_stops_stays_finite_inside_and_below_relief() {
             }
             hit |= s.at_stop;
         }
+        eprintln!(
+            "{}: stop reached, x = {:.6} m, highest chamber/line pressure {:.1} bar (bound {:.1} bar)",
+            entry.chamber_mode.name(),
+            bench.state().x,
+            bench.state().p_chambers.iter().chain([bench.state().p_line].iter()).fold(0.0f64, |a, b| a.max(*b)) / 1e5,
+            bound / 1e5
+        );
         assert!(hit, "{}: the rod never reached the stop", entry.chamber_mode.name());
         assert!(bench.integ.stats.stop_contacts >= 1);
     }

@@ -27,6 +27,7 @@ fn constant_velocity_gives_the_steady_state_force_both_directions() {
         }
         let f = lugre::eval(&set, v, z).force;
         let want = steady(set.f_s, set.f_c, set.v_s, set.alpha, set.sigma2, v);
+        eprintln!("v = {v:+.3} m/s: relative error {:.2e}", (f - want).abs() / want.abs());
         assert!((f - want).abs() <= 1e-3 * want.abs(), "v = {v}: {f} N vs {want} N");
         assert!((lugre::steady_state_force(&rig.friction, v) - want).abs() < 1e-9 * want.abs());
     }

@@ -33,6 +33,7 @@ fn every_moving_entry_reaches_its_nominal_velocity_and_force_balance() {
     let set = VelocitySet::from_rig(&rig);
     let load = 5e3;
     let mut checked = 0;
+    let (mut worst_v, mut worst_p): (f64, f64) = (0.0, 0.0);
     for e in set.entries.iter().filter(|e| !e.is_stop()) {
         let dir = e.chamber_mode.direction();
         let x0 = if dir > 0.0 { 0.01 } else { 0.19 };
@@ -48,6 +49,7 @@ fn every_moving_entry_reaches_its_nominal_velocity_and_force_balance() {
         let s = bench.state();
         let v = (s.x - xa) / (t_b - t_a);
         let rel = (v - e.velocity).abs() / e.velocity.abs();
+        worst_v = worst_v.max(rel);
         assert!(
             rel < 0.005,
             "entry {} {} {}: v = {v:.5} m/s, nominal {:.5} ({:.3} %)",
@@ -71,6 +73,7 @@ fn every_moving_entry_reaches_its_nominal_velocity_and_force_balance() {
         let p_w = (load + ret_force) / a_ef;
         assert!((a_ef - e.area).abs() < 1e-12);
         let relp = (p_supplied - p_w).abs() / p_w;
+        worst_p = worst_p.max(relp);
         assert!(
             relp < 0.01,
             "entry {}: supplied {:.2} bar, force balance {:.2} bar",
@@ -80,5 +83,6 @@ fn every_moving_entry_reaches_its_nominal_velocity_and_force_balance() {
         );
         checked += 1;
     }
+    eprintln!("worst velocity error {:.4} %, worst force-balance error {:.4} %", worst_v * 100.0, worst_p * 100.0);
     assert_eq!(checked, 42);
 }

@@ -65,6 +65,12 @@ fn flow_follows_delay_plus_second_order_motion() {
             let (delay, omega) = if energise { (p.t_sod, p.omega_on) } else { (p.t_scd, p.omega_off) };
             let want10 = delay + u10 / omega;
             let want_rise = (u90 - u10) / omega;
+            eprintln!(
+                "{} energise={energise}: t10 error {:.2e} s, 10–90 error {:.2e} s",
+                valve.name(),
+                t10 - want10,
+                (t90 - t10) - want_rise
+            );
             assert!((t10 - want10).abs() < 1e-4, "{} energise={energise}: t10 {t10:.6} vs {want10:.6}", valve.name());
             assert!(
                 ((t90 - t10) - want_rise).abs() < 1e-4,
