@@ -115,10 +115,7 @@ pub fn run(args: RunArgs) -> Result<(), Failure> {
     };
 
     // The reference must stay within the stroke.
-    let n = (cfg.duration / 0.01).ceil() as usize;
-    let (lo, hi) = (0..=n)
-        .map(|k| cfg.reference.value(k as f64 * 0.01))
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| (lo.min(x), hi.max(x)));
+    let (lo, hi) = crate::cmd_simulate::reference_range(&cfg);
     if lo < 0.0 || hi > rig.cylinder.stroke {
         return Err(Failure::input(format!(
             "{}: key reference: the rod would move over {:.1}–{:.1} mm; expected within the stroke 0–{:.1} mm of rig {:?}",

@@ -19,7 +19,7 @@
 
 use crate::backend::calibration::ScanCalibration;
 use crate::backend::sim::SimBackend;
-use crate::backend::{Backend, Scan};
+use crate::backend::{Backend, BackendError, Scan};
 use bench::recording::{self as rec, EventKind, Mode, RecordingWriter};
 use model::controller::Controller;
 use model::experiment::Profile;
@@ -153,6 +153,45 @@ fn push(w: &mut RecordingWriter, speed: Speed, m: impl Into<rec::Message>) {
     w.push(m);
 }
 
+/// Records a backend failure at `t` (the run stops after it).
+fn backend_failure(w: &mut RecordingWriter, speed: Speed, trips: &mut Vec<Trip>, t: f64, e: &BackendError) {
+    let message = e.to_string();
+    push(w, speed, rec::Event::new(t, EventKind::Trip, "backend_failure").with("message", message.clone()));
+    trips.push(Trip { t, name: "backend_failure".into(), detail: message });
+}
+
+/// The trip event of this tick's calibrated scan, if any: the first channel with a
+/// calibration fault or a pressure above `limit`.
+fn safety_trip(
+    t: f64,
+    cal: &[Result<f64, crate::backend::calibration::Fault>],
+    channels: &[String],
+    is_pressure: &[bool],
+    limit: f64,
+) -> Option<rec::Event> {
+    for ((c, ch), &pressure) in cal.iter().zip(channels).zip(is_pressure) {
+        match c {
+            Err(f) => {
+                return Some(
+                    rec::Event::new(t, EventKind::Trip, "sensor_fault")
+                        .with("channel", ch.as_str())
+                        .with("fault", f.to_string()),
+                )
+            }
+            Ok(p) if pressure && *p > limit => {
+                return Some(
+                    rec::Event::new(t, EventKind::Trip, "pressure_limit")
+                        .with("channel", ch.as_str())
+                        .with("value", *p)
+                        .with("limit", limit),
+                )
+            }
+            Ok(_) => {}
+        }
+    }
+    None
+}
+
 /// Runs a closed-loop position experiment on `backend`, logging to `writer` (which
 /// the caller creates with the backend's channels and finishes afterwards).
 pub fn run_position<B: Plant>(
@@ -171,8 +210,8 @@ pub fn run_position<B: Plant>(
     let mut cal = Vec::with_capacity(n_ch);
     let mut values = vec![f64::NAN; n_ch];
     let mut periods: Vec<u32> = Vec::with_capacity(ticks as usize);
-    let ticks_per_s = (1.0 / period).round().max(1.0) as usize;
-    let mut second: Vec<u32> = Vec::with_capacity(ticks_per_s);
+    let ticks_per_s = (1.0 / period).round().max(1.0) as u64;
+    let mut second: Vec<u32> = Vec::with_capacity(ticks_per_s as usize);
     let mut overruns = 0u64;
     let mut second_overruns = 0u64;
     let mut trips: Vec<Trip> = Vec::new();
@@ -217,45 +256,17 @@ pub fn run_position<B: Plant>(
 
         // 1. Acquire.
         if let Err(e) = backend.read_scan(&mut scan) {
-            trips.push(Trip { t, name: "backend_failure".into(), detail: e.to_string() });
-            push(writer, speed, rec::Event::new(t, EventKind::Trip, "backend_failure").with("message", e.to_string()));
+            backend_failure(writer, speed, &mut trips, t, &e);
             break;
         }
         // 2. Calibrate.
         plan.calibration.apply(&scan.raw, &mut cal);
         for (v, c) in values.iter_mut().zip(&cal) {
-            *v = match c {
-                Ok(x) => *x,
-                Err(_) => f64::NAN,
-            };
+            *v = *c.as_ref().unwrap_or(&f64::NAN);
         }
         // 3. Safety.
         if mode == Mode::Run {
-            let mut trip: Option<rec::Event> = None;
-            for (i, c) in cal.iter().enumerate() {
-                let ch = &caps.channels[i];
-                match c {
-                    Err(f) => {
-                        trip = Some(
-                            rec::Event::new(t, EventKind::Trip, "sensor_fault")
-                                .with("channel", ch.as_str())
-                                .with("fault", f.to_string()),
-                        );
-                        break;
-                    }
-                    Ok(p) if plan.is_pressure[i] && *p > options.pressure_limit => {
-                        trip = Some(
-                            rec::Event::new(t, EventKind::Trip, "pressure_limit")
-                                .with("channel", ch.as_str())
-                                .with("value", *p)
-                                .with("limit", options.pressure_limit),
-                        );
-                        break;
-                    }
-                    Ok(_) => {}
-                }
-            }
-            if let Some(ev) = trip {
+            if let Some(ev) = safety_trip(t, &cal, &caps.channels, &plan.is_pressure, options.pressure_limit) {
                 let detail = format!("{} {}", ev.name, serde_json::Value::Object(ev.data.clone()));
                 trips.push(Trip { t, name: ev.name.clone(), detail });
                 push(writer, speed, ev);
@@ -272,15 +283,11 @@ pub fn run_position<B: Plant>(
         let commands = if mode == Mode::Run { out.commands } else { [false; 11] };
         // 5. Actuate.
         if let Err(e) = backend.write_command(&commands) {
-            trips.push(Trip { t, name: "backend_failure".into(), detail: e.to_string() });
-            push(writer, speed, rec::Event::new(t, EventKind::Trip, "backend_failure").with("message", e.to_string()));
+            backend_failure(writer, speed, &mut trips, t, &e);
             break;
         }
         // 6. Log.
-        let mut valves = [0u8; 11];
-        for (v, c) in valves.iter_mut().zip(commands) {
-            *v = c as u8;
-        }
+        let valves = commands.map(u8::from);
         push(writer, speed, rec::Sensors::new(k, t, &values));
         push(writer, speed, rec::Command { seq: k, t, valves, mode });
         push(
@@ -309,7 +316,7 @@ pub fn run_position<B: Plant>(
             overruns += 1;
             second_overruns += 1;
         }
-        if (k + 1) % ticks_per_s as u64 == 0 {
+        if (k + 1) % ticks_per_s == 0 {
             let (p50, p99, max) = percentiles(&mut second);
             second.clear();
             push(

@@ -1,10 +1,20 @@
 //! `daq export` and `daq recover` from the command line: files written, exit codes,
 //! messages that name the file.
 
+mod common;
+
 use assert_cmd::Command;
 use bench::recording::{synthetic, Recording, RecordingWriter};
+use common::daq;
 use predicates::prelude::*;
 use std::path::Path;
+
+/// `daq export <input> --format <fmt> --out <out>`.
+fn export(input: &Path, fmt: &str, out: &Path) -> Command {
+    let mut cmd = daq();
+    cmd.args(["export", input.to_str().unwrap(), "--format", fmt, "--out", out.to_str().unwrap()]);
+    cmd
+}
 
 fn write_run(path: &Path, seconds: f64) {
     let run = synthetic::run(seconds, 1_700_000_000_000_000_000, 9);
@@ -25,12 +35,7 @@ fn export_writes_one_file_per_topic() {
     write_run(&f, 2.0);
     for fmt in ["csv", "parquet"] {
         let out = dir.path().join(fmt);
-        Command::cargo_bin("daq")
-            .unwrap()
-            .args(["export", f.to_str().unwrap(), "--format", fmt, "--out", out.to_str().unwrap()])
-            .assert()
-            .success()
-            .stdout(predicate::str::is_empty());
+        export(&f, fmt, &out).assert().success().stdout(predicate::str::is_empty());
         for t in ["sensors", "command", "controller", "setpoint", "events", "health"] {
             assert!(out.join(format!("{t}.{fmt}")).exists(), "{t}.{fmt}");
         }
@@ -45,9 +50,7 @@ fn export_of_bad_input_exits_2_naming_the_file() {
     let dir = tempfile::tempdir().unwrap();
     let f = dir.path().join("junk.mcap");
     std::fs::write(&f, b"this is not a recording").unwrap();
-    Command::cargo_bin("daq")
-        .unwrap()
-        .args(["export", f.to_str().unwrap(), "--format", "csv", "--out", dir.path().join("o").to_str().unwrap()])
+    export(&f, "csv", &dir.path().join("o"))
         .assert()
         .code(2)
         .stderr(predicate::str::contains("junk.mcap").and(predicate::str::contains("not an MCAP file")));
@@ -62,14 +65,11 @@ fn recover_rebuilds_a_cut_file() {
     let active = dir.path().join("cut.mcap.active");
     std::fs::write(&active, &data[..data.len() / 2]).unwrap();
     // Export refuses a truncated file and says what to do.
-    Command::cargo_bin("daq")
-        .unwrap()
-        .args(["export", active.to_str().unwrap(), "--format", "csv", "--out", dir.path().join("o").to_str().unwrap()])
+    export(&active, "csv", &dir.path().join("o"))
         .assert()
         .code(2)
         .stderr(predicate::str::contains("cut short").and(predicate::str::contains("daq recover")));
-    Command::cargo_bin("daq")
-        .unwrap()
+    daq()
         .args(["recover", active.to_str().unwrap()])
         .assert()
         .success()
@@ -77,18 +77,13 @@ fn recover_rebuilds_a_cut_file() {
     let rec = Recording::open(dir.path().join("cut.mcap")).unwrap();
     assert!(rec.complete && rec.sensors.len() > 500);
     // Never overwrites.
-    Command::cargo_bin("daq")
-        .unwrap()
+    daq()
         .args(["recover", active.to_str().unwrap()])
         .assert()
         .code(2)
         .stderr(predicate::str::contains("already exists"));
     // --out elsewhere works.
     let g = dir.path().join("g.mcap");
-    Command::cargo_bin("daq")
-        .unwrap()
-        .args(["recover", active.to_str().unwrap(), "--out", g.to_str().unwrap()])
-        .assert()
-        .success();
+    daq().args(["recover", active.to_str().unwrap(), "--out", g.to_str().unwrap()]).assert().success();
     assert_eq!(Recording::open(&g).unwrap().sensors, rec.sensors);
 }

@@ -1,20 +1,10 @@
 //! End-to-end tests of `daq rig check|velocities` on the documented rig and on
 //! broken copies of it.
 
-use assert_cmd::Command;
+mod common;
+
+use common::{daq, ufsc};
 use std::path::{Path, PathBuf};
-
-fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("daq/ sits in the workspace").to_path_buf()
-}
-
-fn ufsc() -> PathBuf {
-    workspace_root().join("rigs/ufsc-deha.toml")
-}
-
-fn daq() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_daq"))
-}
 
 /// Write the UFSC rig with one exact text replaced into `dir`, return its path and the
 /// 1-based line of `to` in it.

@@ -1,7 +1,10 @@
 //! End-to-end tests of `daq run` on the virtual rig.
 
+mod common;
+
 use assert_cmd::Command;
 use bench::recording::{EventKind, Recording};
+use common::{daq, ufsc};
 use predicates::str::contains;
 use std::path::{Path, PathBuf};
 
@@ -19,12 +22,11 @@ step = { to = "70 mm" }
 hold = { duration = "2.5 s" }
 "#;
 
-fn rig() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../rigs/ufsc-deha.toml")
-}
-
-fn daq() -> Command {
-    Command::cargo_bin("daq").unwrap()
+/// `daq run` of experiment file `exp` on the documented rig into `out`.
+fn run(exp: &Path, out: &Path) -> Command {
+    let mut cmd = daq();
+    cmd.args(["run", "--rig"]).arg(ufsc()).arg("--experiment").arg(exp).arg("--out").arg(out);
+    cmd
 }
 
 /// Runs the short experiment with `seed` into `dir/name.mcap`.
@@ -32,13 +34,7 @@ fn run_short(dir: &Path, name: &str, seed: u64) -> PathBuf {
     let exp = dir.join("short.toml");
     std::fs::write(&exp, SHORT).unwrap();
     let out = dir.join(format!("{name}.mcap"));
-    daq()
-        .args(["run", "--rig"])
-        .arg(rig())
-        .arg("--experiment")
-        .arg(&exp)
-        .arg("--out")
-        .arg(&out)
+    run(&exp, &out)
         .args(["--speed", "max", "--seed", &seed.to_string()])
         .assert()
         .success()
@@ -102,13 +98,7 @@ fn bad_experiment_key_is_exit_2_naming_file_and_key() {
     let dir = tempfile::tempdir().unwrap();
     let exp = dir.path().join("bad.toml");
     std::fs::write(&exp, SHORT.replace("duration = \"3 s\"", "duration = \"3 s\"\nspeed = 3")).unwrap();
-    daq()
-        .args(["run", "--rig"])
-        .arg(rig())
-        .arg("--experiment")
-        .arg(&exp)
-        .arg("--out")
-        .arg(dir.path().join("x.mcap"))
+    run(&exp, &dir.path().join("x.mcap"))
         .args(["--speed", "max"])
         .assert()
         .code(2)
@@ -122,23 +112,8 @@ fn unsupported_kind_and_hardware_backend_are_exit_2() {
     let exp = dir.path().join("fm.toml");
     std::fs::write(&exp, "kind = \"friction-map\"\nname = \"fm\"\n").unwrap();
     let out = dir.path().join("x.mcap");
-    daq()
-        .args(["run", "--rig"])
-        .arg(rig())
-        .arg("--experiment")
-        .arg(&exp)
-        .arg("--out")
-        .arg(&out)
-        .assert()
-        .code(2)
-        .stderr(contains("\"friction-map\" is not yet supported"));
-    daq()
-        .args(["run", "--rig"])
-        .arg(rig())
-        .arg("--experiment")
-        .arg(&exp)
-        .arg("--out")
-        .arg(&out)
+    run(&exp, &out).assert().code(2).stderr(contains("\"friction-map\" is not yet supported"));
+    run(&exp, &out)
         .args(["--backend", "hardware"])
         .assert()
         .code(2)
@@ -151,13 +126,7 @@ fn low_pressure_limit_trips_to_safe_state_and_exits_1() {
     let exp = dir.path().join("short.toml");
     std::fs::write(&exp, SHORT).unwrap();
     let out = dir.path().join("trip.mcap");
-    daq()
-        .args(["run", "--rig"])
-        .arg(rig())
-        .arg("--experiment")
-        .arg(&exp)
-        .arg("--out")
-        .arg(&out)
+    run(&exp, &out)
         .args(["--speed", "max", "--seed", "1", "--pressure-limit", "1 bar"])
         .assert()
         .code(1)

@@ -1,20 +1,9 @@
 //! End-to-end tests of `daq simulate` (the README quick start) on the documented rig
 //! and on a broken rig file.
 
-use assert_cmd::Command;
-use std::path::{Path, PathBuf};
+mod common;
 
-fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("daq/ sits in the workspace").to_path_buf()
-}
-
-fn ufsc() -> PathBuf {
-    workspace_root().join("rigs/ufsc-deha.toml")
-}
-
-fn daq() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_daq"))
-}
+use common::{daq, ufsc};
 
 #[test]
 fn no_load_experiment_on_the_documented_rig() {

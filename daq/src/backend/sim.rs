@@ -330,6 +330,12 @@ mod tests {
         })
     }
 
+    /// The valve commands of the forward F0 entry with all three pumps.
+    fn full_forward(vr: &VirtualRig) -> [bool; 11] {
+        let vs = VelocitySet::from_rig(&vr.truth.rig);
+        vs.entries.iter().find(|e| e.chamber_mode == ChamberMode::F0 && e.pumps == 0b111).unwrap().valve_commands()
+    }
+
     fn run(b: &mut SimBackend, n: usize) -> Vec<Scan> {
         (0..n)
             .map(|_| {
@@ -423,14 +429,13 @@ mod tests {
     #[test]
     fn forward_entry_moves_x_forward() {
         let vr = twin();
-        let vs = VelocitySet::from_rig(&vr.truth.rig);
-        let e = vs.entries.iter().find(|e| e.chamber_mode == ChamberMode::F0 && e.pumps == 0b111).unwrap();
+        let forward = full_forward(vr);
         let mut b = SimBackend::new(vr, 1, 0.05, 0.0).unwrap();
         let cal = calibration();
         let ix = b.capabilities().channel("x").unwrap();
         let x_of = |s: &Scan| cal.channels[ix].to_si(s.raw[ix]).unwrap();
         let first = run(&mut b, 5);
-        b.write_command(&e.valve_commands()).unwrap();
+        b.write_command(&forward).unwrap();
         let last = run(&mut b, 300);
         let x0 = first.iter().map(x_of).sum::<f64>() / 5.0;
         let x1 = last[290..].iter().map(x_of).sum::<f64>() / 10.0;
@@ -480,11 +485,10 @@ mod tests {
     #[test]
     fn blocked_line_builds_overpressure() {
         let vr = twin();
-        let vs = VelocitySet::from_rig(&vr.truth.rig);
-        let e = vs.entries.iter().find(|e| e.chamber_mode == ChamberMode::F0 && e.pumps == 0b111).unwrap();
+        let forward = full_forward(vr);
         let mut b = SimBackend::new(vr, 9, 0.1, 0.0).unwrap();
         b.inject(Fault::BlockedLine);
-        b.write_command(&e.valve_commands()).unwrap();
+        b.write_command(&forward).unwrap();
         let scans = run(&mut b, 250);
         let cal = calibration();
         let ip = b.capabilities().channel("p_S").unwrap();
