@@ -19,23 +19,27 @@ fn env_f64(name: &str, default: f64) -> f64 {
     std::env::var(name).ok().and_then(|s| s.parse().ok()).unwrap_or(default)
 }
 
+/// A JSON object holding `seq` and `t`, the first two fields of the per-tick topics.
+fn seq_t(seq: u64, t: f64) -> serde_json::Map<String, serde_json::Value> {
+    let mut o = serde_json::Map::new();
+    o.insert("seq".into(), serde_json::json!(seq));
+    o.insert("t".into(), serde_json::json!(t));
+    o
+}
+
 /// The same message as a serde_json value (for the serialisation baseline).
 fn as_value(m: &Message, channels: &[String]) -> serde_json::Value {
     use serde_json::json;
     match m {
         Message::Sensors(s) => {
-            let mut o = serde_json::Map::new();
-            o.insert("seq".into(), json!(s.seq));
-            o.insert("t".into(), json!(s.t));
+            let mut o = seq_t(s.seq, s.t);
             for (k, c) in channels.iter().enumerate() {
                 o.insert(c.clone(), json!(s.values[k]));
             }
             serde_json::Value::Object(o)
         }
         Message::Command(c) => {
-            let mut o = serde_json::Map::new();
-            o.insert("seq".into(), json!(c.seq));
-            o.insert("t".into(), json!(c.t));
+            let mut o = seq_t(c.seq, c.t);
             for (k, v) in VALVES.iter().enumerate() {
                 o.insert(v.to_string(), json!(c.valves[k]));
             }

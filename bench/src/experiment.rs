@@ -21,6 +21,7 @@
 //! Quantities are unit strings ([`crate::units`]) or bare SI numbers. Unknown keys are
 //! errors; errors name the file, the line and the key.
 
+use crate::rigfile::reader::{dotted, Source};
 use crate::units::{self, Kind};
 use model::experiment::{ClosedLoopConfig, Profile, Segment};
 use model::rig::{ControllerParams, Edge, UnitDelays};
@@ -265,26 +266,17 @@ pub fn parse(text: &str, path: &Path) -> Result<Experiment, ExperimentError> {
 struct Src<'a> {
     path: &'a Path,
     text: &'a str,
-    starts: Vec<usize>,
-}
-
-fn dotted(parent: &str, k: &str) -> String {
-    if parent.is_empty() {
-        k.to_string()
-    } else {
-        format!("{parent}.{k}")
-    }
+    /// The rig-file reader's line index.
+    lines: Source<'a>,
 }
 
 impl<'a> Src<'a> {
     fn new(path: &'a Path, text: &'a str) -> Src<'a> {
-        let mut starts = vec![0];
-        starts.extend(text.match_indices('\n').map(|(i, _)| i + 1));
-        Src { path, text, starts }
+        Src { path, text, lines: Source::new(path, text) }
     }
 
     fn line(&self, offset: usize) -> usize {
-        self.starts.partition_point(|&s| s <= offset).max(1)
+        self.lines.line(offset)
     }
 
     fn err(&self, line: usize, key: &str, message: String) -> ExperimentError {

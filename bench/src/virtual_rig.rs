@@ -17,6 +17,7 @@
 //! Electrical ("raw") values are in the units the acquisition hardware reports:
 //! **mA** for 4–20 mA transmitters, **V** for 0–10 V ones.
 
+use crate::rigfile::reader::{dotted, Source};
 use crate::rigfile::{self, Location, RigError, RigFile, SensorSpec, Signal};
 use crate::units::{self, Kind};
 use std::path::{Path, PathBuf};
@@ -278,38 +279,28 @@ fn expectation(kind: Kind) -> String {
     }
 }
 
-/// Sensor-model file text with a line index, for error locations.
+/// Sensor-model file text with a line index (the rig-file reader's), for error
+/// locations.
 struct Src<'t> {
-    path: &'t Path,
+    lines: Source<'t>,
     text: &'t str,
-    starts: Vec<usize>,
 }
 
 impl<'t> Src<'t> {
     fn new(path: &'t Path, text: &'t str) -> Src<'t> {
-        let mut starts = vec![0];
-        starts.extend(text.match_indices('\n').map(|(i, _)| i + 1));
-        Src { path, text, starts }
+        Src { lines: Source::new(path, text), text }
     }
 
     fn line(&self, offset: usize) -> usize {
-        self.starts.partition_point(|&s| s <= offset).max(1)
+        self.lines.line(offset)
     }
 
     fn at(&self, line: usize, key: impl Into<String>) -> Box<Location> {
-        Box::new(Location { file: self.path.to_path_buf(), line, key: key.into() })
+        self.lines.at(line, key)
     }
 
     fn key_line(&self, t: &dyn TableLike, k: &str) -> usize {
         t.get_key_value(k).and_then(|(key, _)| key.span()).map(|s| self.line(s.start)).unwrap_or(1)
-    }
-
-    fn dotted(parent: &str, k: &str) -> String {
-        if parent.is_empty() {
-            k.to_string()
-        } else {
-            format!("{parent}.{k}")
-        }
     }
 
     fn raw(&self, v: &Value) -> String {
@@ -320,7 +311,7 @@ impl<'t> Src<'t> {
         for (k, _) in t.iter() {
             if !allowed.contains(&k) {
                 return Err(VirtualRigError::Unknown {
-                    at: self.at(self.key_line(t, k), Self::dotted(parent, k)),
+                    at: self.at(self.key_line(t, k), dotted(parent, k)),
                     allowed: allowed.join(", "),
                 });
             }
@@ -336,7 +327,7 @@ impl<'t> Src<'t> {
         k: &str,
         allowed: &[&str],
     ) -> Result<&'d dyn TableLike, VirtualRigError> {
-        let key = Self::dotted(parent, k);
+        let key = dotted(parent, k);
         match t.get(k) {
             None => Err(VirtualRigError::Missing { at: self.at(1, key.clone()), expected: format!("a table [{key}]") }),
             Some(item) => match item.as_table_like() {
@@ -363,7 +354,7 @@ impl<'t> Src<'t> {
         k: &str,
         kind: Kind,
     ) -> Result<Option<f64>, VirtualRigError> {
-        let key = Self::dotted(parent, k);
+        let key = dotted(parent, k);
         let Some(item) = t.get(k) else { return Ok(None) };
         let at = || self.at(self.key_line(t, k), key.clone());
         let bad =
@@ -383,7 +374,7 @@ impl<'t> Src<'t> {
 
     fn quantity(&self, t: &dyn TableLike, parent: &str, k: &str, kind: Kind) -> Result<f64, VirtualRigError> {
         self.quantity_opt(t, parent, k, kind)?.ok_or_else(|| VirtualRigError::Missing {
-            at: self.at(self.table_line(t), Self::dotted(parent, k)),
+            at: self.at(self.table_line(t), dotted(parent, k)),
             expected: expectation(kind),
         })
     }
@@ -394,7 +385,7 @@ impl<'t> Src<'t> {
     }
 
     fn bits(&self, t: &dyn TableLike, parent: &str, k: &str) -> Result<u32, VirtualRigError> {
-        let key = Self::dotted(parent, k);
+        let key = dotted(parent, k);
         match t.get(k) {
             None => Err(VirtualRigError::Missing {
                 at: self.at(self.table_line(t), key),

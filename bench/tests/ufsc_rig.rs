@@ -184,21 +184,16 @@ fn file_equals_the_code_built_reference_rig() {
     let file = load().rig;
     let code = model::rig::reference::ufsc();
     // Field by field first, so a failure names the field that differs.
-    assert_eq!(file.name, code.name, "name");
-    assert_eq!(file.fluid, code.fluid, "fluid");
-    assert_eq!(file.cylinder, code.cylinder, "cylinder");
-    assert_eq!(file.mass, code.mass, "mass");
-    assert_eq!(file.friction, code.friction, "friction");
-    assert_eq!(file.pump, code.pump, "pump");
+    macro_rules! same_fields {
+        ($($field:ident),*) => {$(
+            assert_eq!(file.$field, code.$field, stringify!($field));
+        )*};
+    }
+    same_fields!(name, fluid, cylinder, mass, friction, pump);
     for v in Valve::ALL {
         assert_eq!(file.valve(v), code.valve(v), "valve {}", v.name());
     }
-    assert_eq!(file.pump_check, code.pump_check, "pump_check");
-    assert_eq!(file.anticavitation_check, code.anticavitation_check, "anticavitation_check");
-    assert_eq!(file.relief, code.relief, "relief");
-    assert_eq!(file.volumes, code.volumes, "volumes");
-    assert_eq!(file.tank_pressure, code.tank_pressure, "tank_pressure");
-    assert_eq!(file.controller, code.controller, "controller");
+    same_fields!(pump_check, anticavitation_check, relief, volumes, tank_pressure, controller);
     // And as a whole (catches a field added to `Rig` but not listed above).
     assert_eq!(file, code);
 }

@@ -20,7 +20,7 @@
 
 mod build;
 mod error;
-mod reader;
+pub(crate) mod reader;
 mod sensors;
 #[cfg(test)]
 mod tests;

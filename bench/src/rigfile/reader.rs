@@ -11,6 +11,15 @@ use std::ops::Range;
 use std::path::Path;
 use toml_edit::{Array, Item, TableLike, Value};
 
+/// Dotted key of `k` in the table at `parent` (`""` for the root).
+pub(crate) fn dotted(parent: &str, k: &str) -> String {
+    if parent.is_empty() {
+        k.to_string()
+    } else {
+        format!("{parent}.{k}")
+    }
+}
+
 /// The text of the rig file with a line index.
 pub(crate) struct Source<'t> {
     path: &'t Path,
@@ -199,11 +208,7 @@ impl<'t> Section<'t> {
 
     /// Dotted key of a child.
     pub(crate) fn key(&self, k: &str) -> String {
-        if self.path.is_empty() {
-            k.to_string()
-        } else {
-            format!("{}.{k}", self.path)
-        }
+        dotted(&self.path, k)
     }
 
     /// Line of a key of this section (the section's line if absent).
