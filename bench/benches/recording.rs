@@ -134,21 +134,8 @@ fn main() {
     );
 
     // Uncompressed MCAP with the mcap crate directly (no queue, no thread): container cost.
-    let payloads: Vec<(usize, Vec<u8>)> = msgs
-        .iter()
-        .zip(&values)
-        .map(|(m, v)| {
-            let k = match m {
-                Message::Sensors(_) => 0,
-                Message::Command(_) => 1,
-                Message::Controller(_) => 2,
-                Message::Setpoint(_) => 3,
-                Message::Event(_) => 4,
-                Message::Health(_) => 5,
-            };
-            (k, serde_json::to_vec(v).unwrap())
-        })
-        .collect();
+    let payloads: Vec<(usize, Vec<u8>)> =
+        msgs.iter().zip(&values).map(|(m, v)| (m.topic_index(), serde_json::to_vec(v).unwrap())).collect();
     let raw = dir.path().join("raw.mcap");
     let t0 = Instant::now();
     {

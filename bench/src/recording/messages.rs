@@ -347,6 +347,21 @@ pub enum Message {
 }
 
 impl Message {
+    /// Index of the message's topic in FORMAT.md's topic order (sensors = 0 … health = 5).
+    #[inline]
+    pub fn topic_index(&self) -> usize {
+        match self {
+            Message::Sensors(_) => 0,
+            Message::Command(_) => 1,
+            Message::Controller(_) => 2,
+            Message::Setpoint(_) => 3,
+            Message::Event(_) => 4,
+            Message::Health(_) => 5,
+        }
+    }
+}
+
+impl Message {
     /// The message's `t`.
     pub fn t(&self) -> f64 {
         match self {

@@ -287,14 +287,7 @@ impl RecordingWriter {
     #[inline]
     pub fn push(&mut self, message: impl Into<Message>) -> bool {
         let m = message.into();
-        let topic = match &m {
-            Message::Sensors(_) => 0,
-            Message::Command(_) => 1,
-            Message::Controller(_) => 2,
-            Message::Setpoint(_) => 3,
-            Message::Event(_) => 4,
-            Message::Health(_) => 5,
-        };
+        let topic = m.topic_index();
         match self.producer.push(m) {
             Ok(()) => true,
             Err(_) => {
