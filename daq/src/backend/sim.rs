@@ -170,14 +170,17 @@ impl SimBackend {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut chains = Vec::with_capacity(vr.sensors.len());
         let mut sources = Vec::with_capacity(vr.sensors.len());
+        let mut channels = Vec::with_capacity(vr.sensors.len());
+        // The instruments of the identification benches (p_v1, p_v2, q_m) are not
+        // fitted to the DEHA bench: its scan has the channels the circuit provides.
         for m in &vr.sensors {
-            let src = Source::of(&m.spec.name)
-                .ok_or_else(|| BackendError::UnsupportedChannel { backend: "sim", channel: m.spec.name.clone() })?;
+            let Some(src) = Source::of(&m.spec.name) else { continue };
             sources.push(src);
             chains.push(SensorChain::new(m.clone(), PERIOD, &mut rng)?);
+            channels.push(m.spec.name.clone());
         }
         let caps = Capabilities {
-            channels: vr.sensors.iter().map(|m| m.spec.name.clone()).collect(),
+            channels,
             valves: [true; 11],
             period: PERIOD,
         };

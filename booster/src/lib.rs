@@ -1,0 +1,1 @@
+//! CAN protocol of the valve booster boards (skeleton; see issue 7).

@@ -1,0 +1,1 @@
+//! FFI bindings to comedilib (skeleton; see issue 7).

@@ -1,0 +1,1 @@
+//! Identification of component parameters from recordings (skeleton; see issue 5).

@@ -1,0 +1,1 @@
+//! Validation of the model against recordings (skeleton; see issue 6).
