@@ -1,6 +1,10 @@
 //! Experiment files (`experiments/*.toml`): what a run does on the bench.
 //!
-//! This slice supports `kind = "position"` (closed-loop position experiments):
+//! Kinds: `position` (closed-loop position, below), `velocity-open-loop`,
+//! `friction-map`, `flow-coefficient`, `valve-timing`, `pump-leakage` (the
+//! identification sequences; their keys are the fields of the structs
+//! [`VelocityOpenLoopExperiment`] … [`PumpLeakageExperiment`], quantities as unit
+//! strings, lists as TOML arrays; see `experiments/*.toml`). A position experiment:
 //!
 //! ```toml
 //! kind = "position"
@@ -24,7 +28,7 @@
 use crate::rigfile::reader::{dotted, Source};
 use crate::units::{self, Kind};
 use model::experiment::{ClosedLoopConfig, Profile, Segment};
-use model::rig::{ControllerParams, Edge, UnitDelays};
+use model::rig::{ControllerParams, Edge, UnitDelays, Valve};
 use model::solver::SolverOptions;
 use model::Rig;
 use std::fmt;
@@ -152,11 +156,117 @@ impl PositionExperiment {
     }
 }
 
+/// Open-loop velocity test (`kind = "velocity-open-loop"`): each velocity-set entry
+/// held until steady, no load.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VelocityOpenLoopExperiment {
+    /// Velocity-set indices to hold, in order (`indices`; default every moving entry).
+    pub indices: Option<Vec<usize>>,
+    /// Longest hold of one entry [s] (`hold`, default 2 s).
+    pub hold: f64,
+    /// Travel window (x_low, x_high) [m] (`travel`, default 20–180 mm).
+    pub travel: (f64, f64),
+    /// Pause at rest after each hold [s] (`rest`, default 0.3 s).
+    pub rest: f64,
+    /// Reservoir pressure [Pa]; `None` = the rig's.
+    pub tank_pressure: Option<f64>,
+    /// Controller overrides (for the return moves between holds).
+    pub controller: ControllerOverrides,
+}
+
+/// Friction map (`kind = "friction-map"`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrictionMapExperiment {
+    /// Pressure on A and C [Pa] (`p_AC`).
+    pub p_ac: f64,
+    /// Driving forces |F_h| [N] (`drive`), each used forward and backward.
+    pub drive: Vec<f64>,
+    /// Longest window [s] (`hold`, default 2 s).
+    pub hold: f64,
+    /// Travel window [m] (`travel`, default 20–180 mm).
+    pub travel: (f64, f64),
+    /// Force of the return moves [N] (`return_drive`, default 800 N).
+    pub return_drive: f64,
+    /// Supply restriction [m³/(s·Pa^0.5)] (`supply_k`, default 2e-7).
+    pub supply_k: f64,
+}
+
+/// Valve flow coefficient (`kind = "flow-coefficient"`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlowCoefficientExperiment {
+    /// Valves under test (`valves`, names as in `deha.Command`).
+    pub valves: Vec<Valve>,
+    /// Directions (`directions`, `"12"`/`"21"`; default both): `true` = 1 → 2.
+    pub directions: Vec<bool>,
+    /// Bench flows [m³/s] (`flows`).
+    pub flows: Vec<f64>,
+    /// Length of each window [s] (`hold`, default 1 s).
+    pub hold: f64,
+    /// Valve open with no flow before each set-up [s] (`rest`, default 0.2 s).
+    pub rest: f64,
+}
+
+/// Valve response times (`kind = "valve-timing"`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValveTimingExperiment {
+    /// Valves under test (`valves`).
+    pub valves: Vec<Valve>,
+    /// Bench flow [m³/s] (`flow`, default 14 L/min = 70 % of the LCU rating).
+    pub flow: f64,
+    /// Bypass relief setting [Pa] (`bypass_pressure`, default 40 bar).
+    pub bypass_pressure: f64,
+    /// Energise/de-energise pairs per valve (`cycles`, default 5).
+    pub cycles: usize,
+    /// Time energised [s] (`on_time`, default 0.2 s).
+    pub on_time: f64,
+    /// Time de-energised [s] (`off_time`, default 0.2 s).
+    pub off_time: f64,
+    /// Settling before the first edge [s] (`settle`, default 0.3 s).
+    pub settle: f64,
+}
+
+/// Pump leakage (`kind = "pump-leakage"`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PumpLeakageExperiment {
+    /// Pumps under test, 0-based (`pumps`, 1-based in the file; default all).
+    pub pumps: Vec<usize>,
+    /// Pressure settings [Pa] (`pressures`).
+    pub pressures: Vec<f64>,
+    /// Length of each window [s] (`hold`, default 1 s).
+    pub hold: f64,
+    /// Run-in before the first window of a pump [s] (`rest`, default 0.5 s).
+    pub rest: f64,
+}
+
 /// What an experiment does.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ExperimentKind {
     /// Closed-loop position.
     Position(PositionExperiment),
+    /// Open-loop velocity test.
+    VelocityOpenLoop(VelocityOpenLoopExperiment),
+    /// Friction map.
+    FrictionMap(FrictionMapExperiment),
+    /// Valve flow coefficient.
+    FlowCoefficient(FlowCoefficientExperiment),
+    /// Valve response times.
+    ValveTiming(ValveTimingExperiment),
+    /// Pump leakage.
+    PumpLeakage(PumpLeakageExperiment),
+}
+
+impl ExperimentKind {
+    /// The `kind` string of the file.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ExperimentKind::Position(_) => "position",
+            ExperimentKind::VelocityOpenLoop(_) => "velocity-open-loop",
+            ExperimentKind::FrictionMap(_) => "friction-map",
+            ExperimentKind::FlowCoefficient(_) => "flow-coefficient",
+            ExperimentKind::ValveTiming(_) => "valve-timing",
+            ExperimentKind::PumpLeakage(_) => "pump-leakage",
+        }
+    }
 }
 
 /// A parsed experiment file.
@@ -177,6 +287,7 @@ impl Experiment {
     pub fn position(&self) -> Option<&PositionExperiment> {
         match &self.kind {
             ExperimentKind::Position(p) => Some(p),
+            _ => None,
         }
     }
 }
@@ -207,11 +318,9 @@ pub fn parse(text: &str, path: &Path) -> Result<Experiment, ExperimentError> {
     match kind.as_str() {
         "position" => {}
         k if KINDS.contains(&k) => {
-            return Err(src.err(
-                src.key_line(root, "kind"),
-                "kind",
-                format!("experiment kind {k:?} is not yet supported by this build (supported: \"position\")"),
-            ))
+            let name = src.string(root, src.require(root, "", "name", "a string")?, "name")?;
+            let kind = src.sequence(root, k)?;
+            return Ok(Experiment { name, kind, path: path.to_path_buf(), text: text.to_string() });
         }
         k => {
             return Err(src.err(
@@ -372,6 +481,235 @@ impl<'a> Src<'a> {
     fn need(&self, t: &dyn TableLike, parent: &str, k: &str, kind: Kind) -> Result<f64, ExperimentError> {
         self.quantity(t, parent, k, kind)?.ok_or_else(|| {
             self.missing(t, &dotted(parent, k), &format!("{} (e.g. {})", kind.expectation(), kind.example()))
+        })
+    }
+
+    /// A list of quantities (`k = ["10 bar", "20 bar"]`); `None` when absent.
+    fn quantities(&self, t: &dyn TableLike, k: &str, kind: Kind) -> Result<Option<Vec<f64>>, ExperimentError> {
+        let Some(item) = t.get(k) else { return Ok(None) };
+        let line = self.key_line(t, k);
+        let expected = format!("a list of {} (e.g. [{}])", kind.expectation(), kind.example());
+        let arr = item.as_array().ok_or_else(|| self.err(line, k, format!("expected {expected}")))?;
+        let mut out = Vec::with_capacity(arr.len());
+        for (i, v) in arr.iter().enumerate() {
+            let key = format!("{k}[{i}]");
+            let x = match v {
+                Value::Float(f) => *f.value(),
+                Value::Integer(n) => *n.value() as f64,
+                Value::String(s) => {
+                    units::parse_as(s.value(), kind).map_err(|e| self.err(line, &key, e.to_string()))?
+                }
+                other => return Err(self.err(line, &key, format!("expected {expected}, got {}", self.raw(other)))),
+            };
+            if !x.is_finite() {
+                return Err(self.err(line, &key, format!("expected a finite value, got {x}")));
+            }
+            out.push(x);
+        }
+        if out.is_empty() {
+            return Err(self.err(line, k, format!("expected {expected}, got an empty list")));
+        }
+        Ok(Some(out))
+    }
+
+    /// A list of strings; `None` when absent.
+    fn strings(&self, t: &dyn TableLike, k: &str) -> Result<Option<Vec<(String, usize)>>, ExperimentError> {
+        let Some(item) = t.get(k) else { return Ok(None) };
+        let line = self.key_line(t, k);
+        let arr = item.as_array().ok_or_else(|| self.err(line, k, "expected a list of strings".into()))?;
+        let mut out = Vec::new();
+        for (i, v) in arr.iter().enumerate() {
+            let s = v.as_str().ok_or_else(|| self.err(line, &format!("{k}[{i}]"), "expected a string".into()))?;
+            out.push((s.to_string(), i));
+        }
+        if out.is_empty() {
+            return Err(self.err(line, k, "expected a non-empty list".into()));
+        }
+        Ok(Some(out))
+    }
+
+    /// A list of whole numbers within `lo..=hi`; `None` when absent.
+    fn integers(&self, t: &dyn TableLike, k: &str, lo: i64, hi: i64) -> Result<Option<Vec<i64>>, ExperimentError> {
+        let Some(item) = t.get(k) else { return Ok(None) };
+        let line = self.key_line(t, k);
+        let expected = format!("a list of whole numbers {lo}..{hi}");
+        let arr = item.as_array().ok_or_else(|| self.err(line, k, format!("expected {expected}")))?;
+        let mut out = Vec::new();
+        for (i, v) in arr.iter().enumerate() {
+            match v.as_integer() {
+                Some(n) if (lo..=hi).contains(&n) => out.push(n),
+                _ => {
+                    return Err(self.err(
+                        line,
+                        &format!("{k}[{i}]"),
+                        format!("expected {expected}, got {}", self.raw(v)),
+                    ))
+                }
+            }
+        }
+        if out.is_empty() {
+            return Err(self.err(line, k, format!("expected {expected}, got an empty list")));
+        }
+        Ok(Some(out))
+    }
+
+    /// A positive quantity with a default.
+    fn positive_or(&self, t: &dyn TableLike, k: &str, kind: Kind, default: f64) -> Result<f64, ExperimentError> {
+        let v = self.quantity(t, "", k, kind)?.unwrap_or(default);
+        if v <= 0.0 {
+            return Err(self.err(self.key_line(t, k), k, format!("expected a positive {}", kind.expectation())));
+        }
+        Ok(v)
+    }
+
+    /// `travel = [x_low, x_high]` with a default.
+    fn travel(&self, t: &dyn TableLike) -> Result<(f64, f64), ExperimentError> {
+        match self.quantities(t, "travel", Kind::Length)? {
+            None => Ok((0.02, 0.18)),
+            Some(v) if v.len() == 2 && v[0] < v[1] && v[0] >= 0.0 => Ok((v[0], v[1])),
+            Some(_) => Err(self.err(
+                self.key_line(t, "travel"),
+                "travel",
+                "expected two lengths [x_low, x_high] with 0 <= x_low < x_high, e.g. [\"20 mm\", \"180 mm\"]".into(),
+            )),
+        }
+    }
+
+    /// `valves = ["V_PA", ...]`.
+    fn valves(&self, t: &dyn TableLike) -> Result<Vec<Valve>, ExperimentError> {
+        let names: Vec<&str> = Valve::ALL.iter().map(|v| v.name()).collect();
+        let list = self
+            .strings(t, "valves")?
+            .ok_or_else(|| self.missing(t, "valves", &format!("a list of valve names (of {})", names.join(", "))))?;
+        list.iter()
+            .map(|(n, i)| {
+                Valve::from_name(n).ok_or_else(|| {
+                    self.err(
+                        self.key_line(t, "valves"),
+                        &format!("valves[{i}]"),
+                        format!("unknown valve {n:?}; expected one of {}", names.join(", ")),
+                    )
+                })
+            })
+            .collect()
+    }
+
+    /// The settings of the kinds other than `position`.
+    fn sequence(&self, root: &dyn TableLike, kind: &str) -> Result<ExperimentKind, ExperimentError> {
+        let keys: &[&str] = match kind {
+            "velocity-open-loop" => {
+                &["kind", "name", "indices", "hold", "travel", "rest", "tank_pressure", "controller"]
+            }
+            "friction-map" => &["kind", "name", "p_AC", "drive", "hold", "travel", "return_drive", "supply_k"],
+            "flow-coefficient" => &["kind", "name", "valves", "directions", "flows", "hold", "rest"],
+            "valve-timing" => {
+                &["kind", "name", "valves", "flow", "bypass_pressure", "cycles", "on_time", "off_time", "settle"]
+            }
+            _ => &["kind", "name", "pumps", "pressures", "hold", "rest"],
+        };
+        self.check_keys(root, "", keys)?;
+        Ok(match kind {
+            "velocity-open-loop" => ExperimentKind::VelocityOpenLoop(VelocityOpenLoopExperiment {
+                indices: self.integers(root, "indices", 0, 1000)?.map(|v| v.iter().map(|&i| i as usize).collect()),
+                hold: self.positive_or(root, "hold", Kind::Time, 2.0)?,
+                travel: self.travel(root)?,
+                rest: self.positive_or(root, "rest", Kind::Time, 0.3)?,
+                tank_pressure: self.quantity(root, "", "tank_pressure", Kind::Pressure)?,
+                controller: match self.table(root, "", "controller")? {
+                    None => ControllerOverrides::default(),
+                    Some(c) => self.controller(c)?,
+                },
+            }),
+            "friction-map" => {
+                let drive = self.quantities(root, "drive", Kind::Force)?.ok_or_else(|| {
+                    self.missing(root, "drive", "a list of driving forces, e.g. [\"150 N\", \"300 N\"]")
+                })?;
+                if let Some(i) = drive.iter().position(|&f| f <= 0.0) {
+                    return Err(self.err(
+                        self.key_line(root, "drive"),
+                        &format!("drive[{i}]"),
+                        "expected a positive force".into(),
+                    ));
+                }
+                ExperimentKind::FrictionMap(FrictionMapExperiment {
+                    p_ac: self.need(root, "", "p_AC", Kind::Pressure)?,
+                    drive,
+                    hold: self.positive_or(root, "hold", Kind::Time, 2.0)?,
+                    travel: self.travel(root)?,
+                    return_drive: self.positive_or(root, "return_drive", Kind::Force, 800.0)?,
+                    supply_k: self.positive_or(root, "supply_k", Kind::OrificeCoefficient, 2e-7)?,
+                })
+            }
+            "flow-coefficient" => {
+                let directions = match self.strings(root, "directions")? {
+                    None => vec![true, false],
+                    Some(list) => list
+                        .iter()
+                        .map(|(d, i)| match d.as_str() {
+                            "12" => Ok(true),
+                            "21" => Ok(false),
+                            _ => Err(self.err(
+                                self.key_line(root, "directions"),
+                                &format!("directions[{i}]"),
+                                format!("expected \"12\" or \"21\", got {d:?}"),
+                            )),
+                        })
+                        .collect::<Result<_, _>>()?,
+                };
+                let flows = self
+                    .quantities(root, "flows", Kind::Flow)?
+                    .ok_or_else(|| self.missing(root, "flows", "a list of flows, e.g. [\"5 L/min\", \"10 L/min\"]"))?;
+                if let Some(i) = flows.iter().position(|&q| q <= 0.0) {
+                    return Err(self.err(
+                        self.key_line(root, "flows"),
+                        &format!("flows[{i}]"),
+                        "expected a positive flow".into(),
+                    ));
+                }
+                ExperimentKind::FlowCoefficient(FlowCoefficientExperiment {
+                    valves: self.valves(root)?,
+                    directions,
+                    flows,
+                    hold: self.positive_or(root, "hold", Kind::Time, 1.0)?,
+                    rest: self.positive_or(root, "rest", Kind::Time, 0.2)?,
+                })
+            }
+            "valve-timing" => {
+                let cycles = match self.quantity(root, "", "cycles", Kind::Dimensionless)? {
+                    None => 5,
+                    Some(n) if n >= 1.0 && n.fract() == 0.0 && n <= 1000.0 => n as usize,
+                    Some(_) => {
+                        return Err(self.err(
+                            self.key_line(root, "cycles"),
+                            "cycles",
+                            "expected a whole number 1..1000".into(),
+                        ))
+                    }
+                };
+                ExperimentKind::ValveTiming(ValveTimingExperiment {
+                    valves: self.valves(root)?,
+                    flow: self.positive_or(root, "flow", Kind::Flow, 0.7 * 20.0 / 60_000.0)?,
+                    bypass_pressure: self.positive_or(root, "bypass_pressure", Kind::Pressure, 40e5)?,
+                    cycles,
+                    on_time: self.positive_or(root, "on_time", Kind::Time, 0.2)?,
+                    off_time: self.positive_or(root, "off_time", Kind::Time, 0.2)?,
+                    settle: self.positive_or(root, "settle", Kind::Time, 0.3)?,
+                })
+            }
+            _ => {
+                let pressures = self.quantities(root, "pressures", Kind::Pressure)?.ok_or_else(|| {
+                    self.missing(root, "pressures", "a list of pressure settings, e.g. [\"20 bar\", \"60 bar\"]")
+                })?;
+                ExperimentKind::PumpLeakage(PumpLeakageExperiment {
+                    pumps: self
+                        .integers(root, "pumps", 1, 3)?
+                        .map(|v| v.iter().map(|&p| p as usize - 1).collect())
+                        .unwrap_or_else(|| vec![0, 1, 2]),
+                    pressures,
+                    hold: self.positive_or(root, "hold", Kind::Time, 1.0)?,
+                    rest: self.positive_or(root, "rest", Kind::Time, 0.5)?,
+                })
+            }
         })
     }
 

@@ -203,6 +203,8 @@ pub enum Kind {
     Voltage,
     /// Electric current [A].
     Current,
+    /// Electric resistance [Ω], written `ohm` (shunt resistors of current inputs).
+    Resistance,
 }
 
 /// Native angle unit of a kind whose dimension contains an angle.
@@ -214,7 +216,7 @@ enum AngleUnit {
 
 impl Kind {
     /// Every kind, in the order [`Dim::describe`] searches.
-    pub const ALL: [Kind; 21] = [
+    pub const ALL: [Kind; 22] = [
         Kind::Dimensionless,
         Kind::Pressure,
         Kind::Length,
@@ -236,6 +238,7 @@ impl Kind {
         Kind::Damping,
         Kind::Voltage,
         Kind::Current,
+        Kind::Resistance,
     ];
 
     /// The dimension a value of this kind must have.
@@ -262,6 +265,7 @@ impl Kind {
             Kind::Damping => Dim::new(0, 1, -1, 0, 0),
             Kind::Voltage => Dim::new(2, 1, -3, -1, 0),
             Kind::Current => Dim::new(0, 0, 0, 1, 0),
+            Kind::Resistance => Dim::new(2, 1, -3, -2, 0),
         }
     }
 
@@ -296,6 +300,7 @@ impl Kind {
             Kind::Damping => "a damping coefficient",
             Kind::Voltage => "a voltage",
             Kind::Current => "a current",
+            Kind::Resistance => "a resistance",
         }
     }
 
@@ -323,6 +328,7 @@ impl Kind {
             Kind::Damping => "\"1743.89 N*s/m\"",
             Kind::Voltage => "\"24 V\"",
             Kind::Current => "\"20 mA\"",
+            Kind::Resistance => "\"250 ohm\"",
         }
     }
 
@@ -350,6 +356,7 @@ impl Kind {
             Kind::Damping => "N*s/m",
             Kind::Voltage => "V",
             Kind::Current => "A",
+            Kind::Resistance => "ohm",
         }
     }
 
@@ -470,6 +477,7 @@ const UNITS: &[UnitDef] = &[
     UnitDef { name: "h", scale: by(3600.0), dim: Dim::new(0, 0, 1, 0, 0), prefixable: false },
     UnitDef { name: "A", scale: dec(0), dim: Dim::new(0, 0, 0, 1, 0), prefixable: true },
     UnitDef { name: "V", scale: dec(0), dim: Dim::new(2, 1, -3, -1, 0), prefixable: true },
+    UnitDef { name: "ohm", scale: dec(0), dim: Dim::new(2, 1, -3, -2, 0), prefixable: true },
     UnitDef { name: "N", scale: dec(0), dim: Dim::new(1, 1, -2, 0, 0), prefixable: true },
     UnitDef { name: "Pa", scale: dec(0), dim: Dim::new(-1, 1, -2, 0, 0), prefixable: true },
     UnitDef { name: "bar", scale: dec(5), dim: Dim::new(-1, 1, -2, 0, 0), prefixable: true },
@@ -866,6 +874,8 @@ mod tests {
         assert_eq!(q("2.5 cm³/rev", Kind::Displacement), 2.5e-6);
         assert_eq!(q("2.5 cm^3", Kind::Displacement), 2.5e-6);
         assert_eq!(q("20 mA", Kind::Current), 0.02);
+        assert_eq!(q("250 ohm", Kind::Resistance), 250.0);
+        assert_eq!(q("1.5 kohm", Kind::Resistance), 1500.0);
         assert_eq!(q("24 V", Kind::Voltage), 24.0);
         assert_eq!(q("10 V", Kind::Voltage), 10.0);
         assert_eq!(q("0.64", Kind::Dimensionless), 0.64);

@@ -5,7 +5,9 @@
 //! be overwritten), 1 when writing the output fails.
 
 use crate::Failure;
-use bench::recording::{self, ExportFormat, Recording, RecordingError};
+use bench::recording::{self, RecordingError};
+#[cfg(feature = "export")]
+use bench::recording::{ExportFormat, Recording};
 use std::path::{Path, PathBuf};
 
 /// Output formats of `daq export`.
@@ -46,14 +48,24 @@ fn failure(e: RecordingError, input: &Path) -> Failure {
     let msg = e.to_string();
     match &e {
         RecordingError::Io { file, .. } if file != input => Failure::failed(msg),
-        RecordingError::Mcap { .. } | RecordingError::Internal { .. } | RecordingError::Export { .. } => {
-            Failure::failed(msg)
-        }
+        RecordingError::Mcap { .. } | RecordingError::Internal { .. } => Failure::failed(msg),
+        #[cfg(feature = "export")]
+        RecordingError::Export { .. } => Failure::failed(msg),
         _ => Failure::input(msg),
     }
 }
 
+/// `daq export` in a build without the `export` feature (polars).
+#[cfg(not(feature = "export"))]
+pub fn export(args: ExportArgs) -> Result<(), Failure> {
+    Err(Failure::input(format!(
+        "{}: this daq was built without the `export` feature (csv/parquet through polars); rebuild with default features",
+        args.file.display()
+    )))
+}
+
 /// `daq export F.mcap --format csv|parquet --out DIR`: one file per topic.
+#[cfg(feature = "export")]
 pub fn export(args: ExportArgs) -> Result<(), Failure> {
     let rec = Recording::open(&args.file).map_err(|e| failure(e, &args.file))?;
     let format = match args.format {

@@ -5,22 +5,31 @@
 //!         [--virtual-rig V.toml] [--seed N] [--speed realtime|max] [--pressure-limit P]
 //! ```
 //!
-//! The `sim` backend runs the rig's `virtual_twin` (or `--virtual-rig`). The summary
-//! (samples, trips, loop timing, file size) goes to stderr. Exit 0 ok, 1 a trip or a
-//! failure during the run, 2 bad input.
+//! The `sim` backend runs the rig's `virtual_twin` (or `--virtual-rig`), plumbed as
+//! the bench the experiment kind needs (the DEHA, or one of the identification
+//! benches). The loop runs on its own thread (asking for real-time privileges at
+//! `--speed realtime`); this thread shows progress and turns SIGINT/SIGTERM into a
+//! clean stop (safe state, file closed). The summary (samples, trips, loop timing,
+//! file size) goes to stderr. Exit 0 ok, 1 a trip or a failure during the run, 2 bad
+//! input.
 
 use crate::Failure;
-use bench::experiment::{self, ExperimentKind};
+use bench::experiment::{self, Experiment, ExperimentKind};
 use bench::recording::{self as rec, Attachment, RecordingWriter, RunMetadata, Software};
+use bench::rigfile::RigFile;
 use bench::units::{self, Kind};
 use clap::{Args, ValueEnum};
 use daq::backend::calibration::ScanCalibration;
 use daq::backend::sim::SimBackend;
 use daq::backend::Backend as _;
-use daq::runner::{self, PositionRun, RunOptions, Speed};
+use daq::program::{self, Program};
+use daq::runner::{self, Channels, RunControl, RunOptions, RunReport, Safety, Speed};
 use model::controller::Controller;
-use std::path::PathBuf;
-use std::time::{SystemTime, UNIX_EPOCH};
+use model::velocity_set::VelocitySet;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 /// Arguments of `daq run`.
 #[derive(Args, Debug)]
@@ -46,7 +55,8 @@ pub struct RunArgs {
     /// Pacing: wall-clock 1 kHz or as fast as possible.
     #[arg(long, value_enum, default_value_t = SpeedArg::Realtime)]
     pub speed: SpeedArg,
-    /// Pressure trip limit (unit string, e.g. "135 bar"; default: relief p_set + 10 bar).
+    /// Pressure trip limit for every pressure channel (unit string, e.g. "150 bar";
+    /// default: the rig's [safety] limits).
     #[arg(long)]
     pub pressure_limit: Option<String>,
 }
@@ -84,14 +94,131 @@ fn host() -> String {
 
 /// Run `daq run`.
 pub fn run(args: RunArgs) -> Result<(), Failure> {
+    let prepared = prepare(&args)?;
+    let control = Arc::new(RunControl::default());
+    // SIGINT/SIGTERM: stop cleanly (the loop puts the bench in the safe state and the
+    // file is closed), never die half-way through a chunk.
+    let signalled = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&signalled))
+            .map_err(|e| Failure::failed(format!("cannot install the signal handler: {e}")))?;
+    }
+    let summary = execute(prepared, &control, &signalled, true)?;
+    eprintln!("{}", summary.text);
+    match summary.report.trips.first() {
+        Some(tr) if !tr.requested() => Err(Failure::failed(format!("tripped at t = {:.3} s: {}", tr.t, tr.detail))),
+        _ => Ok(()),
+    }
+}
+
+/// Everything a run needs, checked before the recording is created.
+pub struct Prepared {
+    backend: SimBackend,
+    program: Box<dyn Program>,
+    channels: Channels,
+    options: RunOptions,
+    writer: RecordingWriter,
+    out: PathBuf,
+    title: String,
+}
+
+/// The result of a run.
+pub struct Summary {
+    /// What the loop did.
+    pub report: RunReport,
+    /// The recording.
+    pub out: PathBuf,
+    /// One line for the operator.
+    pub text: String,
+}
+
+fn input(e: impl std::fmt::Display) -> Failure {
+    Failure::input(e.to_string())
+}
+
+/// Builds the program of an experiment on the documented rig `rig`.
+fn build_program(exp: &Experiment, rig: &model::Rig, path: &Path) -> Result<Box<dyn Program>, Failure> {
+    Ok(match &exp.kind {
+        ExperimentKind::Position(pos) => {
+            let rig = pos.rig(rig);
+            let cfg = pos.config(&rig);
+            let (lo, hi) = crate::cmd_simulate::reference_range(&cfg);
+            if lo < 0.0 || hi > rig.cylinder.stroke {
+                return Err(Failure::input(format!(
+                    "{}: key reference: the rod would move over {:.1}–{:.1} mm; expected within the stroke 0–{:.1} mm of rig {:?}",
+                    path.display(),
+                    lo * 1e3,
+                    hi * 1e3,
+                    rig.cylinder.stroke * 1e3,
+                    rig.name
+                )));
+            }
+            Box::new(program::PositionProgram::new(
+                cfg.reference.clone(),
+                cfg.load.clone(),
+                cfg.duration,
+                Controller::new(&rig, &cfg.controller),
+            ))
+        }
+        ExperimentKind::VelocityOpenLoop(v) => {
+            let set = VelocitySet::from_rig(rig);
+            if let Some(i) = v.indices.as_ref().and_then(|ix| ix.iter().find(|&&i| i >= set.len())) {
+                return Err(Failure::input(format!(
+                    "{}: key indices: entry {i} does not exist; rig {:?} has {} velocities (0..{})",
+                    path.display(),
+                    rig.name,
+                    set.len(),
+                    set.len() - 1
+                )));
+            }
+            let controller = Controller::new(rig, &v.controller.apply(&rig.controller));
+            Box::new(program::VelocityOpenLoopProgram::new(v.clone(), set, controller))
+        }
+        ExperimentKind::FrictionMap(f) => Box::new(program::FrictionMapProgram::new(f.clone(), rig)),
+        ExperimentKind::FlowCoefficient(f) => Box::new(program::FlowCoefficientProgram::new(f)),
+        ExperimentKind::ValveTiming(v) => Box::new(program::ValveTimingProgram::new(v)),
+        ExperimentKind::PumpLeakage(p) => Box::new(program::PumpLeakageProgram::new(p, rig)),
+    })
+}
+
+/// The sim backend for an experiment: the truth plumbed as the bench it needs.
+fn sim_backend(
+    exp: &Experiment,
+    vr: &mut bench::virtual_rig::VirtualRig,
+    seed: u64,
+    program: &dyn Program,
+) -> Result<SimBackend, daq::backend::BackendError> {
+    match &exp.kind {
+        ExperimentKind::Position(pos) => {
+            // The experiment's friction override is physical (the load cylinder): the truth too.
+            vr.truth.rig = pos.rig(&vr.truth.rig);
+            let mut b = SimBackend::new(vr, seed, program.initial_position(), pos.load.value(0.0))?;
+            if let Some(p) = pos.tank_pressure {
+                b.set_tank_pressure(p);
+            }
+            Ok(b)
+        }
+        ExperimentKind::VelocityOpenLoop(v) => {
+            let mut b = SimBackend::new(vr, seed, program.initial_position(), 0.0)?;
+            if let Some(p) = v.tank_pressure {
+                b.set_tank_pressure(p);
+            }
+            Ok(b)
+        }
+        _ => SimBackend::configured(vr, seed, program.configuration(), program.initial_position()),
+    }
+}
+
+/// Parses and checks everything, builds backend and program, creates the recording.
+pub fn prepare(args: &RunArgs) -> Result<Prepared, Failure> {
     if args.backend == BackendArg::Hardware {
         return Err(Failure::input(
             "--backend hardware: hardware backend not available in this build (use --backend sim)",
         ));
     }
-    let rf = bench::rigfile::load(&args.rig).map_err(|e| Failure::input(e.to_string()))?;
-    let exp = experiment::load(&args.experiment).map_err(|e| Failure::input(e.to_string()))?;
-    let ExperimentKind::Position(pos) = &exp.kind;
+    let rf: RigFile = bench::rigfile::load(&args.rig).map_err(input)?;
+    let exp = experiment::load(&args.experiment).map_err(input)?;
+    let mut program = build_program(&exp, &rf.rig, &args.experiment)?;
 
     let vr_path = match (&args.virtual_rig, &rf.virtual_twin) {
         (Some(p), _) => p.clone(),
@@ -103,37 +230,22 @@ pub fn run(args: RunArgs) -> Result<(), Failure> {
             )))
         }
     };
-    let mut vr = bench::virtual_rig::load(&vr_path).map_err(|e| Failure::input(e.to_string()))?;
-    // The experiment's friction override is physical (the load cylinder): the truth too.
-    vr.truth.rig = pos.rig(&vr.truth.rig);
-    let rig = pos.rig(&rf.rig);
-    let cfg = pos.config(&rig);
-
-    let pressure_limit = match &args.pressure_limit {
-        None => runner::default_pressure_limit(&rig),
-        Some(s) => units::parse_as(s, Kind::Pressure).map_err(|e| Failure::input(format!("--pressure-limit: {e}")))?,
-    };
-
-    // The reference must stay within the stroke.
-    let (lo, hi) = crate::cmd_simulate::reference_range(&cfg);
-    if lo < 0.0 || hi > rig.cylinder.stroke {
-        return Err(Failure::input(format!(
-            "{}: key reference: the rod would move over {:.1}–{:.1} mm; expected within the stroke 0–{:.1} mm of rig {:?}",
-            args.experiment.display(),
-            lo * 1e3,
-            hi * 1e3,
-            rig.cylinder.stroke * 1e3,
-            rig.name
-        )));
-    }
-
-    let x0 = cfg.reference.initial;
-    let mut backend = SimBackend::new(&vr, args.seed, x0, cfg.load.value(0.0))
+    let mut vr = bench::virtual_rig::load(&vr_path).map_err(input)?;
+    let backend = sim_backend(&exp, &mut vr, args.seed, program.as_ref())
         .map_err(|e| Failure::input(format!("{}: {e}", vr_path.display())))?;
-    if let Some(p) = cfg.tank_pressure {
-        backend.set_tank_pressure(p);
-    }
     let channels = backend.capabilities().channels.clone();
+    for need in program.required_channels() {
+        if !channels.iter().any(|c| c == need) {
+            return Err(Failure::input(format!(
+                "{}: no sensor channel {need:?} fitted for the {} bench; experiment {} needs it",
+                vr_path.display(),
+                exp.kind.name(),
+                args.experiment.display()
+            )));
+        }
+    }
+    program.bind(&channels).map_err(|e| Failure::input(format!("{}: {e}", args.experiment.display())))?;
+
     // Calibrate with the rig file's transmitter ranges; a channel the rig file leaves
     // without an output signal uses the virtual rig's (the transmitter actually fitted).
     let specs: Vec<_> = channels
@@ -146,14 +258,27 @@ pub fn run(args: RunArgs) -> Result<(), Failure> {
     let calibration = ScanCalibration::new(&channels, &specs).map_err(|e| {
         Failure::input(format!("{}: {e} (channel of the virtual rig {})", args.rig.display(), vr_path.display()))
     })?;
-    let is_pressure: Vec<bool> =
-        channels.iter().map(|c| rf.sensor(c).is_some_and(|s| s.quantity == Kind::Pressure)).collect();
-    let position_channel = channels.iter().position(|c| c == "x").ok_or_else(|| {
-        Failure::input(format!(
-            "{}: no sensor channel \"x\"; a position experiment needs the rod position",
-            vr_path.display()
-        ))
-    })?;
+    let fixed_limit = match &args.pressure_limit {
+        None => None,
+        Some(s) => {
+            Some(units::parse_as(s, Kind::Pressure).map_err(|e| Failure::input(format!("--pressure-limit: {e}")))?)
+        }
+    };
+    let pressure_limits = channels
+        .iter()
+        .map(|c| {
+            rf.sensor(c)
+                .or_else(|| vr.truth.sensor(c))
+                .filter(|s| s.quantity == Kind::Pressure)
+                .map(|_| fixed_limit.unwrap_or_else(|| rf.safety.pressure_limit_of(c)))
+        })
+        .collect();
+    let position = channels.iter().position(|c| c == "x");
+    let speed = match args.speed {
+        SpeedArg::Realtime => Speed::Realtime,
+        SpeedArg::Max => Speed::Max,
+    };
+    let options = RunOptions { speed, safety: Safety::from_rig(&rf.safety) };
 
     let started = now_unix_ns();
     let metadata = RunMetadata {
@@ -176,44 +301,109 @@ pub fn run(args: RunArgs) -> Result<(), Failure> {
         Attachment::toml("experiment.toml", exp.text.clone()),
         Attachment::toml("virtual-rig.toml", vr.truth.text.clone()),
     ];
-    let mut writer = RecordingWriter::create(&args.out, &metadata, &attachments, &channels)
+    let writer = RecordingWriter::create(&args.out, &metadata, &attachments, &channels)
         .map_err(|e| Failure::input(format!("{}: {e}", args.out.display())))?;
-
-    let plan = PositionRun {
-        reference: &cfg.reference,
-        load: &cfg.load,
-        duration: cfg.duration,
-        controller: Controller::new(&rig, &cfg.controller),
-        calibration,
-        is_pressure,
-        position_channel,
-    };
-    let speed = match args.speed {
-        SpeedArg::Realtime => Speed::Realtime,
-        SpeedArg::Max => Speed::Max,
-    };
-    let report = runner::run_position(&mut backend, plan, &RunOptions { speed, pressure_limit }, &mut writer);
-    let summary = writer.finish().map_err(|e| Failure::failed(format!("{}: {e}", args.out.display())))?;
-    let size = std::fs::metadata(&args.out).map(|m| m.len()).unwrap_or(0);
-
-    eprintln!(
-        "daq run: {} on {} (sim backend, seed {}, speed {}): {} samples, {} trip(s), period p99 {:.0} µs, max {:.0} µs, {} overrun(s), {} dropped; {} ({:.1} MB), final |x - x_ref| {:.2} mm",
+    let title = format!(
+        "{} ({}) on {} (sim backend, seed {}, speed {})",
         exp.name,
+        exp.kind.name(),
         rf.rig.name,
         args.seed,
-        speed.as_str(),
+        speed.as_str()
+    );
+    Ok(Prepared {
+        backend,
+        program,
+        channels: Channels { calibration, pressure_limits, position },
+        options,
+        writer,
+        out: args.out.clone(),
+        title,
+    })
+}
+
+/// Runs a prepared experiment: the loop on its own thread, progress (when `progress`
+/// and stderr is a terminal) and the signal flag watched here. Returns when the
+/// recording is closed.
+pub fn execute(
+    p: Prepared,
+    control: &Arc<RunControl>,
+    signalled: &Arc<std::sync::atomic::AtomicBool>,
+    progress: bool,
+) -> Result<Summary, Failure> {
+    let Prepared { mut backend, mut program, channels, options, mut writer, out, title } = p;
+    let loop_control = Arc::clone(control);
+    let realtime = options.speed == Speed::Realtime;
+    let handle = std::thread::Builder::new()
+        .name("daq-loop".into())
+        .spawn(move || {
+            let notes: Vec<rec::Event> = if realtime {
+                daq::realtime::request_for_current_thread().iter().map(|o| o.event()).collect()
+            } else {
+                Vec::new()
+            };
+            let refused: Vec<String> = notes
+                .iter()
+                .filter(|e| e.kind == rec::EventKind::Warning)
+                .map(|e| {
+                    format!("{} refused ({})", e.name, e.data.get("reason").and_then(|r| r.as_str()).unwrap_or(""))
+                })
+                .collect();
+            let report =
+                runner::run(&mut backend, program.as_mut(), &channels, &options, &mut writer, &loop_control, notes);
+            (report, writer, refused)
+        })
+        .map_err(|e| Failure::failed(format!("cannot start the loop thread: {e}")))?;
+
+    let bar = if progress {
+        let b = indicatif::ProgressBar::with_draw_target(None, indicatif::ProgressDrawTarget::stderr());
+        b.set_style(
+            indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} ticks, {elapsed} ({eta} left)")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b.set_message(title.clone());
+        Some(b)
+    } else {
+        None
+    };
+    while !handle.is_finished() {
+        if signalled.load(Ordering::Relaxed) {
+            control.request(runner::Request::Signal);
+        }
+        if let Some(b) = &bar {
+            b.set_length(control.planned.load(Ordering::Relaxed));
+            b.set_position(control.ticks.load(Ordering::Relaxed));
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    let (report, writer, refused) =
+        handle.join().map_err(|_| Failure::failed("the loop thread panicked; the recording may be incomplete"))?;
+    let summary = writer.finish().map_err(|e| Failure::failed(format!("{}: {e}", out.display())))?;
+    let size = std::fs::metadata(&out).map(|m| m.len()).unwrap_or(0);
+    let mut text = format!(
+        "daq run: {title}: {} samples, {} phase window(s), {} trip(s), period p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs, {} overrun(s), {} dropped; {} ({:.1} MB)",
         report.samples,
+        report.phases,
         report.trips.len(),
+        report.period_p50_us,
         report.period_p99_us,
         report.period_max_us,
         report.overruns,
         summary.dropped.iter().sum::<u64>(),
-        args.out.display(),
+        out.display(),
         size as f64 / 1e6,
-        report.final_error.abs() * 1e3
     );
-    if let Some(tr) = report.trips.first() {
-        return Err(Failure::failed(format!("tripped at t = {:.3} s: {}", tr.t, tr.detail)));
+    if let Some(e) = report.final_error {
+        text.push_str(&format!(", final |x - x_ref| {:.2} mm", e.abs() * 1e3));
     }
-    Ok(())
+    if let Some(tr) = report.trips.first() {
+        text.push_str(&format!("; trip at t = {:.3} s: {}", tr.t, tr.detail));
+    }
+    if !refused.is_empty() {
+        text.push_str(&format!("; real-time: {}", refused.join(", ")));
+    }
+    Ok(Summary { report, out, text })
 }

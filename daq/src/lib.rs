@@ -6,5 +6,12 @@
 //!   [`backend::sim::SimBackend`] implements it with the model running a virtual rig
 //!   ([`bench::virtual_rig`]), including fault hooks for the safety tests.
 
+//! - [`program`]: what each experiment kind does per tick (controller, open-loop
+//!   velocity test, identification sequences with their phase windows).
+//! - [`runner`]: the 1 kHz loop: scan → calibration → safety → program → interlock →
+//!   command → log.
+
 pub mod backend;
+pub mod program;
+pub mod realtime;
 pub mod runner;

@@ -8,6 +8,7 @@ use std::process::ExitCode;
 mod cmd_recording;
 mod cmd_rig;
 mod cmd_run;
+mod cmd_serve;
 mod cmd_simulate;
 
 /// The DEHA bench daemon.
@@ -28,6 +29,16 @@ enum Command {
     Export(cmd_recording::ExportArgs),
     /// Rebuild a recording cut short by a crash.
     Recover(cmd_recording::RecoverArgs),
+    /// Run the daemon: experiments started and stopped over a Unix socket.
+    Serve(cmd_serve::ServeArgs),
+    /// Ask the daemon to start an experiment.
+    Start(cmd_serve::StartArgs),
+    /// Ask the daemon to stop the run in progress (safe state, file closed).
+    Stop(cmd_serve::ClientArgs),
+    /// Ask the daemon to abort the run in progress (recorded as an abort trip).
+    Abort(cmd_serve::ClientArgs),
+    /// The daemon's state and the run in progress (JSON on stdout).
+    Status(cmd_serve::ClientArgs),
     /// Simulate a reference experiment on the model of a rig; report step response,
     /// energy and solver work.
     Simulate(cmd_simulate::SimulateArgs),
@@ -60,6 +71,11 @@ fn main() -> ExitCode {
         Command::Export(args) => cmd_recording::export(args),
         Command::Recover(args) => cmd_recording::recover(args),
         Command::Simulate(args) => cmd_simulate::run(args),
+        Command::Serve(args) => cmd_serve::serve(args),
+        Command::Start(args) => cmd_serve::start_client(args),
+        Command::Stop(args) => cmd_serve::client("stop", args),
+        Command::Abort(args) => cmd_serve::client("abort", args),
+        Command::Status(args) => cmd_serve::client("status", args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -2,28 +2,33 @@
 //!
 //! 1. [`Backend::read_scan`] (raw electrical values),
 //! 2. calibration to SI ([`ScanCalibration`]),
-//! 3. safety: a calibration fault (wire break, out of range, not finite) or a pressure
-//!    channel above [`RunOptions::pressure_limit`] trips the bench: every valve is
-//!    de-energised (LCU valves closed, pump valves open = pumps to tank), a `trip`
-//!    event names the limit, and the run continues in mode `"safe"` to its end,
-//! 4. [`Controller::step`] on the experiment's reference,
-//! 5. [`Backend::write_command`],
-//! 6. `Sensors`, `Command`, `Controller`, `Setpoint` to the recording writer
+//! 3. safety ([`Safety`]): a calibration fault (wire break below 3.6 mA, above 21 mA,
+//!    not finite), a pressure channel above the limit, the rod outside the soft
+//!    limits, a stop/abort request or signal ([`RunControl`]), or too many
+//!    consecutive overruns trips the bench: every valve is de-energised (LCU valves
+//!    closed = cylinder locked, pump valves open = pumps to tank), a `trip` event names
+//!    the cause, and the run ends after at most [`AFTER_TRIP`] in mode `"safe"`,
+//! 4. the experiment [`Program`] (controller or sequence) decides commands, apparatus
+//!    settings and phase events,
+//! 5. the interlock: commands that would open V_Pj and V_Rj of one chamber together
+//!    trip the bench instead of reaching the valves,
+//! 6. [`Backend::write_command`],
+//! 7. `Sensors`, `Command`, `Controller`, `Setpoint` to the recording writer
 //!    (`Health` once per second with the loop timing; events `run_start`, `run_end`,
-//!    `trip`).
+//!    `phase_*`, `trip`).
 //!
 //! Nothing is allocated per tick except events: buffers are sized before the loop.
 //! [`Speed::Realtime`] paces against absolute deadlines (start + k·period) and counts
-//! overruns; [`Speed::Max`] runs as fast as the backend allows (it waits for the
-//! logger instead of dropping samples).
+//! overruns; a late tick is late, never skipped (the time base is the tick count).
+//! [`Speed::Max`] runs as fast as the backend allows (it waits for the logger
+//! instead of dropping samples).
 
-use crate::backend::calibration::ScanCalibration;
-use crate::backend::sim::SimBackend;
-use crate::backend::{Backend, BackendError, Scan};
+use crate::backend::calibration::{Fault as CalFault, ScanCalibration};
+use crate::backend::{BackendError, Plant, Scan};
+use crate::program::{Output, Program};
 use bench::recording::{self as rec, EventKind, Mode, RecordingWriter};
-use model::controller::Controller;
-use model::experiment::Profile;
-use model::velocity_set::ChamberMode;
+use model::rig::{Chamber, Valve};
+use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
 use std::time::{Duration, Instant};
 
 /// How fast the loop runs.
@@ -45,50 +50,85 @@ impl Speed {
     }
 }
 
+/// Limits the loop enforces whatever the program asks (from the rig's `[safety]`;
+/// the pressure limits are per channel, in [`Channels`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Safety {
+    /// Soft position limits (x_min, x_max) [m].
+    pub soft_limits: (f64, f64),
+    /// Consecutive overruns (realtime) that trip the bench.
+    pub overrun_limit: u32,
+}
+
+impl Safety {
+    /// The rig file's limits.
+    pub fn from_rig(s: &bench::rigfile::SafetyLimits) -> Safety {
+        Safety { soft_limits: (s.x_min, s.x_max), overrun_limit: s.overrun_limit }
+    }
+}
+
 /// Options of a run.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RunOptions {
     /// Pacing.
     pub speed: Speed,
-    /// A pressure channel above this trips the bench [Pa] (default: the rig's relief
-    /// setting + 10 bar, see [`default_pressure_limit`]).
-    pub pressure_limit: f64,
+    /// Safety limits.
+    pub safety: Safety,
 }
 
-/// The default pressure trip limit of a rig: relief p_set + 10 bar.
-pub fn default_pressure_limit(rig: &model::Rig) -> f64 {
-    rig.relief.p_set + 10e5
+/// After a trip the run records this long in the safe state, then ends [s].
+pub const AFTER_TRIP: f64 = 0.5;
+
+/// What a controlling party (socket client, signal handler) asks of a running loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Request {
+    /// Nothing.
+    None = 0,
+    /// Stop: safe state, close the recording.
+    Stop = 1,
+    /// Abort: the same, recorded as an abort.
+    Abort = 2,
+    /// SIGINT/SIGTERM: the same as stop, recorded as the signal.
+    Signal = 3,
 }
 
-/// A backend the runner can also hand the experiment's load to (the virtual rig
-/// applies it to the model; a hardware backend would drive the load cylinder).
-pub trait Plant: Backend {
-    /// The external load force of this tick [N] (positive opposes forward motion).
-    fn set_load(&mut self, _force: f64) {}
+/// Shared between the loop and whoever watches or controls it (lock-free).
+#[derive(Debug, Default)]
+pub struct RunControl {
+    request: AtomicU8,
+    /// Ticks done so far.
+    pub ticks: AtomicU64,
+    /// Ticks planned (progress display).
+    pub planned: AtomicU64,
 }
 
-impl Plant for SimBackend {
-    fn set_load(&mut self, force: f64) {
-        SimBackend::set_load(self, force);
+impl RunControl {
+    /// Ask the loop to stop (idempotent; the first request wins).
+    pub fn request(&self, r: Request) {
+        let _ = self.request.compare_exchange(0, r as u8, Ordering::SeqCst, Ordering::SeqCst);
+    }
+
+    /// The pending request.
+    pub fn pending(&self) -> Request {
+        match self.request.load(Ordering::Relaxed) {
+            1 => Request::Stop,
+            2 => Request::Abort,
+            3 => Request::Signal,
+            _ => Request::None,
+        }
     }
 }
 
-/// A closed-loop position run.
-pub struct PositionRun<'a> {
-    /// Position reference [m].
-    pub reference: &'a Profile,
-    /// Load [N].
-    pub load: &'a Profile,
-    /// Duration [s]; the run has `round(duration / period)` ticks.
-    pub duration: f64,
-    /// The controller (from the documented rig and the experiment's settings).
-    pub controller: Controller,
+/// The run's channels as the loop needs them.
+pub struct Channels {
     /// Raw → SI per backend channel.
     pub calibration: ScanCalibration,
-    /// Per backend channel: whether it is a pressure (checked against the limit).
-    pub is_pressure: Vec<bool>,
-    /// The backend channel of the rod position `x`.
-    pub position_channel: usize,
+    /// Per backend channel: the trip limit of a pressure channel [Pa], `None` for the
+    /// others.
+    pub pressure_limits: Vec<Option<f64>>,
+    /// The backend channel of the rod position `x`, if the bench has one.
+    pub position: Option<usize>,
 }
 
 /// A trip of the run.
@@ -96,10 +136,18 @@ pub struct PositionRun<'a> {
 pub struct Trip {
     /// Sample time [s].
     pub t: f64,
-    /// The interlock or limit (`"sensor_fault"`, `"pressure_limit"`, `"backend_failure"`).
+    /// The interlock or limit (`"sensor_fault"`, `"pressure_limit"`, `"soft_limit"`,
+    /// `"interlock"`, `"overrun"`, `"stop"`, `"abort"`, `"signal"`, `"backend_failure"`).
     pub name: String,
     /// Human-readable detail.
     pub detail: String,
+}
+
+impl Trip {
+    /// Whether the trip was asked for (stop, signal) rather than a fault.
+    pub fn requested(&self) -> bool {
+        self.name == "stop" || self.name == "signal"
+    }
 }
 
 /// What the loop did.
@@ -117,20 +165,10 @@ pub struct RunReport {
     pub period_max_us: f64,
     /// Ticks that finished after their deadline (realtime only).
     pub overruns: u64,
-    /// Final position error x_ref − x [m] (NaN if never measured).
-    pub final_error: f64,
-}
-
-fn chamber_mode(m: ChamberMode) -> rec::ChamberMode {
-    match m {
-        ChamberMode::F0 => rec::ChamberMode::F0,
-        ChamberMode::FB => rec::ChamberMode::FB,
-        ChamberMode::FD => rec::ChamberMode::FD,
-        ChamberMode::B0 => rec::ChamberMode::B0,
-        ChamberMode::BA => rec::ChamberMode::BA,
-        ChamberMode::BC => rec::ChamberMode::BC,
-        ChamberMode::Stop => rec::ChamberMode::Stop,
-    }
+    /// Final position error x_ref − x [m] (closed-loop programs).
+    pub final_error: Option<f64>,
+    /// Phase windows recorded.
+    pub phases: u64,
 }
 
 /// p50/p99/max of `v` [µs] (sorted in place).
@@ -153,37 +191,39 @@ fn push(w: &mut RecordingWriter, speed: Speed, m: impl Into<rec::Message>) {
     w.push(m);
 }
 
-/// Records a backend failure at `t` (the run stops after it).
-fn backend_failure(w: &mut RecordingWriter, speed: Speed, trips: &mut Vec<Trip>, t: f64, e: &BackendError) {
-    let message = e.to_string();
-    push(w, speed, rec::Event::new(t, EventKind::Trip, "backend_failure").with("message", message.clone()));
-    trips.push(Trip { t, name: "backend_failure".into(), detail: message });
-}
-
 /// The trip event of this tick's calibrated scan, if any: the first channel with a
-/// calibration fault or a pressure above `limit`.
-fn safety_trip(
+/// calibration fault, a pressure above the limit, or the rod outside the soft limits.
+pub fn scan_trip(
     t: f64,
-    cal: &[Result<f64, crate::backend::calibration::Fault>],
+    cal: &[Result<f64, CalFault>],
     channels: &[String],
-    is_pressure: &[bool],
-    limit: f64,
+    ch: &Channels,
+    safety: &Safety,
 ) -> Option<rec::Event> {
-    for ((c, ch), &pressure) in cal.iter().zip(channels).zip(is_pressure) {
+    for (i, (c, name)) in cal.iter().zip(channels).enumerate() {
         match c {
             Err(f) => {
                 return Some(
                     rec::Event::new(t, EventKind::Trip, "sensor_fault")
-                        .with("channel", ch.as_str())
+                        .with("channel", name.as_str())
                         .with("fault", f.to_string()),
                 )
             }
-            Ok(p) if pressure && *p > limit => {
+            Ok(p) if ch.pressure_limits[i].is_some_and(|l| *p > l) => {
                 return Some(
                     rec::Event::new(t, EventKind::Trip, "pressure_limit")
-                        .with("channel", ch.as_str())
+                        .with("channel", name.as_str())
                         .with("value", *p)
-                        .with("limit", limit),
+                        .with("limit", ch.pressure_limits[i].unwrap_or(f64::INFINITY)),
+                )
+            }
+            Ok(x) if ch.position == Some(i) && (*x < safety.soft_limits.0 || *x > safety.soft_limits.1) => {
+                return Some(
+                    rec::Event::new(t, EventKind::Trip, "soft_limit")
+                        .with("channel", name.as_str())
+                        .with("value", *x)
+                        .with("min", safety.soft_limits.0)
+                        .with("max", safety.soft_limits.1),
                 )
             }
             Ok(_) => {}
@@ -192,47 +232,110 @@ fn safety_trip(
     None
 }
 
-/// Runs a closed-loop position experiment on `backend`, logging to `writer` (which
-/// the caller creates with the backend's channels and finishes afterwards).
-pub fn run_position<B: Plant>(
+/// The trip event if `commands` would open V_Pj and V_Rj of one chamber together (a
+/// short circuit from pump line to tank through the chamber).
+pub fn interlock_trip(t: f64, commands: &[bool; 11]) -> Option<rec::Event> {
+    for ch in Chamber::ALL {
+        let (p, r) = (Valve::supply(ch), Valve::ret(ch));
+        if commands[p.index()] && commands[r.index()] {
+            return Some(
+                rec::Event::new(t, EventKind::Trip, "interlock")
+                    .with("chamber", ch.name())
+                    .with("valves", format!("{} and {}", p.name(), r.name())),
+            );
+        }
+    }
+    None
+}
+
+/// The loop's state of one run.
+struct Loop<'w> {
+    writer: &'w mut RecordingWriter,
+    speed: Speed,
+    trips: Vec<Trip>,
+    mode: Mode,
+    /// The run ends at this tick (after a trip).
+    end_at: u64,
+    period: f64,
+}
+
+impl Loop<'_> {
+    fn trip(&mut self, k: u64, ev: rec::Event) {
+        if self.mode != Mode::Run {
+            return;
+        }
+        let detail = format!("{} {}", ev.name, serde_json::Value::Object(ev.data.clone()));
+        self.trips.push(Trip { t: ev.t, name: ev.name.clone(), detail });
+        push(self.writer, self.speed, ev);
+        self.mode = Mode::Safe;
+        self.end_at = self.end_at.min(k + (AFTER_TRIP / self.period).round() as u64);
+    }
+
+    fn backend_failure(&mut self, t: f64, e: &BackendError) {
+        let message = e.to_string();
+        push(
+            self.writer,
+            self.speed,
+            rec::Event::new(t, EventKind::Trip, "backend_failure").with("message", message.clone()),
+        );
+        self.trips.push(Trip { t, name: "backend_failure".into(), detail: message });
+        self.mode = Mode::Safe;
+    }
+}
+
+/// Runs `program` on `backend`, logging to `writer` (which the caller creates with
+/// the backend's channels and finishes afterwards). `notes` (e.g. the real-time
+/// privileges granted or refused) are recorded right after `run_start`; `control` may
+/// stop the run and shows its progress.
+pub fn run<B: Plant + ?Sized>(
     backend: &mut B,
-    mut plan: PositionRun<'_>,
+    program: &mut dyn Program,
+    ch: &Channels,
     options: &RunOptions,
     writer: &mut RecordingWriter,
+    control: &RunControl,
+    notes: Vec<rec::Event>,
 ) -> RunReport {
     let caps = backend.capabilities().clone();
     let period = caps.period;
     let n_ch = caps.channels.len();
-    let ticks = (plan.duration / period).round().max(0.0) as u64;
+    let max_ticks = (program.max_duration() / period).round().max(0.0) as u64;
+    let planned = (program.planned_duration() / period).round().max(0.0) as u64;
+    control.planned.store(planned.min(max_ticks), Ordering::Relaxed);
     let speed = options.speed;
+    let safety = options.safety;
 
     let mut scan = Scan { index: 0, raw: Vec::with_capacity(n_ch) };
     let mut cal = Vec::with_capacity(n_ch);
     let mut values = vec![f64::NAN; n_ch];
-    let mut periods: Vec<u32> = Vec::with_capacity(ticks as usize);
+    let mut periods: Vec<u32> = Vec::with_capacity(max_ticks.min(100_000_000) as usize);
     let ticks_per_s = (1.0 / period).round().max(1.0) as u64;
     let mut second: Vec<u32> = Vec::with_capacity(ticks_per_s as usize);
     let mut overruns = 0u64;
+    let mut consecutive_overruns = 0u32;
     let mut second_overruns = 0u64;
-    let mut trips: Vec<Trip> = Vec::new();
-    let mut mode = Mode::Run;
-    let mut x_last = f64::NAN;
-    let mut final_error = f64::NAN;
     let mut samples = 0u64;
+    let mut phases = 0u64;
+    let mut out = Output { events: Vec::with_capacity(8), ..Default::default() };
+    let mut lp = Loop { writer, speed, trips: Vec::new(), mode: Mode::Run, end_at: max_ticks, period };
 
     push(
-        writer,
+        lp.writer,
         speed,
         rec::Event::new(0.0, EventKind::RunStart, "run_start")
-            .with("ticks", ticks)
+            .with("planned_ticks", planned)
             .with("period", period)
             .with("speed", speed.as_str()),
     );
+    for n in notes {
+        push(lp.writer, speed, n);
+    }
 
     let start = Instant::now();
     let mut prev_tick: Option<Instant> = None;
     let mut t = 0.0;
-    for k in 0..ticks {
+    let mut k = 0u64;
+    while k < lp.end_at {
         t = k as f64 * period;
         if speed == Speed::Realtime {
             let deadline = start + Duration::from_secs_f64(t);
@@ -249,110 +352,150 @@ pub fn run_position<B: Plant>(
         }
         prev_tick = Some(tick);
 
-        // Inputs of this tick.
-        let x_ref = plan.reference.value(t);
-        let f_load = plan.load.value(t);
-        backend.set_load(f_load);
-
         // 1. Acquire.
         if let Err(e) = backend.read_scan(&mut scan) {
-            backend_failure(writer, speed, &mut trips, t, &e);
+            lp.backend_failure(t, &e);
             break;
         }
         // 2. Calibrate.
-        plan.calibration.apply(&scan.raw, &mut cal);
+        ch.calibration.apply(&scan.raw, &mut cal);
         for (v, c) in values.iter_mut().zip(&cal) {
             *v = *c.as_ref().unwrap_or(&f64::NAN);
         }
-        // 3. Safety.
-        if mode == Mode::Run {
-            if let Some(ev) = safety_trip(t, &cal, &caps.channels, &plan.is_pressure, options.pressure_limit) {
-                let detail = format!("{} {}", ev.name, serde_json::Value::Object(ev.data.clone()));
-                trips.push(Trip { t, name: ev.name.clone(), detail });
-                push(writer, speed, ev);
-                mode = Mode::Safe;
+        // 3. Safety on the scan and the requests.
+        if lp.mode == Mode::Run {
+            if let Some(ev) = scan_trip(t, &cal, &caps.channels, ch, &safety) {
+                lp.trip(k, ev);
+            }
+            match control.pending() {
+                Request::None => {}
+                r => {
+                    let name = match r {
+                        Request::Stop => "stop",
+                        Request::Abort => "abort",
+                        _ => "signal",
+                    };
+                    lp.trip(k, rec::Event::new(t, EventKind::Trip, name));
+                    lp.end_at = k + 1;
+                }
+            }
+            if consecutive_overruns > safety.overrun_limit {
+                lp.trip(
+                    k,
+                    rec::Event::new(t, EventKind::Trip, "overrun")
+                        .with("consecutive", consecutive_overruns as u64)
+                        .with("limit", safety.overrun_limit as u64),
+                );
             }
         }
-        // 4. Control.
-        let x = values[plan.position_channel];
-        if x.is_finite() {
-            x_last = x;
+        // 4. Program.
+        out.events.clear();
+        out.configure = None;
+        program.tick(t, &values, &mut out);
+        if lp.mode == Mode::Run {
+            if let Some(c) = out.configure {
+                if let Err(e) = backend.configure(c) {
+                    lp.backend_failure(t, &e);
+                    break;
+                }
+            }
+            backend.set_apparatus(&out.apparatus);
         }
-        let out = plan.controller.step(t, x_ref, x_last);
-        final_error = x_ref - x_last;
-        let commands = if mode == Mode::Run { out.commands } else { [false; 11] };
-        // 5. Actuate.
+        for ev in out.events.drain(..) {
+            if ev.kind == EventKind::PhaseEnd {
+                phases += 1;
+            }
+            push(lp.writer, speed, ev);
+        }
+        // 5. Interlock.
+        if lp.mode == Mode::Run {
+            if let Some(ev) = interlock_trip(t, &out.commands) {
+                lp.trip(k, ev);
+            }
+        }
+        let commands = if lp.mode == Mode::Run { out.commands } else { [false; 11] };
+        // 6. Actuate.
         if let Err(e) = backend.write_command(&commands) {
-            backend_failure(writer, speed, &mut trips, t, &e);
+            lp.backend_failure(t, &e);
             break;
         }
-        // 6. Log.
+        // 7. Log.
         let valves = commands.map(u8::from);
-        push(writer, speed, rec::Sensors::new(k, t, &values));
-        push(writer, speed, rec::Command { seq: k, t, valves, mode });
-        push(
-            writer,
-            speed,
-            rec::Controller {
-                seq: k,
-                t,
-                x_ref: out.x_ref,
-                e: out.e,
-                u1: out.u1,
-                index: out.index as u32,
-                v_sel: out.v_sel,
-                chamber_mode: chamber_mode(out.chamber_mode),
-                pumps: rec::Pumps(out.pumps),
-            },
-        );
-        push(
-            writer,
-            speed,
-            rec::Setpoint { seq: k, t, x_ref: Some(x_ref), f_l_set: Some(f_load), ..Default::default() },
-        );
+        push(lp.writer, speed, rec::Sensors::new(k, t, &values));
+        push(lp.writer, speed, rec::Command { seq: k, t, valves, mode: lp.mode });
+        if let Some(mut c) = out.controller {
+            c.seq = k;
+            c.t = t;
+            push(lp.writer, speed, c);
+        }
+        let mut sp = out.setpoint;
+        sp.seq = k;
+        sp.t = t;
+        push(lp.writer, speed, sp);
         samples = k + 1;
+        control.ticks.store(samples, Ordering::Relaxed);
 
         if speed == Speed::Realtime && Instant::now() > start + Duration::from_secs_f64(t + period) {
             overruns += 1;
             second_overruns += 1;
+            consecutive_overruns += 1;
+        } else {
+            consecutive_overruns = 0;
         }
         if (k + 1) % ticks_per_s == 0 {
             let (p50, p99, max) = percentiles(&mut second);
             second.clear();
-            push(
-                writer,
-                speed,
-                rec::Health {
-                    t,
-                    period_p50_us: p50,
-                    period_p99_us: p99,
-                    period_max_us: max,
-                    overruns: second_overruns,
-                    dropped: 0,
-                    queue_depth: writer.queue_depth() as u64,
-                },
-            );
+            let health = rec::Health {
+                t,
+                period_p50_us: p50,
+                period_p99_us: p99,
+                period_max_us: max,
+                overruns: second_overruns,
+                dropped: lp.writer.dropped(),
+                queue_depth: lp.writer.queue_depth() as u64,
+            };
+            push(lp.writer, speed, health);
             second_overruns = 0;
         }
+        if out.done && lp.mode == Mode::Run {
+            lp.end_at = k + 1;
+        }
+        k += 1;
     }
     let (p50, p99, max) = percentiles(&mut periods);
+    let mode = lp.mode;
     push(
-        writer,
+        lp.writer,
         speed,
         rec::Event::new(t, EventKind::RunEnd, "run_end")
             .with("samples", samples)
-            .with("trips", trips.len() as u64)
+            .with("trips", lp.trips.len() as u64)
             .with("mode", mode.as_str())
-            .with("overruns", overruns),
+            .with("overruns", overruns)
+            .with("phases", phases),
     );
-    RunReport { samples, trips, period_p50_us: p50, period_p99_us: p99, period_max_us: max, overruns, final_error }
+    RunReport {
+        samples,
+        trips: lp.trips,
+        period_p50_us: p50,
+        period_p99_us: p99,
+        period_max_us: max,
+        overruns,
+        final_error: program.final_error(),
+        phases,
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::backend::sim::Fault;
+    use crate::backend::calibration::ScanCalibration;
+    use crate::backend::sim::{Fault, SimBackend};
+    use crate::backend::Backend;
+    use crate::program::PositionProgram;
     use bench::recording::{Attachment, Backend as RecBackend, Recording, RunMetadata, Software};
+    use model::controller::Controller;
+    use model::experiment::Profile;
     use std::path::Path;
 
     fn metadata() -> RunMetadata {
@@ -379,24 +522,25 @@ mod tests {
         let p_a = channels.iter().position(|c| c == "p_A").unwrap();
         b.inject(Fault::WireBreak(p_a));
         let cal = ScanCalibration::new(&channels, &vr.truth.sensors).unwrap();
-        let reference = Profile::constant(0.06);
-        let load = Profile::constant(0.0);
-        let plan = PositionRun {
-            reference: &reference,
-            load: &load,
-            duration: 0.2,
-            controller: Controller::new(&rf.rig, &rf.rig.controller),
+        let mut program = PositionProgram::new(
+            Profile::constant(0.06),
+            Profile::constant(0.0),
+            0.2,
+            Controller::new(&rf.rig, &rf.rig.controller),
+        );
+        program.bind(&channels).unwrap();
+        let ch = Channels {
             calibration: cal,
-            is_pressure: channels.iter().map(|c| c.starts_with("p_")).collect(),
-            position_channel: channels.iter().position(|c| c == "x").unwrap(),
+            pressure_limits: channels.iter().map(|c| c.starts_with("p_").then_some(150e5)).collect(),
+            position: channels.iter().position(|c| c == "x"),
         };
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("t.mcap");
         let mut w =
             RecordingWriter::create(&out, &metadata(), &[Attachment::toml("rig.toml", rf.text.clone())], &channels)
                 .unwrap();
-        let opts = RunOptions { speed: Speed::Max, pressure_limit: default_pressure_limit(&rf.rig) };
-        let report = run_position(&mut b, plan, &opts, &mut w);
+        let opts = RunOptions { speed: Speed::Max, safety: Safety::from_rig(&rf.safety) };
+        let report = run(&mut b, &mut program, &ch, &opts, &mut w, &RunControl::default(), Vec::new());
         w.finish().unwrap();
         assert_eq!(report.samples, 200);
         assert_eq!(report.trips.len(), 1, "{:?}", report.trips);
@@ -413,5 +557,265 @@ mod tests {
         assert_eq!(trip.data.get("channel").and_then(|c| c.as_str()), Some("p_A"));
         // The broken channel is absent from the samples, never NaN or 0.
         assert!(rec.sensors.f64("p_A").is_none_or(|c| c.iter().all(|v| v.is_nan())));
+    }
+}
+
+/// Safety: every trip condition injected through the virtual rig's fault hooks puts
+/// the bench in the safe state in the tick that detects it, and is logged.
+#[cfg(test)]
+mod safety_tests {
+    use super::*;
+    use crate::backend::calibration::ScanCalibration;
+    use crate::backend::sim::{Fault, SimBackend};
+    use crate::backend::{Backend, Configuration};
+    use crate::program::PositionProgram;
+    use bench::recording::{Attachment, Backend as RecBackend, Recording, RunMetadata, Software};
+    use bench::rigfile::RigFile;
+    use bench::virtual_rig::VirtualRig;
+    use model::controller::Controller;
+    use model::experiment::{Profile, Segment};
+    use model::velocity_set::{ChamberMode, VelocitySet};
+    use proptest::prelude::*;
+    use std::path::Path;
+    use std::sync::OnceLock;
+
+    fn rigs() -> &'static (RigFile, VirtualRig) {
+        static R: OnceLock<(RigFile, VirtualRig)> = OnceLock::new();
+        R.get_or_init(|| {
+            let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+            (
+                bench::rigfile::load(&root.join("rigs/ufsc-deha.toml")).unwrap(),
+                bench::virtual_rig::load(&root.join("rigs/virtual/ufsc-deha.toml")).unwrap(),
+            )
+        })
+    }
+
+    fn metadata() -> RunMetadata {
+        RunMetadata {
+            operator: "test".into(),
+            started_utc: rec::rfc3339_from_unix_ns(1_700_000_000_000_000_000),
+            host: "test".into(),
+            software: Software { name: "daq".into(), version: "0".into(), git: "none".into() },
+            backend: RecBackend::Sim,
+            seed: Some(1),
+            experiment: "safety".into(),
+            rig: "ufsc-deha".into(),
+            extra: Default::default(),
+        }
+    }
+
+    /// Commands from a script, one per tick (the last repeats).
+    struct Scripted(Vec<[bool; 11]>, usize, f64);
+
+    impl Program for Scripted {
+        fn configuration(&self) -> Configuration {
+            Configuration::Deha
+        }
+        fn required_channels(&self) -> &'static [&'static str] {
+            &[]
+        }
+        fn bind(&mut self, _: &[String]) -> Result<(), String> {
+            Ok(())
+        }
+        fn planned_duration(&self) -> f64 {
+            self.2
+        }
+        fn tick(&mut self, _t: f64, _v: &[f64], out: &mut Output) {
+            out.commands = self.0[self.1.min(self.0.len() - 1)];
+            self.1 += 1;
+        }
+    }
+
+    /// Runs `program` on the virtual rig with `faults` injected from tick `at`;
+    /// returns the report and the recording.
+    fn run_with(program: &mut dyn Program, faults: &[Fault], at: u64, x0: f64) -> (RunReport, Recording) {
+        run_limited(program, faults, at, x0, None)
+    }
+
+    /// As [`run_with`], with the pump-side pressure limit replaced.
+    fn run_limited(
+        program: &mut dyn Program,
+        faults: &[Fault],
+        at: u64,
+        x0: f64,
+        pump_limit: Option<f64>,
+    ) -> (RunReport, Recording) {
+        let (rf, vr) = rigs();
+        let mut safety = rf.safety;
+        if let Some(l) = pump_limit {
+            safety.pump_pressure_limit = l;
+        }
+        let mut b = SimBackend::new(vr, 1, x0, 0.0).unwrap();
+        let channels = b.capabilities().channels.clone();
+        program.bind(&channels).unwrap();
+        let ch = Channels {
+            calibration: ScanCalibration::new(&channels, &vr.truth.sensors).unwrap(),
+            pressure_limits: channels
+                .iter()
+                .map(|c| c.starts_with("p_").then(|| safety.pressure_limit_of(c)))
+                .collect(),
+            position: channels.iter().position(|c| c == "x"),
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("s.mcap");
+        let mut w =
+            RecordingWriter::create(&out, &metadata(), &[Attachment::toml("rig.toml", rf.text.clone())], &channels)
+                .unwrap();
+        let opts = RunOptions { speed: Speed::Max, safety: Safety::from_rig(&rf.safety) };
+        // Inject at tick `at` by running a wrapper backend.
+        struct Injecting<'a> {
+            b: &'a mut SimBackend,
+            faults: &'a [Fault],
+            at: u64,
+            k: u64,
+        }
+        impl Backend for Injecting<'_> {
+            fn capabilities(&self) -> &crate::backend::Capabilities {
+                self.b.capabilities()
+            }
+            fn read_scan(&mut self, scan: &mut Scan) -> Result<(), BackendError> {
+                if self.k == self.at {
+                    for f in self.faults {
+                        self.b.inject(*f);
+                    }
+                }
+                self.k += 1;
+                self.b.read_scan(scan)
+            }
+            fn write_command(&mut self, cmd: &[bool; 11]) -> Result<(), BackendError> {
+                self.b.write_command(cmd)
+            }
+            fn health(&self) -> crate::backend::Health {
+                self.b.health()
+            }
+        }
+        impl Plant for Injecting<'_> {
+            fn set_apparatus(&mut self, a: &crate::backend::Apparatus) {
+                self.b.set_apparatus(a)
+            }
+        }
+        let mut inj = Injecting { b: &mut b, faults, at, k: 0 };
+        let report = run(&mut inj, program, &ch, &opts, &mut w, &RunControl::default(), Vec::new());
+        w.finish().unwrap();
+        let rec = Recording::open(&out).unwrap();
+        (report, rec)
+    }
+
+    /// The one trip: its name, and the tick that detected it commanded the safe state
+    /// (all de-energised) while every tick before it was in mode run.
+    fn assert_tripped_safely(report: &RunReport, rec: &Recording, name: &str) -> u64 {
+        assert_eq!(report.trips.len(), 1, "{:?}", report.trips);
+        assert_eq!(report.trips[0].name, name, "{:?}", report.trips);
+        let k = (report.trips[0].t * 1000.0).round() as usize;
+        let mode = rec.command.text("mode").unwrap();
+        let mode: Vec<Option<&str>> = mode.iter().collect();
+        assert!(mode[..k].iter().all(|&m| m == Some("run")), "run mode before the trip");
+        assert!(mode[k..].iter().all(|&m| m == Some("safe")), "safe from the tripping tick on");
+        for v in rec::VALVES {
+            let c = rec.command.require(v).unwrap();
+            assert!(c[k..].iter().all(|&c| c == 0.0), "{v} de-energised from tick {k}");
+        }
+        let ev: Vec<_> = rec.events.iter().filter(|e| e.kind == EventKind::Trip).collect();
+        assert_eq!(ev.len(), 1);
+        assert_eq!(ev[0].name, name);
+        k as u64
+    }
+
+    fn forward_all_pumps() -> [bool; 11] {
+        let (rf, _) = rigs();
+        let vs = VelocitySet::from_rig(&rf.rig);
+        vs.entries.iter().find(|e| e.chamber_mode == ChamberMode::F0 && e.pumps == 0b111).unwrap().valve_commands()
+    }
+
+    #[test]
+    fn wire_break_trips_in_the_tick_it_appears() {
+        let (rf, vr) = rigs();
+        let b = SimBackend::new(vr, 1, 0.1, 0.0).unwrap();
+        let ip = b.capabilities().channel("p_B").unwrap();
+        let mut p = PositionProgram::new(
+            Profile::constant(0.1),
+            Profile::constant(0.0),
+            1.0,
+            Controller::new(&rf.rig, &rf.rig.controller),
+        );
+        let (report, rec) = run_with(&mut p, &[Fault::WireBreak(ip)], 200, 0.1);
+        let k = assert_tripped_safely(&report, &rec, "sensor_fault");
+        assert_eq!(k, 200, "detected in the first faulty sample");
+        assert_eq!(report.samples, 200 + 500, "the run records the safe state for AFTER_TRIP, then ends");
+    }
+
+    #[test]
+    fn blocked_line_overpressure_trips_at_the_first_sample_above_the_limit() {
+        // The UFSC rig trips its pump side only when the relief valves fail; a rig that
+        // trips before they act sets the limit below their 125 bar, as here.
+        let mut p = Scripted(vec![forward_all_pumps()], 0, 2.0);
+        let limit = 110e5;
+        let (report, rec) = run_limited(&mut p, &[Fault::BlockedLine], 100, 0.1, Some(limit));
+        let k = assert_tripped_safely(&report, &rec, "pressure_limit") as usize;
+        let ev = rec.events.iter().find(|e| e.kind == EventKind::Trip).unwrap();
+        let name = ev.data["channel"].as_str().unwrap().to_string();
+        assert!(["p_1", "p_2", "p_3", "p_S"].contains(&name.as_str()), "{name}");
+        let p = rec.sensors.require(&name).unwrap();
+        assert!(p[k] > limit && p[..k].iter().all(|&x| x <= limit), "{name}: first sample above {limit} is {k}");
+    }
+
+    #[test]
+    fn stuck_open_valve_runaway_trips_at_the_soft_limit() {
+        let (rf, _) = rigs();
+        // V_PA, V_RB, V_RD stuck open and 1V1 stuck closed: pump P1 drives the rod
+        // forward whatever is commanded (here: everything de-energised, the cylinder
+        // should be locked), until the soft limit trips.
+        let mut p = Scripted(vec![[false; 11]], 0, 4.0);
+        let faults = [
+            Fault::StuckValve(model::Valve::PA, true),
+            Fault::StuckValve(model::Valve::RB, true),
+            Fault::StuckValve(model::Valve::RD, true),
+            Fault::StuckValve(model::Valve::P1, false),
+        ];
+        let (report, rec) = run_with(&mut p, &faults, 300, 0.18);
+        let k = assert_tripped_safely(&report, &rec, "soft_limit") as usize;
+        let x = rec.sensors.require("x").unwrap();
+        let x_max = rf.safety.x_max;
+        assert!(x[k] > x_max && x[..k].iter().all(|&v| v <= x_max), "trips at the first sample past {x_max}: {}", x[k]);
+    }
+
+    #[test]
+    fn runaway_reference_trips_at_the_soft_limit() {
+        let (rf, _) = rigs();
+        let reference = Profile { initial: 0.1, segments: vec![Segment::Ramp { to: 0.5, duration: 4.0 }] };
+        let mut p =
+            PositionProgram::new(reference, Profile::constant(0.0), 4.0, Controller::new(&rf.rig, &rf.rig.controller));
+        let (report, rec) = run_with(&mut p, &[], u64::MAX, 0.1);
+        let k = assert_tripped_safely(&report, &rec, "soft_limit") as usize;
+        assert!(rec.sensors.require("x").unwrap()[k] > rf.safety.x_max);
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+        /// Random controller outputs: the valves never see V_Pj and V_Rj of one chamber
+        /// energised together; a program asking for it trips the bench in that tick.
+        #[test]
+        fn interlock_holds_for_random_commands(script in proptest::collection::vec(proptest::array::uniform11(any::<bool>()), 1..60)) {
+            let n = script.len();
+            let first_bad = script.iter().position(|c| interlock_trip(0.0, c).is_some());
+            let mut p = Scripted(script, 0, n as f64 * 1e-3);
+            let (report, rec) = run_with(&mut p, &[], u64::MAX, 0.1);
+            let cols: Vec<Vec<f64>> = rec::VALVES.iter().map(|v| rec.command.require(v).unwrap().to_vec()).collect();
+            for k in 0..rec.command.len() {
+                let mut c = [false; 11];
+                for (i, col) in cols.iter().enumerate() {
+                    c[i] = col[k] == 1.0;
+                }
+                prop_assert!(interlock_trip(0.0, &c).is_none(), "tick {k}: short circuit reached the valves");
+            }
+            match first_bad {
+                None => prop_assert!(report.trips.is_empty()),
+                Some(k) => {
+                    prop_assert_eq!(report.trips.len(), 1);
+                    prop_assert_eq!(report.trips[0].name.as_str(), "interlock");
+                    prop_assert_eq!((report.trips[0].t * 1000.0).round() as usize, k);
+                }
+            }
+        }
     }
 }

@@ -107,12 +107,18 @@ fn bad_experiment_key_is_exit_2_naming_file_and_key() {
 }
 
 #[test]
-fn unsupported_kind_and_hardware_backend_are_exit_2() {
+fn incomplete_or_unknown_kind_and_hardware_backend_are_exit_2() {
     let dir = tempfile::tempdir().unwrap();
     let exp = dir.path().join("fm.toml");
     std::fs::write(&exp, "kind = \"friction-map\"\nname = \"fm\"\n").unwrap();
     let out = dir.path().join("x.mcap");
-    run(&exp, &out).assert().code(2).stderr(contains("\"friction-map\" is not yet supported"));
+    run(&exp, &out).assert().code(2).stderr(contains("fm.toml:1: key drive: missing"));
+    let odd = dir.path().join("odd.toml");
+    std::fs::write(&odd, "kind = \"wobble\"\nname = \"w\"\n").unwrap();
+    run(&odd, &out).assert().code(2).stderr(contains("unknown experiment kind \"wobble\""));
+    assert!(!out.exists());
+    let exp = dir.path().join("short.toml");
+    std::fs::write(&exp, SHORT).unwrap();
     run(&exp, &out)
         .args(["--backend", "hardware"])
         .assert()
@@ -132,13 +138,16 @@ fn low_pressure_limit_trips_to_safe_state_and_exits_1() {
         .code(1)
         .stderr(contains("pressure_limit"));
     let rec = Recording::open(&out).unwrap();
-    assert_eq!(rec.command.len(), 3000);
     let trip = rec.events.iter().find(|e| e.kind == EventKind::Trip).expect("a trip event");
     assert_eq!(trip.name, "pressure_limit");
+    // The run records half a second of the safe state after the trip, then ends.
+    let k = (trip.t * 1000.0).round() as usize;
+    let n = rec.command.len();
+    assert_eq!(n, (k + 500).min(3000));
     let mode = rec.command.text("mode").unwrap();
-    let last = mode.get(2999).unwrap();
-    assert_eq!(last, "safe");
+    assert_eq!(mode.get(k), Some("safe"));
+    assert_eq!(mode.get(n - 1), Some("safe"));
     for v in bench::recording::VALVES {
-        assert_eq!(rec.command.require(v).unwrap()[2999], 0.0, "{v}");
+        assert!(rec.command.require(v).unwrap()[k..].iter().all(|&c| c == 0.0), "{v}");
     }
 }

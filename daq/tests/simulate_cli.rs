@@ -65,7 +65,7 @@ fn stroke_too_short_for_the_experiment_is_bad_input() {
     let text = std::fs::read_to_string(ufsc()).unwrap();
     // The copy lives elsewhere: drop the (relative) virtual-twin reference.
     let text = text.replacen("virtual_twin = ", "# virtual_twin = ", 1);
-    let short = text.replacen("stroke = \"200 mm\"", "stroke = \"120 mm\"", 1);
+    let short = text.replacen("stroke = \"200 mm\"", "stroke = \"120 mm\"", 1).replacen("\"197 mm\"", "\"117 mm\"", 1);
     assert_ne!(text, short);
     let path = dir.path().join("short.toml");
     std::fs::write(&path, short).unwrap();

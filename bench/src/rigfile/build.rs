@@ -7,7 +7,7 @@
 use super::error::{Location, RigError};
 use super::reader::{Rule, Section, Source};
 use super::sensors::{self, SensorSpec};
-use super::BoosterSpec;
+use super::{BoosterSpec, SafetyLimits};
 use crate::units::Kind;
 use model::rig::{
     CheckValveParams, ControllerParams, Cylinder, DigitalPump, Fluid, Friction, LuGreSet, NodeVolumes, Pump,
@@ -32,6 +32,8 @@ const ROOT_KEYS: &[&str] = &[
     "boosters",
     "controller",
     "sensors",
+    "safety",
+    "hardware",
 ];
 const RIG_KEYS: &[&str] = &["name", "virtual_twin"];
 const FLUID_KEYS: &[&str] = &["bulk_modulus", "density", "vapour_pressure", "laminar_transition"];
@@ -53,6 +55,7 @@ const BOOSTER_KEYS: &[&str] = &["V_peak", "t_peak", "V_hold", "t_rev"];
 const CONTROLLER_KEYS: &[&str] = &["period", "K_p", "K_i", "K_d", "K_v", "dT_min", "dT_v", "delay"];
 const DELAY_UNITS: &[&str] = &["lcu", "pump"];
 const DELAY_KEYS: &[&str] = &["opening", "closing"];
+const SAFETY_KEYS: &[&str] = &["pressure_limit", "pump_pressure_limit", "soft_limits", "overrun_limit"];
 
 /// Number of pumps the model's valve set supports (pump valves 1V1..1V3).
 const N_PUMPS: usize = Valve::PUMP.len();
@@ -62,6 +65,8 @@ pub(crate) struct Parts {
     pub rig: Rig,
     pub sensors: Vec<SensorSpec>,
     pub boosters: Option<BoosterSpec>,
+    pub safety: SafetyLimits,
+    pub hardware: Option<super::HardwareMap>,
     /// The `virtual_twin` path as written, with its location (for `load`'s check).
     pub virtual_twin: Option<(String, Box<Location>)>,
 }
@@ -116,6 +121,7 @@ pub(crate) fn rig_file(src: &Source<'_>, root: &Table) -> Result<Parts, RigError
     };
     let controller = controller(&root.section("controller", CONTROLLER_KEYS)?)?;
     let sensors = sensors::read(&root.entries("sensors", sensors::SENSOR_KEYS)?)?;
+    let safety = safety(root.section_opt("safety", SAFETY_KEYS)?.as_ref(), relief.p_set, cylinder.stroke)?;
 
     let rig = Rig {
         name,
@@ -132,7 +138,9 @@ pub(crate) fn rig_file(src: &Source<'_>, root: &Table) -> Result<Parts, RigError
         tank_pressure,
         controller,
     };
-    Ok(Parts { rig, sensors, boosters, virtual_twin })
+    let hw = root.section_opt("hardware", super::hardware::HARDWARE_KEYS)?;
+    let hardware = super::hardware::read(hw.as_ref(), &sensors)?;
+    Ok(Parts { rig, sensors, boosters, safety, hardware, virtual_twin })
 }
 
 fn fluid(s: &Section<'_>) -> Result<Fluid, RigError> {
@@ -399,6 +407,50 @@ fn check_valve(s: &Section<'_>) -> Result<CheckValveParams, RigError> {
         None
     };
     Ok(CheckValveParams { k, p_crack, p_span, dynamic })
+}
+
+/// `[safety]`, optional: without it the pump side trips 20 bar above the relief
+/// setting (the relief valves failed to hold), everything else at 1.5 × the relief
+/// setting, and the soft limits are 3 mm inside each end of the stroke.
+fn safety(s: Option<&Section<'_>>, relief: f64, stroke: f64) -> Result<SafetyLimits, RigError> {
+    let mut l = SafetyLimits {
+        pressure_limit: 1.5 * relief,
+        pump_pressure_limit: relief + 20e5,
+        x_min: 3e-3,
+        x_max: stroke - 3e-3,
+        overrun_limit: 100,
+    };
+    let Some(s) = s else { return Ok(l) };
+    if let Some(p) = s.quantity_opt("pressure_limit", Kind::Pressure, Rule::Positive)? {
+        l.pressure_limit = p;
+    }
+    if let Some(p) = s.quantity_opt("pump_pressure_limit", Kind::Pressure, Rule::Positive)? {
+        l.pump_pressure_limit = p;
+    }
+    if let Some(a) = s.array_opt("soft_limits", "two lengths [x_min, x_max], e.g. [\"3 mm\", \"197 mm\"]")? {
+        let v: Vec<f64> = a
+            .iter()
+            .enumerate()
+            .map(|(i, v)| {
+                super::reader::quantity_value(s.src(), s.element_at("soft_limits", i, v), v, Kind::Length, Rule::Any)
+            })
+            .collect::<Result<_, _>>()?;
+        if v.len() != 2 || v[0] >= v[1] || v[0] < 0.0 || v[1] > stroke {
+            return Err(s.non_physical(
+                "soft_limits",
+                format!("two lengths x_min < x_max within the stroke 0..{} mm", stroke * 1e3),
+            ));
+        }
+        (l.x_min, l.x_max) = (v[0], v[1]);
+    }
+    if s.has("overrun_limit") {
+        let n = s.quantity("overrun_limit", Kind::Dimensionless, Rule::Positive)?;
+        if n.fract() != 0.0 {
+            return Err(s.non_physical("overrun_limit", "a whole number of consecutive ticks"));
+        }
+        l.overrun_limit = n as u32;
+    }
+    Ok(l)
 }
 
 fn boosters(s: &Section<'_>) -> Result<BoosterSpec, RigError> {

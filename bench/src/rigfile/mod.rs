@@ -20,12 +20,14 @@
 
 mod build;
 mod error;
+mod hardware;
 pub(crate) mod reader;
 mod sensors;
 #[cfg(test)]
 mod tests;
 
 pub use error::{Location, RigError};
+pub use hardware::{Aref, ChannelMap, HardwareMap, Input};
 pub use sensors::{SensorSpec, Signal, SENSOR_NAMES};
 
 use std::path::{Path, PathBuf};
@@ -40,6 +42,11 @@ pub struct RigFile {
     /// Valve booster settings the daemon sends to the booster boards (`[boosters]`,
     /// optional: a rig without boosters, or a virtual rig, omits it).
     pub boosters: Option<BoosterSpec>,
+    /// Limits the daemon's loop enforces (`[safety]`, optional with defaults).
+    pub safety: SafetyLimits,
+    /// How the real bench is wired to the lab PC (`[hardware]`, optional: Comedi
+    /// device, CAN interface, channel map); the `hardware` backend needs it.
+    pub hardware: Option<HardwareMap>,
     /// The virtual rig ("truth") simulated for this rig by the `sim` backend, resolved
     /// against the rig file's directory (`[rig] virtual_twin`, optional).
     pub virtual_twin: Option<PathBuf>,
@@ -68,6 +75,32 @@ pub struct BoosterSpec {
     pub v_hold: f64,
     /// Duration of the reverse voltage at switch-off t_REV [s].
     pub t_rev: f64,
+}
+
+/// Trip limits of the daemon's safety checks (`[safety]`), SI.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SafetyLimits {
+    /// Chambers, load side and every other pressure channel not on the pump side [Pa].
+    pub pressure_limit: f64,
+    /// Pump outlets `p_1..p_3` and pump line `p_S` [Pa]: below the relief setting, so
+    /// the daemon trips before the relief valves have to act.
+    pub pump_pressure_limit: f64,
+    /// Lower soft position limit [m].
+    pub x_min: f64,
+    /// Upper soft position limit [m].
+    pub x_max: f64,
+    /// Consecutive loop overruns that trip the bench.
+    pub overrun_limit: u32,
+}
+
+impl SafetyLimits {
+    /// The trip limit of a pressure channel [Pa].
+    pub fn pressure_limit_of(&self, channel: &str) -> f64 {
+        match channel {
+            "p_1" | "p_2" | "p_3" | "p_S" => self.pump_pressure_limit,
+            _ => self.pressure_limit,
+        }
+    }
 }
 
 /// Read, parse and validate a rig file. Also checks that the virtual twin, if named,
@@ -105,6 +138,8 @@ fn parse_located(text: &str, path: &Path) -> Result<(RigFile, Option<Box<Locatio
         rig: parts.rig,
         sensors: parts.sensors,
         boosters: parts.boosters,
+        safety: parts.safety,
+        hardware: parts.hardware,
         virtual_twin,
         path: path.to_path_buf(),
         text: text.to_string(),

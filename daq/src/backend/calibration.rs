@@ -85,6 +85,27 @@ impl Calibration {
         };
         Ok(self.min + (raw - lo) / (hi - lo) * (self.max - self.min))
     }
+
+    /// Decimal exponent the value is recorded to: the power of ten just below one step
+    /// of a 16-bit converter over the measuring range (250 bar → 100 Pa, 200 mm → 1 µm).
+    /// Finer digits are below the resolution: dropping them loses nothing and makes
+    /// the recordings compress several times better.
+    pub fn decimal_exponent(&self) -> i32 {
+        ((self.max - self.min) / 65536.0).log10().floor() as i32
+    }
+
+    /// `v` rounded to [`Calibration::decimal_exponent`] (exact decimal, so the
+    /// recording prints it short).
+    pub fn round(&self, v: f64) -> f64 {
+        let e = self.decimal_exponent();
+        if e < 0 {
+            let k = 10f64.powi(-e);
+            (v * k).round() / k
+        } else {
+            let k = 10f64.powi(e);
+            (v / k).round() * k
+        }
+    }
 }
 
 /// Calibrations of a whole scan, in channel order.
@@ -108,10 +129,11 @@ impl ScanCalibration {
         Ok(ScanCalibration { channels })
     }
 
-    /// Convert a scan's raw values (channel order) into SI values or faults.
+    /// Convert a scan's raw values (channel order) into SI values (rounded to the
+    /// resolution, [`Calibration::round`]) or faults.
     pub fn apply(&self, raw: &[f64], out: &mut Vec<Result<f64, Fault>>) {
         out.clear();
-        out.extend(self.channels.iter().zip(raw).map(|(c, &r)| c.to_si(r)));
+        out.extend(self.channels.iter().zip(raw).map(|(c, &r)| c.to_si(r).map(|v| c.round(v))));
     }
 }
 
@@ -119,6 +141,23 @@ impl ScanCalibration {
 mod tests {
     use super::*;
     use bench::units::Kind;
+
+    #[test]
+    fn values_are_rounded_just_below_the_16_bit_step() {
+        let p = Calibration::from_spec(&spec("p_A", Kind::Pressure, 0.0, 250e5, Some(Signal::Current4To20mA))).unwrap();
+        assert_eq!(p.decimal_exponent(), 2, "381 Pa step -> 100 Pa");
+        assert_eq!(p.round(1_234_567.89), 1_234_600.0);
+        let x = Calibration::from_spec(&spec("x", Kind::Length, 0.0, 0.2, Some(Signal::Voltage0To10V))).unwrap();
+        assert_eq!(x.decimal_exponent(), -6, "3.05 µm step -> 1 µm");
+        assert_eq!(x.round(0.123_456_789), 0.123457);
+        assert_eq!(format!("{}", x.round(0.123_456_789)), "0.123457");
+        // The rounding error stays below half a converter step.
+        let step = 0.2 / 65536.0;
+        for k in 0..1000 {
+            let v = k as f64 * 1.7e-4;
+            assert!((x.round(v) - v).abs() <= 0.5e-6 + 1e-15 && 0.5e-6 < step / 2.0);
+        }
+    }
 
     fn spec(name: &str, quantity: Kind, min: f64, max: f64, signal: Option<Signal>) -> SensorSpec {
         SensorSpec { name: name.into(), quantity, transmitter: "t".into(), min, max, signal, response_time: None }

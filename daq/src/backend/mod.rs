@@ -12,6 +12,10 @@
 //! simulated backend applies its fault injections internally and shows only raw values.
 
 pub mod calibration;
+pub mod can;
+#[cfg(feature = "comedi")]
+pub mod comedi;
+pub mod hardware;
 pub mod sim;
 
 /// What a backend offers.
@@ -96,4 +100,116 @@ pub trait Backend {
     fn write_command(&mut self, cmd: &[bool; 11]) -> Result<(), BackendError>;
     /// Current health.
     fn health(&self) -> Health;
+}
+
+/// How the bench is plumbed for a run (MODEL.md §7: each identification experiment is
+/// a separate bench configuration). The channels of a run follow from its
+/// [`Configuration::family`]; a run may re-plumb within the family (the next valve
+/// under test, the next pump).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Configuration {
+    /// The DEHA: digital pump, LCU, four-chamber cylinder, load cylinder.
+    Deha,
+    /// Friction map: A and C fed from one pressure source, B and D from another,
+    /// through supply restrictions of flow coefficient `supply_k` [m³/(s·Pa^0.5)].
+    FrictionMap {
+        /// Supply restriction [m³/(s·Pa^0.5)].
+        supply_k: f64,
+    },
+    /// Valve flow coefficient: a set flow through the open valve under test.
+    FlowCoefficient {
+        /// The valve under test.
+        valve: model::Valve,
+        /// Flow enters at port 1 (`"12"`), else at port 2 (`"21"`).
+        from_port_1: bool,
+    },
+    /// Valve response times: a constant flow through the valve under test, bypass
+    /// relief while it is closed.
+    ValveTiming {
+        /// The valve under test.
+        valve: model::Valve,
+        /// Bench flow [m³/s].
+        flow: f64,
+        /// Bypass relief setting [Pa].
+        bypass_pressure: f64,
+    },
+    /// Pump leakage: one pump alone against an adjustable pressure-relief valve.
+    PumpLeakage {
+        /// The pump (0-based).
+        pump: usize,
+    },
+}
+
+/// Channel families: which instruments a configuration has.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Family {
+    /// The DEHA bench.
+    Deha,
+    /// Friction map.
+    Friction,
+    /// Flow coefficient.
+    Flow,
+    /// Valve timing.
+    Timing,
+    /// Pump leakage.
+    Leakage,
+}
+
+impl Family {
+    /// The reserved channel names this bench has sensors for (a rig may fit fewer).
+    pub fn channels(self) -> &'static [&'static str] {
+        match self {
+            Family::Deha => &["p_A", "p_B", "p_C", "p_D", "p_1", "p_2", "p_3", "p_S", "p_T", "x", "F_L", "n_p"],
+            Family::Friction => &["p_A", "p_B", "p_C", "p_D", "x"],
+            Family::Flow => &["p_v1", "p_v2", "q_m"],
+            Family::Timing => &["p_v1"],
+            Family::Leakage => &["p_1", "p_2", "p_3", "q_m", "p_T", "n_p"],
+        }
+    }
+}
+
+impl Configuration {
+    /// The channel family.
+    pub fn family(&self) -> Family {
+        match self {
+            Configuration::Deha => Family::Deha,
+            Configuration::FrictionMap { .. } => Family::Friction,
+            Configuration::FlowCoefficient { .. } => Family::Flow,
+            Configuration::ValveTiming { .. } => Family::Timing,
+            Configuration::PumpLeakage { .. } => Family::Leakage,
+        }
+    }
+}
+
+/// What the bench's apparatus is set to this tick (load cylinder, external power
+/// unit, throttle, pressure-setting valve): the inputs of an experiment that are not
+/// valve commands. Fields that do not apply to the configuration are ignored.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Apparatus {
+    /// External load [N] (positive opposes forward motion).
+    pub load: f64,
+    /// Friction map: pressure on A and C [Pa].
+    pub p_ac: f64,
+    /// Friction map: pressure on B and D [Pa].
+    pub p_bd: f64,
+    /// Flow-coefficient bench: the set flow [m³/s].
+    pub flow: f64,
+    /// Pump-leakage bench: the relief valve's setting [Pa].
+    pub p_set: f64,
+}
+
+/// A backend the runner can also set the apparatus of (the virtual rig applies it to
+/// the model; on the real bench these are the technician's or analog outputs).
+pub trait Plant: Backend {
+    /// Plumb the bench as `c` from now on.
+    fn configure(&mut self, c: Configuration) -> Result<(), BackendError> {
+        match c {
+            Configuration::Deha => Ok(()),
+            other => {
+                Err(BackendError::Failed(format!("this backend cannot switch to the bench configuration {other:?}")))
+            }
+        }
+    }
+    /// The apparatus settings of this tick.
+    fn set_apparatus(&mut self, _a: &Apparatus) {}
 }

@@ -12,11 +12,16 @@
 //! Fault hooks ([`SimBackend::inject`]) act inside the backend: the layers above see
 //! only raw values and unchanged [`Health`], as they would on the real bench.
 
-use super::{Backend, BackendError, Capabilities, Health, Scan};
+use super::{Apparatus, Backend, BackendError, Capabilities, Configuration, Family, Health, Plant, Scan};
 use bench::rigfile::Signal;
 use bench::virtual_rig::{SensorModel, VirtualRig};
 use model::circuits::deha::DehaState;
+use model::circuits::flow_bench::{FlowBench, FlowBenchSetup};
+use model::circuits::friction_bench::{FrictionBench, FrictionBenchSetup};
+use model::circuits::leakage_bench::{LeakageBench, LeakageBenchSetup};
+use model::circuits::timing_bench::{TimingBench, TimingBenchSetup};
 use model::circuits::DehaBench;
+use model::rig::ReliefParams;
 use model::rig::Valve;
 use model::solver::SolverOptions;
 use rand_chacha::rand_core::SeedableRng;
@@ -53,6 +58,9 @@ enum Source {
     Position,
     Load,
     PumpSpeed,
+    ValvePort1,
+    ValvePort2,
+    FlowMeter,
 }
 
 impl Source {
@@ -70,11 +78,14 @@ impl Source {
             "x" => Source::Position,
             "F_L" => Source::Load,
             "n_p" => Source::PumpSpeed,
+            "p_v1" => Source::ValvePort1,
+            "p_v2" => Source::ValvePort2,
+            "q_m" => Source::FlowMeter,
             _ => return None,
         })
     }
 
-    fn value(self, s: &DehaState, pump_speed: f64) -> f64 {
+    fn value(self, s: &Truth) -> f64 {
         match self {
             Source::Chamber(i) => s.p_chambers[i],
             Source::PumpOutlet(i) => s.p_pumps[i],
@@ -82,10 +93,46 @@ impl Source {
             Source::Tank => s.p_tank,
             Source::Position => s.x,
             Source::Load => s.f_load,
-            Source::PumpSpeed => pump_speed,
+            Source::PumpSpeed => s.pump_speed,
+            Source::ValvePort1 => s.p_v1,
+            Source::ValvePort2 => s.p_v2,
+            Source::FlowMeter => s.q_m,
         }
     }
 }
+
+/// Every physical value an instrument of any configuration can measure, now.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Truth {
+    p_chambers: [f64; 4],
+    p_pumps: [f64; 3],
+    p_line: f64,
+    p_tank: f64,
+    x: f64,
+    f_load: f64,
+    pump_speed: f64,
+    p_v1: f64,
+    p_v2: f64,
+    q_m: f64,
+}
+
+/// The model circuit the virtual rig currently is.
+#[derive(Debug, Clone)]
+enum Circuit {
+    Deha(Box<DehaBench>),
+    Friction(Box<FrictionBench>),
+    Flow(Box<FlowBench>, Valve),
+    Timing(Box<TimingBench>, Valve),
+    Leakage(Box<LeakageBench>, usize),
+}
+
+/// Flow-coefficient bench hoses and return line (bench apparatus, not the rig under test).
+const FLOW_BENCH: FlowBenchSetup = FlowBenchSetup { port_volume: 1e-5, return_k: 2e-6, tank_pressure: 0.0 };
+/// Valve-timing bench volume at port 1 [m³] and bypass relief gain [m³/(s·Pa)].
+const TIMING_BENCH_VOLUME: f64 = 5e-5;
+const TIMING_BYPASS_GAIN: f64 = 1e-9;
+/// Pump-leakage bench outlet volume and pressure-setting valve gain.
+const LEAKAGE_BENCH: LeakageBenchSetup = LeakageBenchSetup { volume: 2e-5, valve_gain: 1e-9, tank_pressure: 0.0 };
 
 /// The signal chain of one simulated channel: sensor model plus its state.
 #[derive(Debug, Clone)]
@@ -138,22 +185,28 @@ impl SensorChain {
 /// The simulated bench.
 #[derive(Debug, Clone)]
 pub struct SimBackend {
-    bench: DehaBench,
+    circuit: Circuit,
+    /// Simulated time at which the current circuit was built (its own clock starts at 0).
+    t0: f64,
+    rig: model::Rig,
+    opts: SolverOptions,
+    family: Family,
     chains: Vec<SensorChain>,
     sources: Vec<Source>,
     rng: ChaCha8Rng,
     caps: Capabilities,
     next_index: u64,
     commanded: [bool; 11],
+    applied: [bool; 11],
     faults: Vec<Fault>,
     failed: Option<String>,
     pump_speed: f64,
 }
 
 impl SimBackend {
-    /// Backend for a virtual rig: the bench at rest with the rod at `x0` [m] and the
-    /// load `f_load` [N], all valves de-energised; `seed` drives the sensor noise and
-    /// interference phases. Every channel of the virtual rig must be simulable.
+    /// Backend for a virtual rig plumbed as the DEHA: the bench at rest with the rod at
+    /// `x0` [m] and the load `f_load` [N], all valves de-energised; `seed` drives the
+    /// sensor noise and interference phases.
     pub fn new(vr: &VirtualRig, seed: u64, x0: f64, f_load: f64) -> Result<SimBackend, BackendError> {
         Self::with_solver(vr, seed, x0, f_load, SolverOptions::default())
     }
@@ -166,46 +219,106 @@ impl SimBackend {
         f_load: f64,
         opts: SolverOptions,
     ) -> Result<SimBackend, BackendError> {
-        let rig = &vr.truth.rig;
+        let mut b = Self::build(vr, seed, Family::Deha, opts)?;
+        b.circuit = Circuit::Deha(Box::new(DehaBench::new(&b.rig, x0, f_load, opts)));
+        Ok(b)
+    }
+
+    /// Backend for a virtual rig plumbed as `config` (an identification bench, MODEL.md
+    /// §7, or the DEHA), rod at `x0` where the bench has one. The scan has the
+    /// channels of the configuration's [`Family`] that the virtual rig fits.
+    pub fn configured(vr: &VirtualRig, seed: u64, config: Configuration, x0: f64) -> Result<SimBackend, BackendError> {
+        let opts = SolverOptions::default();
+        let mut b = Self::build(vr, seed, config.family(), opts)?;
+        b.circuit = b.circuit_for(config, x0);
+        Ok(b)
+    }
+
+    fn build(vr: &VirtualRig, seed: u64, family: Family, opts: SolverOptions) -> Result<SimBackend, BackendError> {
+        let rig = vr.truth.rig.clone();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut chains = Vec::with_capacity(vr.sensors.len());
         let mut sources = Vec::with_capacity(vr.sensors.len());
         let mut channels = Vec::with_capacity(vr.sensors.len());
-        // The instruments of the identification benches (p_v1, p_v2, q_m) are not
-        // fitted to the DEHA bench: its scan has the channels the circuit provides.
+        // Only the instruments of this bench configuration are in the scan (the
+        // identification benches' p_v1, p_v2, q_m are not fitted to the DEHA).
         for m in &vr.sensors {
-            let Some(src) = Source::of(&m.spec.name) else { continue };
+            if !family.channels().contains(&m.spec.name.as_str()) {
+                continue;
+            }
+            let src = Source::of(&m.spec.name)
+                .ok_or_else(|| BackendError::UnsupportedChannel { backend: "sim", channel: m.spec.name.clone() })?;
             sources.push(src);
             chains.push(SensorChain::new(m.clone(), PERIOD, &mut rng)?);
             channels.push(m.spec.name.clone());
         }
-        let caps = Capabilities {
-            channels,
-            valves: [true; 11],
-            period: PERIOD,
-        };
+        let caps = Capabilities { channels, valves: [true; 11], period: PERIOD };
+        let pump_speed = rig.pump.speed;
+        // Placeholder circuit, replaced by the caller.
+        let circuit = Circuit::Timing(
+            Box::new(TimingBench::new(&rig, Valve::PA, Self::timing_setup(1e-6, 1e5), opts)),
+            Valve::PA,
+        );
         Ok(SimBackend {
-            bench: DehaBench::new(rig, x0, f_load, opts),
+            circuit,
+            t0: 0.0,
+            rig,
+            opts,
+            family,
             chains,
             sources,
             rng,
             caps,
             next_index: 0,
             commanded: [false; 11],
+            applied: [false; 11],
             faults: Vec::new(),
             failed: None,
-            pump_speed: rig.pump.speed,
+            pump_speed,
         })
+    }
+
+    fn timing_setup(flow: f64, bypass_pressure: f64) -> TimingBenchSetup {
+        TimingBenchSetup {
+            volume: TIMING_BENCH_VOLUME,
+            flow,
+            bypass: ReliefParams { p_set: bypass_pressure, k: TIMING_BYPASS_GAIN },
+            tank_pressure: 0.0,
+        }
+    }
+
+    fn circuit_for(&self, config: Configuration, x0: f64) -> Circuit {
+        let (rig, opts) = (&self.rig, self.opts);
+        match config {
+            Configuration::Deha => Circuit::Deha(Box::new(DehaBench::new(rig, x0, 0.0, opts))),
+            Configuration::FrictionMap { supply_k } => {
+                Circuit::Friction(Box::new(FrictionBench::new(rig, FrictionBenchSetup { supply_k }, x0, 0.0, opts)))
+            }
+            Configuration::FlowCoefficient { valve, from_port_1 } => {
+                Circuit::Flow(Box::new(FlowBench::new(rig, valve, from_port_1, FLOW_BENCH, opts)), valve)
+            }
+            Configuration::ValveTiming { valve, flow, bypass_pressure } => Circuit::Timing(
+                Box::new(TimingBench::new(rig, valve, Self::timing_setup(flow, bypass_pressure), opts)),
+                valve,
+            ),
+            Configuration::PumpLeakage { pump } => {
+                Circuit::Leakage(Box::new(LeakageBench::new(rig, pump, LEAKAGE_BENCH, 0.0, opts)), pump)
+            }
+        }
     }
 
     /// Set the external load [N] (positive opposes forward motion), from now on.
     pub fn set_load(&mut self, f: f64) {
-        self.bench.set_load(f);
+        if let Circuit::Deha(b) = &mut self.circuit {
+            b.set_load(f);
+        }
     }
 
-    /// Set the reservoir pressure [Pa], from now on.
+    /// Set the reservoir pressure [Pa], from now on (DEHA configuration).
     pub fn set_tank_pressure(&mut self, p: f64) {
-        self.bench.set_tank_pressure(p);
+        if let Circuit::Deha(b) = &mut self.circuit {
+            b.set_tank_pressure(p);
+        }
     }
 
     /// Inject a fault (it stays until [`SimBackend::clear_faults`]).
@@ -227,15 +340,89 @@ impl SimBackend {
         &self.faults
     }
 
-    /// The true physical state now (ground truth for tests and datasets; not part of
-    /// the [`Backend`] interface).
-    pub fn truth_state(&self) -> DehaState {
-        self.bench.state()
+    /// The true physical state of the DEHA now (ground truth for tests and datasets;
+    /// not part of the [`Backend`] interface); `None` in another configuration.
+    pub fn deha_state(&self) -> Option<DehaState> {
+        match &self.circuit {
+            Circuit::Deha(b) => Some(b.state()),
+            _ => None,
+        }
     }
 
-    /// True opening of a valve now (0 closed, 1 open), ground truth.
+    /// The true physical state of the DEHA now.
+    ///
+    /// # Panics
+    /// When the virtual rig is plumbed as an identification bench (tests only).
+    pub fn truth_state(&self) -> DehaState {
+        self.deha_state().expect("the virtual rig is not plumbed as the DEHA")
+    }
+
+    /// True opening of a valve now (0 closed, 1 open), ground truth; 0 for a valve
+    /// the current configuration does not have.
     pub fn valve_opening(&self, v: Valve) -> f64 {
-        self.bench.valve_opening(v)
+        match &self.circuit {
+            Circuit::Deha(b) => b.valve_opening(v),
+            Circuit::Flow(b, under_test) if *under_test == v => b.net.valves[0].opening(b.integ.t).0,
+            Circuit::Timing(b, under_test) if *under_test == v => b.net.valves[0].opening(b.integ.t).0,
+            _ => 0.0,
+        }
+    }
+
+    /// Simulated time of the circuit now [s].
+    fn now(&self) -> f64 {
+        self.t0
+            + match &self.circuit {
+                Circuit::Deha(b) => b.time(),
+                Circuit::Friction(b) => b.integ.t,
+                Circuit::Flow(b, _) => b.integ.t,
+                Circuit::Timing(b, _) => b.time(),
+                Circuit::Leakage(b, _) => b.integ.t,
+            }
+    }
+
+    fn advance(&mut self, t: f64) -> Result<(), model::solver::SolverError> {
+        let local = t - self.t0;
+        match &mut self.circuit {
+            Circuit::Deha(b) => b.advance(local),
+            Circuit::Friction(b) => b.advance(local),
+            Circuit::Flow(b, _) => b.advance(local),
+            Circuit::Timing(b, _) => b.advance(local),
+            Circuit::Leakage(b, _) => b.advance(local),
+        }
+    }
+
+    fn truth(&self) -> Truth {
+        let mut s = Truth { pump_speed: self.pump_speed, ..Truth::default() };
+        match &self.circuit {
+            Circuit::Deha(b) => {
+                let d = b.state();
+                s.p_chambers = d.p_chambers;
+                s.p_pumps = d.p_pumps;
+                s.p_line = d.p_line;
+                s.p_tank = d.p_tank;
+                s.x = d.x;
+                s.f_load = d.f_load;
+            }
+            Circuit::Friction(b) => {
+                let f = b.state();
+                s.p_chambers = f.p_chambers;
+                s.x = f.x;
+            }
+            Circuit::Flow(b, _) => {
+                s.p_v1 = b.integ.y[0];
+                s.p_v2 = b.integ.y[1];
+                // The meter sits in the supply line: it reads the set flow.
+                s.q_m = b.net.flow_inputs[0].abs();
+            }
+            Circuit::Timing(b, _) => s.p_v1 = b.p_v1(),
+            Circuit::Leakage(b, pump) => {
+                s.p_tank = b.tank_pressure();
+                s.p_pumps = [s.p_tank; 3];
+                s.p_pumps[*pump] = b.outlet_pressure();
+                s.q_m = b.delivered_flow().max(0.0);
+            }
+        }
+        s
     }
 
     /// The command the model receives: the commanded one with the faults applied.
@@ -256,11 +443,47 @@ impl SimBackend {
 
     fn apply_command(&mut self) {
         let c = self.effective_command();
-        self.bench.command(&c);
+        self.applied = c;
+        match &mut self.circuit {
+            Circuit::Deha(b) => b.command(&c),
+            Circuit::Flow(b, v) => {
+                let t = b.integ.t;
+                b.net.valves[0].command(t, c[v.index()]);
+            }
+            Circuit::Timing(b, v) => b.command(c[v.index()]),
+            Circuit::Friction(_) | Circuit::Leakage(..) => {}
+        }
     }
 
     fn wire_broken(&self, channel: usize) -> bool {
         self.faults.contains(&Fault::WireBreak(channel))
+    }
+}
+
+impl Plant for SimBackend {
+    fn configure(&mut self, c: Configuration) -> Result<(), BackendError> {
+        if c.family() != self.family {
+            return Err(BackendError::Failed(format!(
+                "bench configuration {c:?} has other instruments than this run's ({:?})",
+                self.family
+            )));
+        }
+        let t = self.now();
+        let x0 = self.truth().x;
+        self.circuit = self.circuit_for(c, x0);
+        self.t0 = t;
+        self.apply_command();
+        Ok(())
+    }
+
+    fn set_apparatus(&mut self, a: &Apparatus) {
+        match &mut self.circuit {
+            Circuit::Deha(b) => b.set_load(a.load),
+            Circuit::Friction(b) => b.set_pressures(a.p_ac, a.p_bd),
+            Circuit::Flow(b, _) => b.set_flow(a.flow),
+            Circuit::Leakage(b, _) => b.set_pressure(a.p_set),
+            Circuit::Timing(..) => {}
+        }
     }
 }
 
@@ -276,17 +499,17 @@ impl Backend for SimBackend {
         let k = self.next_index;
         let t = k as f64 * PERIOD;
         if k > 0 {
-            if let Err(e) = self.bench.advance(t) {
+            if let Err(e) = self.advance(t) {
                 let message = e.to_string();
                 self.failed = Some(message.clone());
                 return Err(BackendError::Simulation { t, message });
             }
         }
-        let state = self.bench.state();
+        let truth = self.truth();
         scan.index = k;
         scan.raw.clear();
         for i in 0..self.chains.len() {
-            let y = self.sources[i].value(&state, self.pump_speed);
+            let y = self.sources[i].value(&truth);
             // Always draw, so a fault does not shift the other channels' noise.
             let raw = self.chains[i].sample(y, t, &mut self.rng);
             scan.raw.push(if self.wire_broken(i) { 0.0 } else { raw });
@@ -300,7 +523,9 @@ impl Backend for SimBackend {
             return Err(BackendError::Failed(m.clone()));
         }
         self.commanded = *cmd;
-        self.apply_command();
+        if self.effective_command() != self.applied {
+            self.apply_command();
+        }
         Ok(())
     }
 
@@ -426,7 +651,7 @@ mod tests {
         assert_eq!(a, b);
         assert_ne!(a, c);
         assert_eq!(a.iter().map(|s| s.index).collect::<Vec<_>>(), (0..30).collect::<Vec<_>>());
-        assert_eq!(a[0].raw.len(), vr.sensors.len());
+        assert_eq!(a[0].raw.len(), vr.sensors.len() - 3, "all but the identification instruments");
     }
 
     #[test]

@@ -27,6 +27,7 @@ pub struct LeakageBench {
     pub integ: Integrator,
     relief: usize,
     gain: f64,
+    tank_pressure: f64,
 }
 
 impl LeakageBench {
@@ -51,7 +52,7 @@ impl LeakageBench {
         net.pump_speed = rig.pump.speed;
         let y = vec![setup.tank_pressure + p_set; net.state_len()];
         let integ = Integrator::new(&net, 0.0, y, opts);
-        LeakageBench { net, integ, relief, gain: setup.valve_gain }
+        LeakageBench { net, integ, relief, gain: setup.valve_gain, tank_pressure: setup.tank_pressure }
     }
 
     /// Change the pressure setting [Pa].
@@ -69,8 +70,15 @@ impl LeakageBench {
         self.integ.y[0]
     }
 
-    /// Delivered flow through the pressure-setting valve (the flow meter) [m³/s].
+    /// Delivered flow through the pressure-setting valve (the flow meter) [m³/s]
+    /// (no allocation: the daemon's virtual rig reads it every tick).
     pub fn delivered_flow(&self) -> f64 {
-        self.net.element_flows(self.integ.t, &self.integ.y)[self.relief]
+        let ElementKind::Relief { params } = &self.net.elements[self.relief].kind else { unreachable!("relief") };
+        crate::components::relief::flow(params, self.integ.y[0], self.tank_pressure).q
+    }
+
+    /// The pump's outlet is fed from and the valve discharges to this pressure [Pa].
+    pub fn tank_pressure(&self) -> f64 {
+        self.tank_pressure
     }
 }

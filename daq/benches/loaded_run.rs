@@ -1,0 +1,68 @@
+//! Benchmark: generating the 70 s loaded position experiment with `daq run --speed max`
+//! (the whole daemon: virtual rig, sensor models, calibration, safety, controller,
+//! MCAP writer), against the baseline of the model alone simulating the same
+//! experiment in this process (`model::experiment::run_closed_loop`). Prints wall
+//! times, real-time factors and the ratio; the acceptance target is < 2 s for the
+//! daemon.
+//!
+//! `cargo bench -p daq --bench loaded_run`
+
+use std::path::Path;
+use std::process::Command;
+use std::time::Instant;
+
+fn main() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let rig_path = root.join("rigs/ufsc-deha.toml");
+    let exp_path = root.join("experiments/position-load.toml");
+    let rf = bench::rigfile::load(&rig_path).expect("rig");
+    let exp = bench::experiment::load(&exp_path).expect("experiment");
+    let pos = exp.position().expect("a position experiment");
+    let rig = pos.rig(&rf.rig);
+    let cfg = pos.config(&rig);
+
+    let t0 = Instant::now();
+    let result = model::experiment::run_closed_loop(&rig, &cfg).expect("model run");
+    let model_s = t0.elapsed().as_secs_f64();
+    std::hint::black_box(&result);
+
+    let dir = std::env::temp_dir().join(format!("daq-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let out = dir.join("position-load.mcap");
+    let mut runs = Vec::new();
+    for seed in 1..=3 {
+        let t0 = Instant::now();
+        let o = Command::new(env!("CARGO_BIN_EXE_daq"))
+            .args(["run", "--rig"])
+            .arg(&rig_path)
+            .arg("--experiment")
+            .arg(&exp_path)
+            .arg("--out")
+            .arg(&out)
+            .args(["--speed", "max", "--seed", &seed.to_string()])
+            .output()
+            .expect("daq runs");
+        let s = t0.elapsed().as_secs_f64();
+        assert!(o.status.success(), "daq run failed: {}", String::from_utf8_lossy(&o.stderr));
+        runs.push(s);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    runs.sort_by(f64::total_cmp);
+    let daq_s = runs[runs.len() / 2];
+    let duration = cfg.duration;
+    println!(
+        "model alone (baseline): {model_s:.3} s for {duration} s simulated ({:.0}x real time)",
+        duration / model_s
+    );
+    println!(
+        "daq run --speed max (median of {}): {daq_s:.3} s ({:.0}x real time), {:.2}x the baseline; target < 2 s: {}",
+        runs.len(),
+        duration / daq_s,
+        daq_s / model_s,
+        if daq_s < 2.0 { "met" } else { "NOT met" }
+    );
+    println!(
+        "{{\"model_s\":{model_s:.4},\"daq_s\":{daq_s:.4},\"ratio\":{:.3},\"simulated_s\":{duration}}}",
+        daq_s / model_s
+    );
+}

@@ -1,0 +1,586 @@
+//! The CAN side of the hardware backend: the booster-board client, and a sim backend
+//! whose valves are driven through it.
+//!
+//! [`BoosterClient`] is the daemon's end of the protocol in `booster/PROTOCOL.md`:
+//! - start: one configuration frame per board (V_PEAK, V_HOLD, t_PEAK, t_REV from the
+//!   rig file's `[boosters]`, the watchdog timeout from `[hardware]`), each confirmed by
+//!   the board with the values it applied; a confirmation that differs is a
+//!   [`CanError::ConfigMismatch`]; then `Arm`, confirmed by an `armed` status;
+//! - per tick, from the loop thread ([`BoosterClient::send_command`]): one broadcast
+//!   command frame with all eleven valve bits, the rolling counter and the CRC, so a
+//!   stalled loop stops the frames and the boards' watchdogs put the valves in the safe
+//!   state;
+//! - status monitoring ([`BoosterClient::poll`]): a board that reports itself not armed
+//!   (watchdog tripped, configuration lost), a coil fault, or that stays silent for
+//!   [`SILENT_TICKS`] ticks is an error, which the loop reports as a trip.
+//!
+//! [`CanSimBackend`] routes the sim backend's valve commands through that path:
+//! daemon → real `can_frame` datagrams over a Unix socket pair → [`Emulator`] → the
+//! emulator's coil outputs drive [`SimBackend`] through its `write_command`. The
+//! emulator runs in the virtual rig's time (scan index × period), in the loop's
+//! thread, so a run stays deterministic.
+
+use super::sim::SimBackend;
+use super::{Backend, BackendError, Capabilities, Health, Scan};
+use bench::rigfile::BoosterSpec;
+use booster::bus::{socket_pair, CanSocket};
+use booster::emulator::Emulator;
+use booster::protocol::{
+    self, encode_control, BoardState, Command, Config, ConfigRangeError, ControlOp, Message, Status, BOARDS, VALVES,
+};
+use booster::{BusError, CanBus, Frame};
+use std::time::{Duration, Instant};
+
+/// Ticks without a status frame from a board before it counts as silent (five status
+/// periods at 1 kHz).
+pub const SILENT_TICKS: u32 = 50;
+
+/// Default watchdog timeout of the boards (20 command periods).
+pub const DEFAULT_WATCHDOG: Duration = Duration::from_millis(20);
+
+/// How long [`BoosterClient::start`] waits for the boards' confirmations.
+pub const START_TIMEOUT: Duration = Duration::from_millis(500);
+
+/// Boost masks per board: board 0 drives the eight LCU valves peak-and-hold, board 1
+/// the three (normally open, unboosted) pump valves as plain switches (MODEL.md §6).
+pub const BOOST_MASKS: [u8; BOARDS] = [0xFF, 0x00];
+
+/// What can go wrong on the CAN side.
+#[derive(Debug, thiserror::Error)]
+pub enum CanError {
+    /// The bus or socket failed.
+    #[error("CAN bus: {0}")]
+    Bus(#[from] BusError),
+    /// A rig-file value cannot be carried by the configuration frame.
+    #[error("{0}")]
+    Range(#[from] ConfigRangeError),
+    /// A board did not answer the start-up handshake.
+    #[error(
+        "booster board {board} did not {what} within {} ms: is it powered and on the bus? (watch the bus with `candump can0`)",
+        timeout.as_millis()
+    )]
+    NoAnswer {
+        /// The board.
+        board: usize,
+        /// What it failed to do (`confirm its configuration`, `report armed`).
+        what: &'static str,
+        /// How long we waited.
+        timeout: Duration,
+    },
+    /// A board confirmed a configuration other than the one sent.
+    #[error("booster board {board}: configuration mismatch: {detail}")]
+    ConfigMismatch {
+        /// The board.
+        board: usize,
+        /// What was sent.
+        sent: Config,
+        /// What the board applied.
+        confirmed: Config,
+        /// The differing fields, in physical units.
+        detail: String,
+    },
+    /// A board left the armed state during the run.
+    #[error("booster board {board} is {}: its outputs are off", state.as_str())]
+    NotArmed {
+        /// The board.
+        board: usize,
+        /// What it reports.
+        state: BoardState,
+    },
+    /// A board reports a coil fault.
+    #[error("booster board {board}: coil fault on output(s) {outputs:#010b} (open coil or short circuit)")]
+    CoilFault {
+        /// The board.
+        board: usize,
+        /// Fault flags, bit per output.
+        outputs: u8,
+    },
+    /// No status from a board for too long.
+    #[error("booster board {board} silent for {ticks} ticks (no status frame)")]
+    Silent {
+        /// The board.
+        board: usize,
+        /// Ticks since its last status.
+        ticks: u32,
+    },
+}
+
+/// The boards' configurations, in frame units.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BoosterSettings {
+    /// One configuration per board.
+    pub boards: [Config; BOARDS],
+}
+
+impl BoosterSettings {
+    /// From the rig file's `[boosters]` and the watchdog timeout: the LCU board
+    /// peak-and-hold, the pump-valve board plain switches ([`BOOST_MASKS`]).
+    pub fn from_rig(spec: &BoosterSpec, watchdog: Duration) -> Result<BoosterSettings, ConfigRangeError> {
+        let mut boards = [Config::default(); BOARDS];
+        for (b, mask) in boards.iter_mut().zip(BOOST_MASKS) {
+            *b = Config::from_physical(spec.v_peak, spec.v_hold, spec.t_peak, spec.t_rev, watchdog, mask)?;
+        }
+        Ok(BoosterSettings { boards })
+    }
+}
+
+fn mismatch_detail(sent: &Config, got: &Config) -> String {
+    let mut d = Vec::new();
+    let v = |x: u16| f64::from(x) * 0.01;
+    let ms = |x: u8| f64::from(x) * 0.1;
+    if sent.v_peak != got.v_peak {
+        d.push(format!("V_PEAK sent {:.2} V, confirmed {:.2} V", v(sent.v_peak), v(got.v_peak)));
+    }
+    if sent.v_hold != got.v_hold {
+        d.push(format!("V_HOLD sent {:.2} V, confirmed {:.2} V", v(sent.v_hold), v(got.v_hold)));
+    }
+    if sent.t_peak != got.t_peak {
+        d.push(format!("t_PEAK sent {:.1} ms, confirmed {:.1} ms", ms(sent.t_peak), ms(got.t_peak)));
+    }
+    if sent.t_rev != got.t_rev {
+        d.push(format!("t_REV sent {:.1} ms, confirmed {:.1} ms", ms(sent.t_rev), ms(got.t_rev)));
+    }
+    if sent.watchdog_ms != got.watchdog_ms {
+        d.push(format!("watchdog sent {} ms, confirmed {} ms", sent.watchdog_ms, got.watchdog_ms));
+    }
+    if sent.boost_mask != got.boost_mask {
+        d.push(format!("boost mask sent {:#010b}, confirmed {:#010b}", sent.boost_mask, got.boost_mask));
+    }
+    d.join("; ")
+}
+
+/// Where the start-up handshake is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Stage {
+    Idle,
+    Configuring,
+    Arming,
+    Running,
+}
+
+/// The daemon's end of the booster protocol, over any [`CanBus`].
+#[derive(Debug)]
+pub struct BoosterClient<B: CanBus> {
+    bus: B,
+    settings: BoosterSettings,
+    stage: Stage,
+    confirmed: [bool; BOARDS],
+    armed: [bool; BOARDS],
+    counter: u8,
+    status: [Option<Status>; BOARDS],
+    since_status: [u32; BOARDS],
+}
+
+impl<B: CanBus> BoosterClient<B> {
+    /// A client on `bus`; nothing is sent until [`BoosterClient::begin`] or
+    /// [`BoosterClient::start`].
+    pub fn new(bus: B, settings: BoosterSettings) -> BoosterClient<B> {
+        BoosterClient {
+            bus,
+            settings,
+            stage: Stage::Idle,
+            confirmed: [false; BOARDS],
+            armed: [false; BOARDS],
+            counter: 0,
+            status: [None; BOARDS],
+            since_status: [0; BOARDS],
+        }
+    }
+
+    /// The bus (tests drive the far end through it).
+    pub fn bus(&self) -> &B {
+        &self.bus
+    }
+
+    /// Send the configuration frames (first step of the handshake).
+    pub fn begin(&mut self) -> Result<(), CanError> {
+        for (b, c) in self.settings.boards.iter().enumerate() {
+            self.bus.send(&c.encode(b as u8))?;
+        }
+        self.stage = Stage::Configuring;
+        self.confirmed = [false; BOARDS];
+        self.armed = [false; BOARDS];
+        Ok(())
+    }
+
+    /// Process what has arrived (without waiting) and advance the handshake;
+    /// `Ok(true)` once every board has confirmed its configuration and reported armed.
+    pub fn poll_start(&mut self) -> Result<bool, CanError> {
+        while let Some(f) = self.bus.recv_timeout(Duration::ZERO)? {
+            self.on_start_frame(&f)?;
+        }
+        self.advance()
+    }
+
+    fn advance(&mut self) -> Result<bool, CanError> {
+        if self.stage == Stage::Configuring && self.confirmed.iter().all(|&c| c) {
+            for b in 0..BOARDS {
+                self.bus.send(&encode_control(b as u8, ControlOp::Arm))?;
+            }
+            self.stage = Stage::Arming;
+        }
+        if self.stage == Stage::Arming && self.armed.iter().all(|&a| a) {
+            self.stage = Stage::Running;
+            self.since_status = [0; BOARDS];
+        }
+        Ok(self.stage == Stage::Running)
+    }
+
+    fn on_start_frame(&mut self, f: &Frame) -> Result<(), CanError> {
+        match protocol::decode(f) {
+            Ok(Message::ConfigAck { board, config }) => {
+                let b = usize::from(board);
+                if let Some(sent) = self.settings.boards.get(b) {
+                    if *sent != config {
+                        return Err(CanError::ConfigMismatch {
+                            board: b,
+                            sent: *sent,
+                            confirmed: config,
+                            detail: mismatch_detail(sent, &config),
+                        });
+                    }
+                    self.confirmed[b] = true;
+                }
+            }
+            Ok(Message::Status(s)) => {
+                let b = usize::from(s.board);
+                if b < BOARDS {
+                    self.status[b] = Some(s);
+                    if self.stage == Stage::Arming && s.state == BoardState::Armed {
+                        self.armed[b] = true;
+                    }
+                }
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// The whole handshake, waiting up to `timeout` for the boards (real time).
+    pub fn start(&mut self, timeout: Duration) -> Result<(), CanError> {
+        self.begin()?;
+        let deadline = Instant::now() + timeout;
+        loop {
+            if self.poll_start()? {
+                return Ok(());
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Err(self.no_answer(timeout));
+            }
+            if let Some(f) = self.bus.recv_timeout(left.min(Duration::from_millis(5)))? {
+                self.on_start_frame(&f)?;
+            }
+        }
+    }
+
+    fn no_answer(&self, timeout: Duration) -> CanError {
+        if let Some(b) = self.confirmed.iter().position(|&c| !c) {
+            return CanError::NoAnswer { board: b, what: "confirm its configuration", timeout };
+        }
+        let b = self.armed.iter().position(|&a| !a).unwrap_or(0);
+        CanError::NoAnswer { board: b, what: "report armed", timeout }
+    }
+
+    /// True once the handshake is done.
+    pub fn is_running(&self) -> bool {
+        self.stage == Stage::Running
+    }
+
+    /// Send this tick's command frame (counter + 1). Call from the loop thread.
+    pub fn send_command(&mut self, valves: &[bool; VALVES]) -> Result<(), CanError> {
+        self.counter = self.counter.wrapping_add(1);
+        self.bus.send(&Command::from_valves(valves, self.counter).encode())?;
+        Ok(())
+    }
+
+    /// Counter of the last command sent.
+    pub fn counter(&self) -> u8 {
+        self.counter
+    }
+
+    /// Process the status frames that have arrived (without waiting); call once per
+    /// tick. A board not armed, a coil fault or a silent board is an error.
+    pub fn poll(&mut self) -> Result<(), CanError> {
+        for t in &mut self.since_status {
+            *t = t.saturating_add(1);
+        }
+        while let Some(f) = self.bus.recv_timeout(Duration::ZERO)? {
+            if let Ok(Message::Status(s)) = protocol::decode(&f) {
+                let b = usize::from(s.board);
+                if b < BOARDS {
+                    self.status[b] = Some(s);
+                    self.since_status[b] = 0;
+                }
+            }
+        }
+        for b in 0..BOARDS {
+            if let Some(s) = self.status[b] {
+                if s.state != BoardState::Armed {
+                    return Err(CanError::NotArmed { board: b, state: s.state });
+                }
+                if s.faults != 0 {
+                    return Err(CanError::CoilFault { board: b, outputs: s.faults });
+                }
+            }
+            if self.since_status[b] > SILENT_TICKS {
+                return Err(CanError::Silent { board: b, ticks: self.since_status[b] });
+            }
+        }
+        Ok(())
+    }
+
+    /// The last status of a board.
+    pub fn status(&self, board: usize) -> Option<Status> {
+        self.status.get(board).copied().flatten()
+    }
+
+    /// Orderly stop: all valves off, then disarm every board (best effort).
+    pub fn shutdown(&mut self) -> Result<(), CanError> {
+        let r = self.send_command(&[false; VALVES]);
+        for b in 0..BOARDS {
+            self.bus.send(&encode_control(b as u8, ControlOp::Disarm))?;
+        }
+        self.stage = Stage::Idle;
+        r
+    }
+}
+
+/// The sim backend with its valves driven through the CAN path (see the module docs).
+pub struct CanSimBackend {
+    sim: SimBackend,
+    client: BoosterClient<CanSocket>,
+    board_side: CanSocket,
+    emulator: Emulator,
+    now: Duration,
+    out: Vec<Frame>,
+    applied: [bool; VALVES],
+    timeline: Vec<(u64, [bool; VALVES])>,
+    index: u64,
+    sending: bool,
+    failed: Option<String>,
+}
+
+impl CanSimBackend {
+    /// `sim` behind freshly powered boards.
+    pub fn new(sim: SimBackend, settings: BoosterSettings) -> std::io::Result<CanSimBackend> {
+        Self::with_emulator(sim, settings, Emulator::bench())
+    }
+
+    /// `sim` behind the given emulator (faults may be injected before the handshake).
+    /// A handshake failure (no answer, configuration mismatch) does not fail here: the
+    /// first `read_scan` reports it, so the run records it as a trip.
+    pub fn with_emulator(
+        sim: SimBackend,
+        settings: BoosterSettings,
+        emulator: Emulator,
+    ) -> std::io::Result<CanSimBackend> {
+        let (daemon, board_side) = socket_pair()?;
+        let mut b = CanSimBackend {
+            sim,
+            client: BoosterClient::new(daemon, settings),
+            board_side,
+            emulator,
+            now: Duration::ZERO,
+            out: Vec::with_capacity(16),
+            applied: [false; VALVES],
+            timeline: Vec::new(),
+            index: 0,
+            sending: true,
+            failed: None,
+        };
+        if let Err(e) = b.handshake() {
+            b.failed = Some(e.to_string());
+        }
+        Ok(b)
+    }
+
+    fn handshake(&mut self) -> Result<(), CanError> {
+        self.client.begin()?;
+        // Each round: the boards answer what arrived, the client advances a stage.
+        for _ in 0..4 {
+            self.pump()?;
+            if self.client.poll_start()? {
+                return Ok(());
+            }
+        }
+        Err(self.client.no_answer(Duration::ZERO))
+    }
+
+    /// Deliver pending frames to the emulator, let its time pass, send its answers,
+    /// and drive the virtual rig's valves with its coil outputs.
+    fn pump(&mut self) -> Result<bool, CanError> {
+        while let Some(f) = self.board_side.recv_timeout(Duration::ZERO)? {
+            self.emulator.handle_frame(&f, self.now, &mut self.out);
+        }
+        self.emulator.tick(self.now, &mut self.out);
+        for f in self.out.drain(..) {
+            self.board_side.send(&f)?;
+        }
+        let v = self.emulator.valves();
+        let changed = v != self.applied;
+        if changed || self.timeline.is_empty() {
+            self.timeline.push((self.index, v));
+        }
+        self.applied = v;
+        Ok(changed)
+    }
+
+    /// The emulated boards (fault injection, inspection).
+    pub fn emulator_mut(&mut self) -> &mut Emulator {
+        &mut self.emulator
+    }
+
+    /// The emulated boards.
+    pub fn emulator(&self) -> &Emulator {
+        &self.emulator
+    }
+
+    /// The virtual rig behind the boards.
+    pub fn sim(&self) -> &SimBackend {
+        &self.sim
+    }
+
+    /// The virtual rig, mutable (its fault hooks).
+    pub fn sim_mut(&mut self) -> &mut SimBackend {
+        &mut self.sim
+    }
+
+    /// The valves the emulator applied to the virtual rig: `(scan index, valves)` at
+    /// every change (and at the first tick).
+    pub fn timeline(&self) -> &[(u64, [bool; VALVES])] {
+        &self.timeline
+    }
+
+    /// Stop sending command frames, as a stalled or killed daemon would; the boards'
+    /// watchdogs then switch the valves off in the virtual rig's time.
+    pub fn stop_sending(&mut self) {
+        self.sending = false;
+    }
+
+    fn fail(&mut self, e: &CanError) -> BackendError {
+        let m = e.to_string();
+        self.failed = Some(m.clone());
+        BackendError::Failed(m)
+    }
+}
+
+impl Backend for CanSimBackend {
+    fn capabilities(&self) -> &Capabilities {
+        self.sim.capabilities()
+    }
+
+    fn read_scan(&mut self, scan: &mut Scan) -> Result<(), BackendError> {
+        if let Some(m) = &self.failed {
+            return Err(BackendError::Failed(m.clone()));
+        }
+        self.sim.read_scan(scan)?;
+        self.index = scan.index;
+        self.now = Duration::from_secs_f64(scan.index as f64 * self.sim.capabilities().period);
+        // The boards' time passes even when no command arrives (watchdog, phases).
+        if self.pump().map_err(|e| self.fail(&e))? {
+            self.sim.write_command(&self.applied)?;
+        }
+        Ok(())
+    }
+
+    fn write_command(&mut self, cmd: &[bool; VALVES]) -> Result<(), BackendError> {
+        if let Some(m) = &self.failed {
+            return Err(BackendError::Failed(m.clone()));
+        }
+        if self.sending {
+            self.client.send_command(cmd).map_err(|e| self.fail(&e))?;
+        }
+        self.pump().map_err(|e| self.fail(&e))?;
+        self.sim.write_command(&self.applied)?;
+        self.client.poll().map_err(|e| self.fail(&e))
+    }
+
+    fn health(&self) -> Health {
+        match &self.failed {
+            Some(m) => Health::Failed(m.clone()),
+            None => self.sim.health(),
+        }
+    }
+}
+
+/// The virtual rig's apparatus (load, bench configuration) passes straight through:
+/// only the valves take the CAN path.
+impl super::Plant for CanSimBackend {
+    fn configure(&mut self, c: super::Configuration) -> Result<(), BackendError> {
+        super::Plant::configure(&mut self.sim, c)
+    }
+
+    fn set_apparatus(&mut self, a: &super::Apparatus) {
+        super::Plant::set_apparatus(&mut self.sim, a)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use booster::bus::MemBus;
+    use booster::emulator::{EmulatorThread, Fault};
+
+    fn settings() -> BoosterSettings {
+        let spec = BoosterSpec { v_peak: 24.0, t_peak: 9e-3, v_hold: 5.0, t_rev: 9e-3 };
+        BoosterSettings::from_rig(&spec, DEFAULT_WATCHDOG).unwrap()
+    }
+
+    #[test]
+    fn settings_from_the_rig_by_hand() {
+        let s = settings();
+        assert_eq!(
+            s.boards[0],
+            Config { v_peak: 2400, v_hold: 500, t_peak: 90, t_rev: 90, watchdog_ms: 20, boost_mask: 0xFF }
+        );
+        assert_eq!(s.boards[1].boost_mask, 0);
+        let bad = BoosterSpec { v_peak: 24.0, t_peak: 40e-3, v_hold: 5.0, t_rev: 9e-3 };
+        assert!(BoosterSettings::from_rig(&bad, DEFAULT_WATCHDOG).unwrap_err().to_string().contains("t_PEAK"));
+    }
+
+    #[test]
+    fn handshake_and_commands_over_an_in_process_bus() {
+        let bus = MemBus::new();
+        let emu = EmulatorThread::spawn(bus.endpoint(), Emulator::bench()).unwrap();
+        let mut c = BoosterClient::new(bus.endpoint(), settings());
+        c.start(START_TIMEOUT).unwrap();
+        assert!(c.is_running());
+        let mut v = [false; VALVES];
+        v[0] = true;
+        v[9] = true;
+        for _ in 0..30 {
+            c.send_command(&v).unwrap();
+            std::thread::sleep(Duration::from_millis(1));
+            c.poll().unwrap();
+        }
+        assert_eq!(emu.lock().valves(), v);
+        c.shutdown().unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+        assert_eq!(emu.lock().valves(), [false; VALVES]);
+        assert!(emu.lock().boards().iter().all(|b| b.state() == BoardState::Disarmed));
+    }
+
+    #[test]
+    fn no_boards_is_a_clear_error() {
+        let bus = MemBus::new();
+        let _nobody = bus.endpoint();
+        let mut c = BoosterClient::new(bus.endpoint(), settings());
+        let e = c.start(Duration::from_millis(30)).unwrap_err();
+        assert!(matches!(e, CanError::NoAnswer { board: 0, .. }), "{e}");
+        assert!(e.to_string().contains("candump"), "{e}");
+    }
+
+    #[test]
+    fn supply_below_v_peak_is_a_configuration_mismatch() {
+        let bus = MemBus::new();
+        let mut emu = Emulator::bench();
+        emu.board_mut(1).unwrap().inject(Fault::Supply(20.0));
+        let _t = EmulatorThread::spawn(bus.endpoint(), emu).unwrap();
+        let mut c = BoosterClient::new(bus.endpoint(), settings());
+        let e = c.start(START_TIMEOUT).unwrap_err();
+        let CanError::ConfigMismatch { board, confirmed, .. } = &e else { panic!("{e}") };
+        assert_eq!((*board, confirmed.v_peak), (1, 2000));
+        assert!(e.to_string().contains("V_PEAK sent 24.00 V, confirmed 20.00 V"), "{e}");
+    }
+}

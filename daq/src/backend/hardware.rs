@@ -1,0 +1,463 @@
+//! The `hardware` backend: the real bench, analog inputs through a Comedi DAQ card and
+//! the eleven valves through the CAN booster boards.
+//!
+//! - Time base: the card's scan clock. [`HardwareBackend::read_scan`] blocks until the
+//!   next hardware-timed scan arrives, so the loop is paced by arriving scans (run it
+//!   with `Speed::Max`: a software timer on top would only add jitter); the sample
+//!   index counts scans, not wall-clock time.
+//! - Overruns: when more than [`BACKLOG_LIMIT`] scans wait in the card's buffer the
+//!   loop is behind the scan clock: [`Health::Degraded`], and a buffer overflow fails
+//!   the backend.
+//! - Raw values: the card measures volts; the rig's channel map
+//!   ([`bench::rigfile::HardwareMap`]) turns them into the scan's raw values (mA across a
+//!   shunt, V directly, trimmed), and [`scan_calibration`] into SI with the rig's
+//!   `[[sensors]]`, so a broken 4–20 mA loop (0 V across its shunt) is a wire-break
+//!   fault in the calibration layer and trips the bench.
+//! - Valves: [`BoosterClient`] sends one command frame per `write_command` from the
+//!   loop thread; a board error (watchdog tripped, coil fault, configuration mismatch,
+//!   silence) fails the call, which the loop reports as a trip.
+//!
+//! [`open`] checks the devices before anything is opened, so a machine without the
+//! card or the CAN interface gets an error saying which one and how to check it.
+
+use super::calibration::{NoSignal, ScanCalibration};
+use super::can::{BoosterClient, BoosterSettings, CanError, START_TIMEOUT};
+use super::{Backend, BackendError, Capabilities, Health, Scan};
+use bench::rigfile::{HardwareMap, RigFile};
+use booster::bus::CanSocket;
+use booster::protocol::VALVES;
+use booster::CanBus;
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Scan period of the acquisition [s] (1 kHz, the loop's tick).
+pub const PERIOD: f64 = 1e-3;
+
+/// Scans waiting in the card's buffer beyond which the loop counts as behind.
+pub const BACKLOG_LIMIT: u32 = 2;
+
+/// What a [`HardwareBackend::read_scan`] got from the card.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ScanInfo {
+    /// Complete scans still waiting in the card's buffer after this one.
+    pub backlog: u32,
+}
+
+/// A source of hardware-timed scans in volts (the Comedi card; a fake in tests).
+pub trait AnalogInput {
+    /// Block until the next scan has arrived and write its voltages, one per mapped
+    /// channel in map order. The first call starts the acquisition.
+    fn read_volts(&mut self, volts: &mut [f64]) -> Result<ScanInfo, String>;
+}
+
+impl<A: AnalogInput + ?Sized> AnalogInput for Box<A> {
+    fn read_volts(&mut self, volts: &mut [f64]) -> Result<ScanInfo, String> {
+        (**self).read_volts(volts)
+    }
+}
+
+/// Why the hardware backend cannot start.
+#[derive(Debug, thiserror::Error)]
+pub enum HardwareError {
+    /// The rig file has no channel map.
+    #[error(
+        "rig file {} has no [hardware] section: the hardware backend needs the Comedi device, CAN interface and channel map (rigs/README.md)",
+        path.display()
+    )]
+    NoHardwareSection {
+        /// The rig file.
+        path: PathBuf,
+    },
+    /// The rig file has no booster settings.
+    #[error("rig file {} has no [boosters] section: the booster boards need V_peak, t_peak, V_hold, t_rev", path.display())]
+    NoBoosterSection {
+        /// The rig file.
+        path: PathBuf,
+    },
+    /// The channel map is empty.
+    #[error("rig file {}: [hardware] maps no channels ([hardware.channels.<sensor>])", path.display())]
+    NoChannels {
+        /// The rig file.
+        path: PathBuf,
+    },
+    /// The Comedi device file does not exist.
+    #[error(
+        "DAQ card not found: {} does not exist. Is the comedi kernel driver loaded and the card configured? \
+         Check with `ls /dev/comedi*` and `lsmod | grep comedi` (attach a legacy card with `comedi_config`); \
+         the device is [hardware] comedi_device in {}",
+        device.display(),
+        rig.display()
+    )]
+    MissingDaqDevice {
+        /// The device path.
+        device: PathBuf,
+        /// The rig file.
+        rig: PathBuf,
+    },
+    /// The CAN interface does not exist.
+    #[error(
+        "CAN interface {interface:?} not found. Check with `ip link show {interface}` (is the CAN adapter plugged \
+         in and its driver loaded? bring it up with `ip link set {interface} up type can bitrate 1000000`); \
+         the interface is [hardware] can_interface in {}",
+        rig.display()
+    )]
+    MissingCanInterface {
+        /// The interface name.
+        interface: String,
+        /// The rig file.
+        rig: PathBuf,
+    },
+    /// The daemon was built without the Comedi backend.
+    #[error(
+        "this daq was built without the `comedi` feature, so it cannot read the DAQ card: \
+         rebuild with `cargo build -p daq --features comedi` (needs libcomedi-dev)"
+    )]
+    ComediNotBuilt,
+    /// The card refused something (open, subdevice, range, command).
+    #[error("DAQ card {}: {message}", device.display())]
+    Comedi {
+        /// The device path.
+        device: PathBuf,
+        /// What failed.
+        message: String,
+    },
+    /// The CAN socket could not be opened.
+    #[error("CAN interface {interface:?}: {source}")]
+    CanSocket {
+        /// The interface name.
+        interface: String,
+        /// The socket error.
+        source: std::io::Error,
+    },
+    /// A booster setting is out of the protocol's range.
+    #[error("{0}")]
+    Booster(#[from] CanError),
+}
+
+/// The real bench.
+pub struct HardwareBackend<A: AnalogInput = Box<dyn AnalogInput + Send>, B: CanBus = CanSocket> {
+    adc: A,
+    boosters: BoosterClient<B>,
+    map: HardwareMap,
+    caps: Capabilities,
+    volts: Vec<f64>,
+    next_index: u64,
+    degraded: Option<String>,
+    failed: Option<String>,
+}
+
+impl<A: AnalogInput, B: CanBus> HardwareBackend<A, B> {
+    /// A backend over an analog input and a booster client; runs the booster
+    /// handshake now (waiting up to [`START_TIMEOUT`]). A handshake failure (no
+    /// answer, configuration mismatch) is reported by the first `read_scan`, so the run
+    /// records it as a trip.
+    pub fn new(map: &HardwareMap, adc: A, boosters: BoosterClient<B>) -> HardwareBackend<A, B> {
+        Self::with_start_timeout(map, adc, boosters, START_TIMEOUT)
+    }
+
+    /// [`HardwareBackend::new`] with an explicit handshake timeout.
+    pub fn with_start_timeout(
+        map: &HardwareMap,
+        adc: A,
+        mut boosters: BoosterClient<B>,
+        timeout: Duration,
+    ) -> HardwareBackend<A, B> {
+        let failed = boosters.start(timeout).err().map(|e| e.to_string());
+        let caps = Capabilities {
+            channels: map.channels.iter().map(|c| c.name.clone()).collect(),
+            valves: [true; VALVES],
+            period: PERIOD,
+        };
+        HardwareBackend {
+            adc,
+            boosters,
+            volts: vec![f64::NAN; map.channels.len()],
+            map: map.clone(),
+            caps,
+            next_index: 0,
+            degraded: None,
+            failed,
+        }
+    }
+
+    /// The booster client (status of the boards).
+    pub fn boosters(&self) -> &BoosterClient<B> {
+        &self.boosters
+    }
+
+    fn fail(&mut self, m: String) -> BackendError {
+        self.failed = Some(m.clone());
+        BackendError::Failed(m)
+    }
+}
+
+impl<A: AnalogInput, B: CanBus> Backend for HardwareBackend<A, B> {
+    fn capabilities(&self) -> &Capabilities {
+        &self.caps
+    }
+
+    fn read_scan(&mut self, scan: &mut Scan) -> Result<(), BackendError> {
+        if let Some(m) = &self.failed {
+            return Err(BackendError::Failed(m.clone()));
+        }
+        let info = match self.adc.read_volts(&mut self.volts) {
+            Ok(i) => i,
+            Err(m) => return Err(self.fail(format!("DAQ card: {m}"))),
+        };
+        self.degraded = (info.backlog > BACKLOG_LIMIT)
+            .then(|| format!("overrun: the loop is {} scans behind the scan clock", info.backlog));
+        scan.index = self.next_index;
+        scan.raw.clear();
+        scan.raw.extend(self.map.channels.iter().zip(&self.volts).map(|(c, &v)| c.raw_from_volts(v)));
+        self.next_index += 1;
+        Ok(())
+    }
+
+    fn write_command(&mut self, cmd: &[bool; VALVES]) -> Result<(), BackendError> {
+        if let Some(m) = &self.failed {
+            return Err(BackendError::Failed(m.clone()));
+        }
+        if let Err(e) = self.boosters.send_command(cmd).and_then(|()| self.boosters.poll()) {
+            return Err(self.fail(e.to_string()));
+        }
+        Ok(())
+    }
+
+    fn health(&self) -> Health {
+        match (&self.failed, &self.degraded) {
+            (Some(m), _) => Health::Failed(m.clone()),
+            (None, Some(m)) => Health::Degraded(m.clone()),
+            (None, None) => Health::Ok,
+        }
+    }
+}
+
+impl<A: AnalogInput, B: CanBus> Drop for HardwareBackend<A, B> {
+    fn drop(&mut self) {
+        // All valves off and the boards disarmed; if this fails (bus gone) the
+        // boards' watchdogs do the same within their timeout.
+        let _ = self.boosters.shutdown();
+    }
+}
+
+/// The real bench runs the DEHA configuration only, and its apparatus (load
+/// cylinder, power unit) is set by the technician: the trait's defaults.
+impl<A: AnalogInput, B: CanBus> super::Plant for HardwareBackend<A, B> {}
+
+/// The calibration of the hardware scan: the rig's `[[sensors]]` for the mapped
+/// channels, a sensor without a documented `signal` taking the one its channel map
+/// implies (the load cell's 0–10 V amplifier).
+pub fn scan_calibration(rig: &RigFile, map: &HardwareMap) -> Result<ScanCalibration, NoSignal> {
+    let mut sensors = rig.sensors.clone();
+    for s in &mut sensors {
+        if s.signal.is_none() {
+            if let Some(c) = map.channels.iter().find(|c| c.name == s.name) {
+                s.signal = Some(c.signal());
+            }
+        }
+    }
+    let names: Vec<String> = map.channels.iter().map(|c| c.name.clone()).collect();
+    ScanCalibration::new(&names, &sensors)
+}
+
+/// Check that the rig file describes the hardware and that the devices exist.
+fn check(rig: &RigFile) -> Result<(&HardwareMap, BoosterSettings), HardwareError> {
+    let path = rig.path.clone();
+    let hw = rig.hardware.as_ref().ok_or_else(|| HardwareError::NoHardwareSection { path: path.clone() })?;
+    let spec = rig.boosters.ok_or_else(|| HardwareError::NoBoosterSection { path: path.clone() })?;
+    if hw.channels.is_empty() {
+        return Err(HardwareError::NoChannels { path });
+    }
+    let settings = BoosterSettings::from_rig(&spec, Duration::from_secs_f64(hw.watchdog)).map_err(CanError::from)?;
+    if !hw.comedi_device.exists() {
+        return Err(HardwareError::MissingDaqDevice { device: hw.comedi_device.clone(), rig: path });
+    }
+    if !booster::bus::interface_exists(&hw.can_interface) {
+        return Err(HardwareError::MissingCanInterface { interface: hw.can_interface.clone(), rig: path });
+    }
+    Ok((hw, settings))
+}
+
+#[cfg(feature = "comedi")]
+fn open_adc(hw: &HardwareMap) -> Result<Box<dyn AnalogInput + Send>, HardwareError> {
+    Ok(Box::new(super::comedi::ComediInput::open(hw, PERIOD)?))
+}
+
+#[cfg(not(feature = "comedi"))]
+fn open_adc(_hw: &HardwareMap) -> Result<Box<dyn AnalogInput + Send>, HardwareError> {
+    Err(HardwareError::ComediNotBuilt)
+}
+
+/// The `hardware` backend for a rig file: the Comedi card and the CAN boosters named
+/// in its `[hardware]` section, the boosters configured from `[boosters]`. Missing
+/// devices are errors saying which device and how to check it (`daq run` exits 2 on
+/// any error here); a booster handshake failure is reported by the first scan.
+pub fn open(rig: &RigFile) -> Result<HardwareBackend, HardwareError> {
+    let (hw, settings) = check(rig)?;
+    let adc = open_adc(hw)?;
+    let sock = booster::bus::open_interface(&hw.can_interface)
+        .map_err(|source| HardwareError::CanSocket { interface: hw.can_interface.clone(), source })?;
+    Ok(HardwareBackend::new(hw, adc, BoosterClient::new(sock, settings)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::calibration::Fault;
+    use booster::bus::MemBus;
+    use booster::emulator::{Emulator, EmulatorThread, Fault as BoardFault};
+    use std::path::Path;
+
+    fn ufsc() -> RigFile {
+        bench::rigfile::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../rigs/ufsc-deha.toml")).unwrap()
+    }
+
+    /// Scripted card: each scan returns the next row (the last repeats).
+    struct FakeAdc {
+        rows: Vec<Vec<f64>>,
+        k: usize,
+        backlog: u32,
+    }
+
+    impl AnalogInput for FakeAdc {
+        fn read_volts(&mut self, volts: &mut [f64]) -> Result<ScanInfo, String> {
+            let row = self.rows.get(self.k).or(self.rows.last()).ok_or("no data")?;
+            volts.copy_from_slice(row);
+            self.k += 1;
+            Ok(ScanInfo { backlog: self.backlog })
+        }
+    }
+
+    fn volts_of(rf: &RigFile, f: impl Fn(&str) -> f64) -> Vec<f64> {
+        rf.hardware.as_ref().unwrap().channels.iter().map(|c| f(&c.name)).collect()
+    }
+
+    #[test]
+    fn channel_map_calibration_by_hand() {
+        let rf = ufsc();
+        let hw = rf.hardware.clone().unwrap();
+        let cal = scan_calibration(&rf, &hw).unwrap();
+        let ch = |n: &str| hw.channels.iter().position(|c| c.name == n).unwrap();
+        let si = |n: &str, volts: f64| cal.channels[ch(n)].to_si(hw.channels[ch(n)].raw_from_volts(volts));
+        // p_A: IFM PU5401 0–250 bar, 4–20 mA over 250 Ω. 3 V → 12 mA → 125 bar.
+        assert!((si("p_A", 3.0).unwrap() - 125e5).abs() < 1e-6);
+        // 1 V → 4 mA → 0 bar; 5 V → 20 mA → 250 bar; 2 V → 8 mA → 62.5 bar.
+        assert!(si("p_A", 1.0).unwrap().abs() < 1e-6);
+        assert!((si("p_A", 5.0).unwrap() - 250e5).abs() < 1e-6);
+        assert!((si("p_1", 2.0).unwrap() - 62.5e5).abs() < 1e-6);
+        // x: Balluff 0–10 V over 0–200 mm. 2.5 V → 50 mm.
+        assert!((si("x", 2.5).unwrap() - 0.05).abs() < 1e-15);
+        // F_L: 0–10 V over −50..50 kN (signal from the channel map): 7.5 V → 25 kN, 5 V → 0.
+        assert!((si("F_L", 7.5).unwrap() - 25e3).abs() < 1e-9);
+        assert!(si("F_L", 5.0).unwrap().abs() < 1e-9);
+        // Wire break: an open loop leaves 0 V across the shunt → 0 mA → fault;
+        // 0.85 V = 3.4 mA is below the 3.6 mA threshold too.
+        assert_eq!(si("p_A", 0.0), Err(Fault::WireBreak { raw: 0.0 }));
+        assert!(matches!(si("p_S", 0.85), Err(Fault::WireBreak { .. })));
+        assert!(si("p_S", 0.9).is_ok(), "3.6 mA is a (saturated) reading");
+        // Short / over-range: 5.5 V = 22 mA.
+        assert!(matches!(si("p_T", 5.5), Err(Fault::OutOfRange { .. })));
+    }
+
+    #[test]
+    fn scans_boosters_and_wire_break_through_the_backend() {
+        let rf = ufsc();
+        let hw = rf.hardware.clone().unwrap();
+        let bus = MemBus::new();
+        let emu = EmulatorThread::spawn(bus.endpoint(), Emulator::bench()).unwrap();
+        let settings = BoosterSettings::from_rig(&rf.boosters.unwrap(), Duration::from_millis(20)).unwrap();
+        let ok = volts_of(&rf, |n| if n.starts_with("p_") { 3.0 } else { 5.0 });
+        let broken = volts_of(&rf, |n| {
+            if n == "p_B" {
+                0.0
+            } else if n.starts_with("p_") {
+                3.0
+            } else {
+                5.0
+            }
+        });
+        let adc = FakeAdc { rows: vec![ok.clone(), ok, broken], k: 0, backlog: 0 };
+        let mut b = HardwareBackend::new(&hw, adc, BoosterClient::new(bus.endpoint(), settings));
+        assert_eq!(b.health(), Health::Ok);
+        assert_eq!(b.capabilities().channels.len(), hw.channels.len());
+        let cal = scan_calibration(&rf, &hw).unwrap();
+        let mut scan = Scan::default();
+        let mut si = Vec::new();
+        let mut cmd = [false; VALVES];
+        cmd[2] = true;
+        for k in 0..3u64 {
+            b.read_scan(&mut scan).unwrap();
+            assert_eq!(scan.index, k);
+            b.write_command(&cmd).unwrap();
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        cal.apply(&scan.raw, &mut si);
+        let ib = b.capabilities().channel("p_B").unwrap();
+        assert!(matches!(si[ib], Err(Fault::WireBreak { .. })), "{:?}", si[ib]);
+        assert_eq!(si.iter().filter(|r| r.is_err()).count(), 1);
+        assert_eq!(emu.lock().valves(), cmd, "the command reached the boards");
+        drop(b);
+        std::thread::sleep(Duration::from_millis(10));
+        assert_eq!(emu.lock().valves(), [false; VALVES], "shutdown switches everything off");
+    }
+
+    #[test]
+    fn backlog_is_an_overrun_and_a_board_fault_fails_the_backend() {
+        let rf = ufsc();
+        let hw = rf.hardware.clone().unwrap();
+        let bus = MemBus::new();
+        let emu = EmulatorThread::spawn(bus.endpoint(), Emulator::bench()).unwrap();
+        let settings = BoosterSettings::from_rig(&rf.boosters.unwrap(), Duration::from_millis(20)).unwrap();
+        let adc = FakeAdc { rows: vec![volts_of(&rf, |_| 3.0)], k: 0, backlog: 5 };
+        let mut b = HardwareBackend::new(&hw, adc, BoosterClient::new(bus.endpoint(), settings));
+        let mut scan = Scan::default();
+        b.read_scan(&mut scan).unwrap();
+        assert!(matches!(b.health(), Health::Degraded(m) if m.contains("5 scans behind")));
+        emu.lock().board_mut(0).unwrap().inject(BoardFault::ShortCircuit(1));
+        let mut cmd = [false; VALVES];
+        cmd[1] = true;
+        let mut err = None;
+        for _ in 0..50 {
+            if let Err(e) = b.write_command(&cmd) {
+                err = Some(e);
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let e = err.expect("the coil fault is reported").to_string();
+        assert!(e.contains("coil fault"), "{e}");
+        assert!(matches!(b.health(), Health::Failed(_)));
+        assert!(b.read_scan(&mut scan).is_err(), "failed stays failed");
+    }
+
+    #[test]
+    fn missing_daq_device_says_which_and_how_to_check() {
+        let mut rf = ufsc();
+        rf.hardware.as_mut().unwrap().comedi_device = PathBuf::from("/nonexistent/comedi0");
+        let e = open(&rf).err().expect("no card here").to_string();
+        assert!(e.contains("/nonexistent/comedi0"), "{e}");
+        assert!(e.contains("ls /dev/comedi*"), "{e}");
+        assert!(e.contains("comedi kernel driver"), "{e}");
+    }
+
+    #[test]
+    fn missing_can_interface_says_which_and_how_to_check() {
+        let mut rf = ufsc();
+        let hw = rf.hardware.as_mut().unwrap();
+        hw.comedi_device = PathBuf::from("/dev/null"); // exists: the CAN check comes next
+        hw.can_interface = "nocan9".into();
+        let e = open(&rf).err().expect("no CAN interface here").to_string();
+        assert!(e.contains("\"nocan9\""), "{e}");
+        assert!(e.contains("ip link show nocan9"), "{e}");
+    }
+
+    #[test]
+    fn rig_without_hardware_section_is_refused() {
+        let mut rf = ufsc();
+        rf.hardware = None;
+        assert!(matches!(open(&rf), Err(HardwareError::NoHardwareSection { .. })));
+        let mut rf = ufsc();
+        rf.boosters = None;
+        assert!(matches!(open(&rf), Err(HardwareError::NoBoosterSection { .. })));
+    }
+}

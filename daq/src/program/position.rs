@@ -1,0 +1,98 @@
+//! Closed-loop position experiment: the model's controller on the reference profile,
+//! the virtual load on the load cylinder (MODEL.md §4, §7).
+
+use super::{channel, Output, Program};
+use crate::backend::Configuration;
+use bench::recording as rec;
+use model::controller::Controller;
+use model::experiment::Profile;
+use model::velocity_set::ChamberMode;
+
+/// The position experiment.
+pub struct PositionProgram {
+    reference: Profile,
+    load: Profile,
+    duration: f64,
+    controller: Controller,
+    x: usize,
+    x_last: f64,
+    final_error: f64,
+}
+
+impl PositionProgram {
+    /// Program for a reference, a load profile and a duration, with the controller
+    /// built from the documented rig and the experiment's gains.
+    pub fn new(reference: Profile, load: Profile, duration: f64, controller: Controller) -> PositionProgram {
+        PositionProgram { reference, load, duration, controller, x: 0, x_last: f64::NAN, final_error: f64::NAN }
+    }
+}
+
+/// FORMAT.md's spelling of a chamber mode.
+pub(crate) fn chamber_mode(m: ChamberMode) -> rec::ChamberMode {
+    match m {
+        ChamberMode::F0 => rec::ChamberMode::F0,
+        ChamberMode::FB => rec::ChamberMode::FB,
+        ChamberMode::FD => rec::ChamberMode::FD,
+        ChamberMode::B0 => rec::ChamberMode::B0,
+        ChamberMode::BA => rec::ChamberMode::BA,
+        ChamberMode::BC => rec::ChamberMode::BC,
+        ChamberMode::Stop => rec::ChamberMode::Stop,
+    }
+}
+
+/// The `deha.Controller` record of a controller output.
+pub(crate) fn controller_record(out: &model::controller::ControllerOutput) -> rec::Controller {
+    rec::Controller {
+        seq: 0,
+        t: 0.0,
+        x_ref: out.x_ref,
+        e: out.e,
+        u1: out.u1,
+        index: out.index as u32,
+        v_sel: out.v_sel,
+        chamber_mode: chamber_mode(out.chamber_mode),
+        pumps: rec::Pumps(out.pumps),
+    }
+}
+
+impl Program for PositionProgram {
+    fn configuration(&self) -> Configuration {
+        Configuration::Deha
+    }
+
+    fn initial_position(&self) -> f64 {
+        self.reference.initial
+    }
+
+    fn required_channels(&self) -> &'static [&'static str] {
+        &["x"]
+    }
+
+    fn bind(&mut self, channels: &[String]) -> Result<(), String> {
+        self.x = channel(channels, "x")?;
+        Ok(())
+    }
+
+    fn planned_duration(&self) -> f64 {
+        self.duration
+    }
+
+    fn tick(&mut self, t: f64, values: &[f64], out: &mut Output) {
+        let x_ref = self.reference.value(t);
+        let f_load = self.load.value(t);
+        let x = values[self.x];
+        if x.is_finite() {
+            self.x_last = x;
+        }
+        let c = self.controller.step(t, x_ref, self.x_last);
+        self.final_error = x_ref - self.x_last;
+        out.commands = c.commands;
+        out.apparatus.load = f_load;
+        out.setpoint = rec::Setpoint { x_ref: Some(x_ref), f_l_set: Some(f_load), ..Default::default() };
+        out.controller = Some(controller_record(&c));
+    }
+
+    fn final_error(&self) -> Option<f64> {
+        Some(self.final_error)
+    }
+}

@@ -1,0 +1,68 @@
+use super::timeline::{Step, Timeline};
+use super::*;
+
+/// Plays a program for `n` ticks of 1 ms, returning every tick's output.
+fn play(p: &mut dyn Program, values: &[f64], n: usize) -> Vec<Output> {
+    let mut out = Output::default();
+    (0..n)
+        .map(|k| {
+            out.events.clear();
+            out.configure = None;
+            p.tick(k as f64 * 1e-3, values, &mut out);
+            out.clone()
+        })
+        .collect()
+}
+
+#[test]
+fn timeline_steps_last_their_ticks_and_windows_pair_up() {
+    let mut a = Step::new(0.003);
+    a.commands[0] = true;
+    let b = Step::new(0.002).window("w", data! {"n": 1u64});
+    let mut tl = Timeline::new(vec![a, b]);
+    let mut out = Output::default();
+    let mut seen = Vec::new();
+    for k in 0..7 {
+        out.events.clear();
+        tl.tick(k as f64 * 1e-3, &mut out);
+        seen.push((out.commands[0], out.events.iter().map(|e| e.kind).collect::<Vec<_>>(), out.done));
+    }
+    use bench::recording::EventKind::*;
+    assert_eq!(seen[0], (true, vec![], false));
+    assert_eq!(seen[2], (true, vec![], false));
+    assert_eq!(seen[3], (false, vec![PhaseStart], false));
+    assert_eq!(seen[4], (false, vec![], false));
+    assert_eq!(seen[5], (false, vec![PhaseEnd], true));
+}
+
+#[test]
+fn flow_sequence_opens_the_valve_before_the_flow_and_marks_every_step() {
+    let s = bench::experiment::FlowCoefficientExperiment {
+        valves: vec![model::Valve::PA, model::Valve::P2],
+        directions: vec![true, false],
+        flows: vec![1e-4, 2e-4],
+        hold: 0.01,
+        rest: 0.005,
+    };
+    let mut p = FlowCoefficientProgram::new(&s);
+    let n = (p.planned_duration() / 1e-3).round() as usize + 2;
+    let outs = play(&mut p, &[], n);
+    assert!(outs.last().unwrap().done);
+    let starts: usize = outs
+        .iter()
+        .map(|o| {
+            o.events.iter().filter(|e| e.name == "flow" && e.kind == bench::recording::EventKind::PhaseStart).count()
+        })
+        .sum();
+    let ends: usize =
+        outs.iter().map(|o| o.events.iter().filter(|e| e.kind == bench::recording::EventKind::PhaseEnd).count()).sum();
+    assert_eq!((starts, ends), (8, 8));
+    // Whenever there is flow, the valve under test is held open; V_PA energised,
+    // the normally-open 1V2 de-energised.
+    for o in &outs {
+        if o.apparatus.flow > 0.0 {
+            assert!(o.commands[model::Valve::PA.index()] || !o.commands.iter().any(|&c| c));
+        }
+    }
+    assert_eq!(outs.iter().filter(|o| o.configure.is_some()).count(), 4);
+}

@@ -1,0 +1,254 @@
+//! End-to-end: every experiment kind on the virtual rig (`--speed max`, short
+//! sequences), and what its recording must hold: every topic, contiguous `seq`, the
+//! exact sample count, phase windows paired and labelled as FORMAT.md says, and the
+//! physics the sequence sets up (the rod moves the way the window says, flows and
+//! pressures follow their setpoints).
+
+mod common;
+
+use bench::recording::{Event, EventKind, Recording};
+use common::{daq, ufsc};
+use std::path::{Path, PathBuf};
+
+/// Runs experiment text `exp` into `dir/name.mcap`; returns the file and stderr.
+fn run(dir: &Path, name: &str, exp: &str) -> (PathBuf, String) {
+    let e = dir.join(format!("{name}.toml"));
+    std::fs::write(&e, exp).unwrap();
+    let out = dir.join(format!("{name}.mcap"));
+    let o = daq()
+        .args(["run", "--rig"])
+        .arg(ufsc())
+        .arg("--experiment")
+        .arg(&e)
+        .arg("--out")
+        .arg(&out)
+        .args(["--speed", "max", "--seed", "5"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "{name}: {stderr}");
+    (out, stderr)
+}
+
+/// Checks the container-level invariants and returns the recording.
+fn check_common(out: &Path, with_controller: bool) -> Recording {
+    let rec = Recording::open(out).unwrap();
+    assert!(rec.complete);
+    let n = rec.sensors.len();
+    assert!(n > 100);
+    let mut tables = vec![&rec.sensors, &rec.command, &rec.setpoint];
+    if with_controller {
+        tables.push(&rec.controller);
+    }
+    for t in tables {
+        assert_eq!(t.len(), n, "{}", t.topic());
+        assert!(t.seq().iter().enumerate().all(|(i, &s)| s == i as u64), "{}: seq not contiguous", t.topic());
+    }
+    let end = rec.events.iter().find(|e| e.kind == EventKind::RunEnd).expect("run_end");
+    assert_eq!(end.data["samples"].as_u64(), Some(n as u64), "run_end counts every sample");
+    assert!(!rec.events.iter().any(|e| e.kind == EventKind::Trip), "{:?}", rec.events);
+    assert_eq!(rec.health.len(), n / 1000);
+    rec
+}
+
+/// The phase windows: (start event, end event), checked to pair up in order.
+fn windows(rec: &Recording) -> Vec<(Event, Event)> {
+    let mut out = Vec::new();
+    let mut open: Option<Event> = None;
+    for e in &rec.events {
+        match e.kind {
+            EventKind::PhaseStart => {
+                assert!(open.is_none(), "nested phase at t = {}", e.t);
+                open = Some(e.clone());
+            }
+            EventKind::PhaseEnd => {
+                let s = open.take().expect("phase_end without phase_start");
+                assert_eq!(s.data, e.data, "start and end describe the same window");
+                assert!(e.t > s.t);
+                out.push((s, e.clone()));
+            }
+            _ => {}
+        }
+    }
+    assert!(open.is_none(), "a window was left open");
+    out
+}
+
+/// Samples of column `name` with `t` in [a, b).
+fn slice(rec: &Recording, name: &str, a: f64, b: f64) -> Vec<f64> {
+    let t = rec.sensors.t();
+    let v = rec.sensors.require(name).unwrap();
+    t.iter().zip(v).filter(|(&t, _)| t >= a && t < b).map(|(_, &v)| v).collect()
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+#[test]
+fn velocity_open_loop_holds_each_entry_and_moves_its_way() {
+    let dir = tempfile::tempdir().unwrap();
+    let exp = r#"
+kind = "velocity-open-loop"
+name = "vol-short"
+indices = [0, 42, 30]
+hold = "0.6 s"
+travel = ["40 mm", "160 mm"]
+"#;
+    let (out, _) = run(dir.path(), "vol", exp);
+    let rec = check_common(&out, true);
+    let w = windows(&rec);
+    assert_eq!(w.len(), 3);
+    let idx = rec.setpoint.require("index").unwrap();
+    for (s, e) in &w {
+        assert_eq!(s.data["experiment"], "velocity-open-loop");
+        let v_nom = s.data["v_nominal"].as_f64().unwrap();
+        let i = s.data["index"].as_u64().unwrap() as f64;
+        let k = (s.t * 1000.0).round() as usize;
+        assert_eq!(idx[k + 1], i, "the setpoint names the entry held");
+        // The rod moves in the entry's direction at about its velocity (second half
+        // of the window, friction and leakage make it somewhat slower).
+        let mid = 0.5 * (s.t + e.t);
+        let x = slice(&rec, "x", mid, e.t);
+        let v = (x[x.len() - 1] - x[0]) / ((x.len() - 1) as f64 * 1e-3);
+        assert!(v * v_nom > 0.0 && (v / v_nom) > 0.6 && (v / v_nom) < 1.1, "entry {i}: {v} m/s vs {v_nom}");
+    }
+}
+
+#[test]
+fn friction_map_windows_move_the_rod_in_their_direction() {
+    let dir = tempfile::tempdir().unwrap();
+    let exp = r#"
+kind = "friction-map"
+name = "friction-short"
+p_AC = "20 bar"
+drive = ["900 N", "1400 N"]
+hold = "0.8 s"
+travel = ["40 mm", "160 mm"]
+"#;
+    let (out, _) = run(dir.path(), "fm", exp);
+    let rec = check_common(&out, false);
+    let w = windows(&rec);
+    assert_eq!(w.len(), 4);
+    assert!(rec.sensors.f64("p_1").is_none(), "the friction bench has no pump");
+    let mut speeds = Vec::new();
+    for (s, e) in &w {
+        assert_eq!(s.data["experiment"], "friction");
+        let dir = if s.data["direction"] == "+" { 1.0 } else { -1.0 };
+        let x = slice(&rec, "x", s.t + 0.3, e.t);
+        let v = (x[x.len() - 1] - x[0]) / ((x.len() - 1) as f64 * 1e-3);
+        assert!(v * dir > 1e-3, "window {:?}: v = {v}", s.data);
+        // The setpoint is what the window says.
+        let k = (s.t * 1000.0).round() as usize + 1;
+        let p_bd = rec.setpoint.require("p_BD_set").unwrap()[k];
+        assert!((p_bd - s.data["p_BD"].as_f64().unwrap()).abs() < 1.0);
+        speeds.push(v.abs());
+    }
+    assert!(speeds[2] > speeds[0] && speeds[3] > speeds[1], "more force, faster: {speeds:?}");
+}
+
+#[test]
+fn flow_coefficient_windows_hold_the_set_flow_and_a_pressure_drop() {
+    let dir = tempfile::tempdir().unwrap();
+    let exp = r#"
+kind = "flow-coefficient"
+name = "flow-short"
+valves = ["V_PA", "1V2"]
+directions = ["12", "21"]
+flows = ["5 L/min", "10 L/min"]
+hold = "0.4 s"
+"#;
+    let (out, _) = run(dir.path(), "fc", exp);
+    let rec = check_common(&out, false);
+    let w = windows(&rec);
+    assert_eq!(w.len(), 8);
+    let mut drops = Vec::new();
+    for (s, e) in &w {
+        assert_eq!(s.data["experiment"], "flow-coefficient");
+        let q_set = s.data["q_set"].as_f64().unwrap();
+        let q = mean(&slice(&rec, "q_m", e.t - 0.1, e.t));
+        assert!((q - q_set).abs() < 0.03 * q_set, "flow meter {q} vs set {q_set}");
+        let (p1, p2) = (mean(&slice(&rec, "p_v1", e.t - 0.1, e.t)), mean(&slice(&rec, "p_v2", e.t - 0.1, e.t)));
+        let dp = if s.data["direction"] == "12" { p1 - p2 } else { p2 - p1 };
+        assert!(dp > 0.2e5, "{:?}: upstream is the higher pressure, dp = {dp}", s.data);
+        drops.push(dp);
+    }
+    // Doubling the flow about quadruples the drop (turbulent orifice).
+    let r = drops[1] / drops[0];
+    assert!(r > 3.0 && r < 5.0, "{drops:?}");
+}
+
+#[test]
+fn valve_timing_window_holds_every_edge_and_the_pressure_switches() {
+    let dir = tempfile::tempdir().unwrap();
+    let exp = r#"
+kind = "valve-timing"
+name = "timing-short"
+valves = ["V_RB", "1V3"]
+cycles = 2
+"#;
+    let (out, _) = run(dir.path(), "vt", exp);
+    let rec = check_common(&out, false);
+    let w = windows(&rec);
+    assert_eq!(w.len(), 2);
+    for ((s, e), name) in w.iter().zip(["V_RB", "1V3"]) {
+        assert_eq!(s.data["valve"], name);
+        assert_eq!(s.data["pressure"], "p_v1");
+        let t = rec.command.t();
+        let c = rec.command.require(name).unwrap();
+        let edges = t.iter().zip(c.windows(2)).filter(|(&t, w)| t > s.t && t < e.t && w[0] != w[1]).count();
+        assert_eq!(edges, 4, "{name}: two cycles = four edges");
+        let p = slice(&rec, "p_v1", s.t, e.t);
+        let (lo, hi) = p.iter().fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+        assert!(hi - lo > 20e5, "{name}: pressure swing {lo}..{hi}");
+    }
+}
+
+#[test]
+fn pump_leakage_windows_deliver_less_at_higher_pressure() {
+    let dir = tempfile::tempdir().unwrap();
+    let exp = r#"
+kind = "pump-leakage"
+name = "leak-short"
+pumps = [1, 3]
+pressures = ["20 bar", "90 bar"]
+hold = "0.5 s"
+rest = "0.3 s"
+"#;
+    let (out, _) = run(dir.path(), "pl", exp);
+    let rec = check_common(&out, false);
+    let w = windows(&rec);
+    assert_eq!(w.len(), 4);
+    let mut q = Vec::new();
+    for (s, e) in &w {
+        assert_eq!(s.data["experiment"], "pump-leakage");
+        let pump = s.data["pump"].as_u64().unwrap();
+        let p = mean(&slice(&rec, &format!("p_{pump}"), e.t - 0.2, e.t));
+        let p_set = s.data["p_set"].as_f64().unwrap();
+        assert!(p > p_set && p < p_set + 5e5, "pump {pump}: {p} Pa at setting {p_set}");
+        let d = s.data["D_nominal"].as_f64().unwrap() * s.data["speed"].as_f64().unwrap();
+        let qm = mean(&slice(&rec, "q_m", e.t - 0.2, e.t));
+        assert!(qm < d && qm > 0.7 * d, "pump {pump}: {qm} of {d}");
+        q.push(qm);
+    }
+    assert!(q[1] < q[0] && q[3] < q[2], "leakage grows with pressure: {q:?}");
+}
+
+#[test]
+fn unknown_valve_in_an_experiment_is_bad_input_naming_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let e = dir.path().join("bad.toml");
+    std::fs::write(&e, "kind = \"valve-timing\"\nname = \"x\"\nvalves = [\"V_PA\", \"V_QQ\"]\n").unwrap();
+    let o = daq()
+        .args(["run", "--rig"])
+        .arg(ufsc())
+        .arg("--experiment")
+        .arg(&e)
+        .arg("--out")
+        .arg(dir.path().join("x.mcap"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("bad.toml:3") && err.contains("valves[1]") && err.contains("V_QQ"), "{err}");
+}

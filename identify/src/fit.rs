@@ -1,0 +1,264 @@
+//! Nonlinear weighted least squares with a robust loss, on argmin's trust-region
+//! solver, and the parameter covariance from the Jacobian at the optimum (nalgebra).
+//!
+//! Why this and not a Levenberg–Marquardt crate: argmin (asked for by the lab) has
+//! no LM and no bounds, but its trust-region method with the dogleg step on the cost
+//! ½‖r‖² and the Gauss–Newton Hessian JᵀJ *is* a trust-region Gauss–Newton — the
+//! same family as LM, globally convergent from a rough start. Bounds are handled by
+//! reparameterisation: the solver works on unbounded `u`, the model sees `θ = g(u)`
+//! (e.g. `θ = exp(u)` for a positive parameter). On the friction tests this meets the
+//! accuracy the issue asks for (the tests print the errors), so no second optimiser
+//! is pulled in.
+//!
+//! The robust loss is Huber's, applied by iteratively reweighted least squares: each
+//! outer iteration standardises the residuals by their weights and a MAD scale and
+//! down-weights those beyond ±2.5, so one bad window cannot drag the curve.
+
+use argmin::core::{CostFunction, Error as ArgminError, Executor, Gradient, Hessian, State};
+use argmin::solver::trustregion::{Dogleg, TrustRegion};
+use nalgebra::{DMatrix, DVector};
+
+/// How a solver parameter maps to a model parameter (bounds by reparameterisation).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Transform {
+    /// Unbounded: θ = u.
+    Free,
+    /// Positive: θ = exp(u).
+    Positive,
+}
+
+impl Transform {
+    fn forward(self, u: f64) -> f64 {
+        match self {
+            Transform::Free => u,
+            Transform::Positive => u.clamp(-700.0, 700.0).exp(),
+        }
+    }
+    fn inverse(self, theta: f64) -> f64 {
+        match self {
+            Transform::Free => theta,
+            Transform::Positive => theta.max(1e-300).ln(),
+        }
+    }
+}
+
+/// The result of a fit: parameters, their covariance and quality figures.
+#[derive(Debug, Clone)]
+pub struct FitResult {
+    /// Fitted model parameters θ.
+    pub theta: Vec<f64>,
+    /// Covariance of θ, scaled by the reduced χ² of the weighted residuals.
+    pub cov: DMatrix<f64>,
+    /// Standard errors √diag(cov).
+    pub stderr: Vec<f64>,
+    /// Final robust weights relative to the measurement weights (1 = full weight).
+    pub robust_weights: Vec<f64>,
+    /// Reduced χ² (weighted, robust weights included).
+    pub chi2_red: f64,
+    /// Residuals y − f(θ) of every point.
+    pub residuals: Vec<f64>,
+}
+
+impl FitResult {
+    /// Correlation coefficient of parameters i and j.
+    pub fn correlation(&self, i: usize, j: usize) -> f64 {
+        let d = (self.cov[(i, i)] * self.cov[(j, j)]).sqrt();
+        if d > 0.0 {
+            self.cov[(i, j)] / d
+        } else {
+            0.0
+        }
+    }
+}
+
+/// The least-squares problem as argmin sees it: whitened residuals in solver space.
+struct Problem<'a, F: Fn(&[f64], f64) -> f64> {
+    model: &'a F,
+    x: &'a [f64],
+    y: &'a [f64],
+    w: Vec<f64>,
+    transforms: &'a [Transform],
+}
+
+impl<F: Fn(&[f64], f64) -> f64> Problem<'_, F> {
+    fn theta(&self, u: &DVector<f64>) -> Vec<f64> {
+        u.iter().zip(self.transforms).map(|(&v, t)| t.forward(v)).collect()
+    }
+    fn residuals(&self, u: &DVector<f64>) -> DVector<f64> {
+        let th = self.theta(u);
+        DVector::from_fn(self.x.len(), |i, _| (self.y[i] - (self.model)(&th, self.x[i])) * self.w[i].sqrt())
+    }
+    /// Central-difference Jacobian of the whitened residuals with respect to `u`.
+    fn jacobian(&self, u: &DVector<f64>) -> DMatrix<f64> {
+        let n = self.x.len();
+        let p = u.len();
+        let mut j = DMatrix::zeros(n, p);
+        for k in 0..p {
+            let h = 1e-6 * (1.0 + u[k].abs());
+            let mut up = u.clone();
+            up[k] += h;
+            let mut dn = u.clone();
+            dn[k] -= h;
+            let (rp, rn) = (self.residuals(&up), self.residuals(&dn));
+            for i in 0..n {
+                j[(i, k)] = (rp[i] - rn[i]) / (2.0 * h);
+            }
+        }
+        j
+    }
+}
+
+impl<F: Fn(&[f64], f64) -> f64> CostFunction for Problem<'_, F> {
+    type Param = DVector<f64>;
+    type Output = f64;
+    fn cost(&self, u: &Self::Param) -> Result<f64, ArgminError> {
+        let r = self.residuals(u);
+        let c = 0.5 * r.norm_squared();
+        Ok(if c.is_finite() { c } else { f64::MAX })
+    }
+}
+
+impl<F: Fn(&[f64], f64) -> f64> Gradient for Problem<'_, F> {
+    type Param = DVector<f64>;
+    type Gradient = DVector<f64>;
+    fn gradient(&self, u: &Self::Param) -> Result<DVector<f64>, ArgminError> {
+        let j = self.jacobian(u);
+        Ok(j.transpose() * self.residuals(u))
+    }
+}
+
+impl<F: Fn(&[f64], f64) -> f64> Hessian for Problem<'_, F> {
+    type Param = DVector<f64>;
+    type Hessian = DMatrix<f64>;
+    fn hessian(&self, u: &Self::Param) -> Result<DMatrix<f64>, ArgminError> {
+        let j = self.jacobian(u);
+        // Gauss–Newton Hessian, with a tiny ridge so the dogleg's inverse exists even
+        // where a parameter is momentarily unidentifiable.
+        let mut h = j.transpose() * j;
+        let scale = h.diagonal().max().max(1e-300);
+        for k in 0..h.nrows() {
+            h[(k, k)] += 1e-12 * scale;
+        }
+        Ok(h)
+    }
+}
+
+fn solve<F: Fn(&[f64], f64) -> f64>(problem: Problem<'_, F>, u0: DVector<f64>) -> Result<DVector<f64>, String> {
+    let solver = TrustRegion::new(Dogleg::new()).with_radius(1.0).map_err(|e| e.to_string())?;
+    let res = Executor::new(problem, solver)
+        .configure(|s| s.param(u0).max_iters(200))
+        .run()
+        .map_err(|e| format!("trust-region solver: {e}"))?;
+    res.state().get_best_param().cloned().ok_or_else(|| "trust-region solver returned no parameters".to_string())
+}
+
+/// Fits `y ≈ model(θ, x)` with measurement weights `w` (1/σ²), starting from `theta0`.
+/// Several starts may be given; the one with the lowest cost wins (the Stribeck
+/// velocity in particular has local minima). Huber IRLS when `robust`.
+pub fn fit<F: Fn(&[f64], f64) -> f64>(
+    model: &F,
+    x: &[f64],
+    y: &[f64],
+    w: &[f64],
+    starts: &[Vec<f64>],
+    transforms: &[Transform],
+    robust: bool,
+) -> Result<FitResult, String> {
+    let n = x.len();
+    let p = transforms.len();
+    if n <= p {
+        return Err(format!("{n} points for {p} parameters"));
+    }
+    let mut rw = vec![1.0; n];
+    let mut best_u: Option<DVector<f64>> = None;
+    let outer = if robust { 6 } else { 1 };
+    for it in 0..outer {
+        let weights: Vec<f64> = w.iter().zip(&rw).map(|(a, b)| a * b).collect();
+        let mk = || Problem { model, x, y, w: weights.clone(), transforms };
+        let mut cands: Vec<DVector<f64>> = Vec::new();
+        if let Some(u) = &best_u {
+            cands.push(u.clone());
+        }
+        if it == 0 {
+            for s in starts {
+                cands.push(DVector::from_iterator(p, s.iter().zip(transforms).map(|(&v, t)| t.inverse(v))));
+            }
+        }
+        let mut best: Option<(f64, DVector<f64>)> = None;
+        for u0 in cands {
+            let Ok(u) = solve(mk(), u0) else { continue };
+            let c = mk().cost(&u).unwrap_or(f64::MAX);
+            if c.is_finite() && best.as_ref().is_none_or(|(bc, _)| c < *bc) {
+                best = Some((c, u));
+            }
+        }
+        let (_, u) = best.ok_or_else(|| "no start converged".to_string())?;
+        best_u = Some(u.clone());
+        if !robust {
+            break;
+        }
+        // Re-weight: standardised residuals against a robust scale.
+        let pr = mk();
+        let th = pr.theta(&u);
+        let z: Vec<f64> = (0..n).map(|i| (y[i] - model(&th, x[i])) * w[i].sqrt()).collect();
+        let s = crate::stats::mad_sigma(&z).max(1e-300);
+        let new: Vec<f64> = z.iter().map(|v| crate::stats::huber(v / s, 2.5)).collect();
+        let change = new.iter().zip(&rw).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        rw = new;
+        if change < 1e-3 && it > 0 {
+            break;
+        }
+    }
+    let u = best_u.ok_or_else(|| "no solution".to_string())?;
+    let weights: Vec<f64> = w.iter().zip(&rw).map(|(a, b)| a * b).collect();
+    let theta: Vec<f64> = u.iter().zip(transforms).map(|(&v, t)| t.forward(v)).collect();
+    if theta.iter().any(|v| !v.is_finite()) {
+        return Err("non-finite parameters".into());
+    }
+    // Covariance in model space: Jacobian with respect to θ itself (Free transforms).
+    let free = vec![Transform::Free; p];
+    let pr = Problem { model, x, y, w: weights.clone(), transforms: &free };
+    let th = DVector::from_vec(theta.clone());
+    let mut j = DMatrix::zeros(n, p);
+    for k in 0..p {
+        let h = 1e-6 * theta[k].abs().max(1e-9);
+        let mut up = th.clone();
+        up[k] += h;
+        let mut dn = th.clone();
+        dn[k] -= h;
+        let (rp, rn) = (pr.residuals(&up), pr.residuals(&dn));
+        for i in 0..n {
+            j[(i, k)] = (rp[i] - rn[i]) / (2.0 * h);
+        }
+    }
+    let r = pr.residuals(&th);
+    let chi2_red = r.norm_squared() / (n - p) as f64;
+    let jtj = j.transpose() * &j;
+    let inv =
+        jtj.try_inverse().ok_or_else(|| "singular Jacobian at the optimum (parameters not determined)".to_string())?;
+    let cov = inv * chi2_red;
+    let stderr: Vec<f64> = (0..p).map(|k| cov[(k, k)].max(0.0).sqrt()).collect();
+    let residuals = (0..n).map(|i| y[i] - model(&theta, x[i])).collect();
+    Ok(FitResult { theta, cov, stderr, robust_weights: rw, chi2_red, residuals })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn recovers_an_exponential_and_downweights_an_outlier() {
+        let model = |th: &[f64], x: f64| th[0] * (-x / th[1]).exp() + th[2];
+        let x: Vec<f64> = (0..40).map(|i| i as f64 * 0.1).collect();
+        let noise = |i: usize| (((i * 37) % 11) as f64 - 5.0) * 0.002;
+        let mut y: Vec<f64> = x.iter().enumerate().map(|(i, &x)| model(&[3.0, 0.7, 1.0], x) + noise(i)).collect();
+        y[20] += 1.0; // outlier
+        let w = vec![1.0 / 0.004f64.powi(2); x.len()];
+        let tr = [Transform::Positive, Transform::Positive, Transform::Free];
+        let r = fit(&model, &x, &y, &w, &[vec![1.0, 2.0, 0.0]], &tr, true).unwrap();
+        assert!((r.theta[0] - 3.0).abs() < 0.02, "{:?}", r.theta);
+        assert!((r.theta[1] - 0.7).abs() < 0.01, "{:?}", r.theta);
+        assert!(r.robust_weights[20] < 0.1, "outlier weight {}", r.robust_weights[20]);
+        assert!(r.stderr.iter().all(|s| *s > 0.0 && s.is_finite()));
+    }
+}

@@ -1,0 +1,502 @@
+//! `identify friction`: the steady-state LuGre curve per direction from a friction
+//! map (MODEL.md §2, §7).
+//!
+//! Each `friction` window gives one point: the steady velocity (slope of `x` over
+//! the steady part of the window) and the friction force, which at a steady velocity
+//! without load equals the hydraulic force `F_h = A_A p_A − A_B p_B + A_C p_C − A_D p_D`
+//! (areas from the rig). Per direction, `|F| = F_C + (F_S − F_C)·exp(−(|v|/v_s)^α) + σ2·|v|`
+//! is fitted by weighted robust least squares ([`crate::fit`]); each point's weight is
+//! 1/σ² with σ² = se(F)² + (dF/dv·se(v))² (effective variance: both coordinates are
+//! measured). σ0 is not identifiable from a static map and comes from the rig (or
+//! `--sigma0`); σ1 from the critical-damping rule σ1 = 2√(σ0·m) − σ2 (rig mass)
+//! unless given.
+
+use crate::error::{IdentifyError, Result};
+use crate::fit::{fit, FitResult, Transform};
+use crate::input::{label, window, Dataset};
+use crate::plot::{fit_plot, Labels, Series};
+use crate::rigwrite::{quantity, Change, RigEdit};
+use crate::stats::{fit_line, steady_range, Steady};
+use serde_json::{json, Value};
+use std::path::Path;
+
+/// Options of the friction fit.
+#[derive(Debug, Clone, Default)]
+pub struct Options {
+    /// Fit the Stribeck exponent α too (else fixed at 2, MODEL.md §6).
+    pub free_alpha: bool,
+    /// σ0 to report (else the rig's, per direction).
+    pub sigma0: Option<f64>,
+    /// σ1 to report (else the critical-damping rule).
+    pub sigma1: Option<f64>,
+}
+
+/// Direction of motion of a window.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Direction {
+    /// Forward, v > 0.
+    Positive,
+    /// Backward, v < 0.
+    Negative,
+}
+
+impl Direction {
+    /// The JSON / rig-file name of the direction.
+    pub fn name(self) -> &'static str {
+        match self {
+            Direction::Positive => "positive",
+            Direction::Negative => "negative",
+        }
+    }
+    fn sign(self) -> f64 {
+        match self {
+            Direction::Positive => 1.0,
+            Direction::Negative => -1.0,
+        }
+    }
+}
+
+/// One steady window reduced to a point of the friction map.
+#[derive(Debug, Clone)]
+pub struct Point {
+    /// Phase name.
+    pub window: String,
+    /// Direction from the phase data.
+    pub direction: Direction,
+    /// Steady velocity [m/s] (signed).
+    pub v: f64,
+    /// Its standard error [m/s].
+    pub se_v: f64,
+    /// Friction force = F_h [N] (signed).
+    pub f: f64,
+    /// Its standard error [N].
+    pub se_f: f64,
+    /// Time span of the steady part used [s].
+    pub t_steady: (f64, f64),
+    /// Robust weight the fit gave the point (1 = full, small = outlier).
+    pub weight: f64,
+}
+
+/// The fitted steady-state curve of one direction.
+#[derive(Debug, Clone)]
+pub struct DirectionFit {
+    /// Direction.
+    pub direction: Direction,
+    /// Static (breakaway) force F_S [N].
+    pub f_s: f64,
+    /// Coulomb force F_C [N].
+    pub f_c: f64,
+    /// Stribeck velocity v_s [m/s].
+    pub v_s: f64,
+    /// Viscous coefficient σ2 [N·s/m].
+    pub sigma2: f64,
+    /// Stribeck exponent α.
+    pub alpha: f64,
+    /// Whether α was fitted.
+    pub alpha_fitted: bool,
+    /// Bristle stiffness σ0 [N/m] (rig or given).
+    pub sigma0: f64,
+    /// Bristle damping σ1 [N·s/m] (critical damping rule or given).
+    pub sigma1: f64,
+    /// Standard errors, same order as [`Self::PARAMS`].
+    pub stderr: Vec<f64>,
+    /// Points used.
+    pub points: usize,
+    /// RMS of the force residuals [N].
+    pub rmse: f64,
+    /// Coefficient of determination.
+    pub r2: f64,
+    /// The underlying fit.
+    pub fit: FitResult,
+}
+
+impl DirectionFit {
+    /// Parameter names in fit order (α last, only when fitted).
+    pub const PARAMS: [&'static str; 5] = ["F_S", "F_C", "v_s", "sigma2", "alpha"];
+
+    /// Steady-state force magnitude at speed |v|.
+    pub fn force(&self, speed: f64) -> f64 {
+        curve(&[self.f_s, self.f_c, self.v_s, self.sigma2, self.alpha], speed)
+    }
+}
+
+/// The result of `identify friction`.
+#[derive(Debug, Clone)]
+pub struct Report {
+    /// Positive-direction fit, if there were enough windows.
+    pub positive: Option<DirectionFit>,
+    /// Negative-direction fit.
+    pub negative: Option<DirectionFit>,
+    /// All usable points.
+    pub points: Vec<Point>,
+    /// Warnings (windows rejected, parameters not determined, ...).
+    pub warnings: Vec<String>,
+}
+
+/// |F|(|v|) with θ = [F_S, F_C, v_s, σ2, α].
+fn curve(th: &[f64], v: f64) -> f64 {
+    let alpha = th.get(4).copied().unwrap_or(2.0);
+    th[1] + (th[0] - th[1]) * (-(v / th[2]).powf(alpha)).exp() + th[3] * v
+}
+
+/// Reduces every friction window of the recording to a point. Rejected windows
+/// become warnings naming the window.
+pub fn points(ds: &Dataset, warnings: &mut Vec<String>) -> Result<Vec<Point>> {
+    let file = ds.file().to_path_buf();
+    let phases = ds.phases("friction")?;
+    let a = ds.rig.rig.cylinder.areas;
+    let stroke = ds.rig.rig.cylinder.stroke;
+    let mut out = Vec::new();
+    for ph in &phases {
+        let dir = match ph.str("direction") {
+            Some("+") => Direction::Positive,
+            Some("-") => Direction::Negative,
+            other => {
+                warnings.push(format!(
+                    "window {}: data.direction is {other:?}, expected \"+\" or \"-\"; window skipped",
+                    label(ph)
+                ));
+                continue;
+            }
+        };
+        let w = window(&ds.rec.sensors, ph, &["x", "p_A", "p_B", "p_C", "p_D"], 20)?;
+        if w.dropped > 0 {
+            warnings.push(format!("window {}: {} samples with a missing value left out", label(ph), w.dropped));
+        }
+        let x = &w.cols[0];
+        let fh: Vec<f64> = (0..w.t.len())
+            .map(|i| a[0] * w.cols[1][i] - a[1] * w.cols[2][i] + a[2] * w.cols[3][i] - a[3] * w.cols[4][i])
+            .collect();
+        let r = steady_range(&w.t, &[(x, Steady::Line), (&fh, Steady::Level)], 0.0);
+        let n = r.len();
+        if n < 20.max(w.t.len() / 10) {
+            warnings.push(format!(
+                "window {}: steady for only {n} of {} samples (no steady velocity reached); window skipped",
+                label(ph),
+                w.t.len()
+            ));
+            continue;
+        }
+        let (t, xs, fs) = (&w.t[r.clone()], &x[r.clone()], &fh[r.clone()]);
+        let lx = fit_line(t, xs, true);
+        let lf = fit_line(t, fs, false);
+        let near_stop = |v: f64| v < 5e-4 || v > stroke - 5e-4;
+        if xs.iter().any(|&v| near_stop(v)) {
+            warnings.push(format!(
+                "window {}: the rod is at an end stop (x = {:.1} mm) in t = {:.3}..{:.3} s; window skipped",
+                label(ph),
+                xs[xs.len() / 2] * 1e3,
+                t[0],
+                t[t.len() - 1]
+            ));
+            continue;
+        }
+        if lx.slope * dir.sign() <= 3.0 * lx.se_slope {
+            warnings.push(format!(
+                "window {}: the rod does not move {} (v = {:.3e} ± {:.1e} m/s); window skipped",
+                label(ph),
+                if dir == Direction::Positive { "forward" } else { "backward" },
+                lx.slope,
+                lx.se_slope
+            ));
+            continue;
+        }
+        if lf.level * dir.sign() <= 0.0 {
+            warnings.push(format!(
+                "window {}: F_h = {:.1} N opposes the motion {}; window skipped",
+                label(ph),
+                lf.level,
+                dir.name()
+            ));
+            continue;
+        }
+        out.push(Point {
+            window: label(ph),
+            direction: dir,
+            v: lx.slope,
+            se_v: lx.se_slope,
+            f: lf.level,
+            se_f: lf.se_level.max(1e-9),
+            t_steady: (t[0], t[t.len() - 1]),
+            weight: 1.0,
+        });
+    }
+    if out.is_empty() {
+        return Err(IdentifyError::input(
+            file,
+            "friction windows",
+            format!(
+                "none of the {} friction windows gives a steady sliding point: {}",
+                phases.len(),
+                warnings.join("; ")
+            ),
+        ));
+    }
+    Ok(out)
+}
+
+fn fit_direction(
+    pts: &[&Point],
+    dir: Direction,
+    ds: &Dataset,
+    opts: &Options,
+    warnings: &mut Vec<String>,
+) -> std::result::Result<DirectionFit, String> {
+    let np = if opts.free_alpha { 5 } else { 4 };
+    let v: Vec<f64> = pts.iter().map(|p| p.v.abs()).collect();
+    let f: Vec<f64> = pts.iter().map(|p| p.f.abs()).collect();
+    if pts.len() < np + 2 {
+        return Err(format!("{} usable windows, need at least {} for {np} parameters", pts.len(), np + 2));
+    }
+    // Initial guesses from the data's shape: a line through the faster half for
+    // F_C and σ2, the slowest point for F_S, the velocity where the excess falls
+    // to 1/e of its initial value for v_s.
+    let mut idx: Vec<usize> = (0..v.len()).collect();
+    idx.sort_by(|&i, &j| v[i].total_cmp(&v[j]));
+    let fast: Vec<usize> = idx[idx.len() / 2..].to_vec();
+    let xs: Vec<Vec<f64>> = fast.iter().map(|&i| vec![1.0, v[i]]).collect();
+    let ys: Vec<f64> = fast.iter().map(|&i| f[i]).collect();
+    let (fc0, s20) = match crate::stats::wls(&xs, &ys, &vec![1.0; ys.len()]) {
+        Some(f) if f.beta[0] > 0.0 && f.beta[1] > 0.0 => (f.beta[0], f.beta[1]),
+        _ => (0.5 * f[idx[idx.len() - 1]], 1.0),
+    };
+    let fs0 = f[idx[0]].max(1.05 * (fc0 + s20 * v[idx[0]])) - s20 * v[idx[0]];
+    let target = fc0 + (fs0 - fc0) / std::f64::consts::E;
+    let vs0 = idx.iter().find(|&&i| f[i] - s20 * v[i] < target).map(|&i| v[i]).unwrap_or(v[idx[idx.len() / 2]]);
+    let vs0 = vs0.max(v[idx[0]]);
+    let mut starts = Vec::new();
+    for m in [1.0, 0.5, 2.0] {
+        let mut s = vec![fs0.max(1.0), fc0.max(1.0), vs0 * m, s20.max(1.0)];
+        if opts.free_alpha {
+            s.push(2.0);
+        }
+        starts.push(s);
+    }
+    let tr = vec![Transform::Positive; np];
+    let model = |th: &[f64], x: f64| curve(th, x);
+    // Effective variance: iterate the slope dF/dv from the current fit.
+    let mut w: Vec<f64> = pts.iter().map(|p| 1.0 / (p.se_f * p.se_f)).collect();
+    let mut res = fit(&model, &v, &f, &w, &starts, &tr, true)?;
+    for _ in 0..2 {
+        w = pts
+            .iter()
+            .zip(&v)
+            .map(|(p, &vi)| {
+                let h = 1e-6_f64.max(1e-4 * vi);
+                let slope =
+                    (curve(&res.theta, vi + h) - curve(&res.theta, (vi - h).max(0.0))) / (vi + h - (vi - h).max(0.0));
+                1.0 / (p.se_f * p.se_f + (slope * p.se_v).powi(2))
+            })
+            .collect();
+        res = fit(&model, &v, &f, &w, std::slice::from_ref(&res.theta), &tr, true)?;
+    }
+    let th = &res.theta;
+    let set = match dir {
+        Direction::Positive => ds.rig.rig.friction.positive,
+        Direction::Negative => ds.rig.rig.friction.negative,
+    };
+    let sigma0 = opts.sigma0.unwrap_or(set.sigma0);
+    let sigma1 = opts.sigma1.unwrap_or_else(|| (2.0 * (sigma0 * ds.rig.rig.mass).sqrt() - th[3]).max(0.0));
+    let n = v.len();
+    let ss_res: f64 = res.residuals.iter().map(|r| r * r).sum();
+    let fm = f.iter().sum::<f64>() / n as f64;
+    let ss_tot: f64 = f.iter().map(|y| (y - fm).powi(2)).sum();
+    let name = dir.name();
+    // What the data cannot determine.
+    let low = v.iter().filter(|&&x| x < th[2]).count();
+    if low < 3 {
+        warnings.push(format!(
+            "{name}: only {low} windows below v_s = {:.4} m/s: v_s (and F_S) are poorly determined; map lower velocities",
+            th[2]
+        ));
+    }
+    for (i, (&value, &se)) in th.iter().zip(&res.stderr).enumerate() {
+        for j in i + 1..np {
+            let c = res.correlation(i, j);
+            if c.abs() > 0.95 {
+                warnings.push(format!(
+                    "{name}: {} and {} are correlated ({c:+.3}): the data cannot separate them well",
+                    DirectionFit::PARAMS[i],
+                    DirectionFit::PARAMS[j]
+                ));
+            }
+        }
+        if se > 0.5 * value.abs() {
+            warnings.push(format!(
+                "{name}: {} = {value:.4e} has a standard error of {se:.1e}: not determined by these data",
+                DirectionFit::PARAMS[i],
+            ));
+        }
+    }
+    for (p, rw) in pts.iter().zip(&res.robust_weights) {
+        if *rw < 0.5 {
+            warnings.push(format!("{name}: window {} is an outlier (weight {rw:.2})", p.window));
+        }
+    }
+    Ok(DirectionFit {
+        direction: dir,
+        f_s: th[0],
+        f_c: th[1],
+        v_s: th[2],
+        sigma2: th[3],
+        alpha: th.get(4).copied().unwrap_or(2.0),
+        alpha_fitted: opts.free_alpha,
+        sigma0,
+        sigma1,
+        stderr: res.stderr.clone(),
+        points: n,
+        rmse: (ss_res / n as f64).sqrt(),
+        r2: if ss_tot > 0.0 { 1.0 - ss_res / ss_tot } else { f64::NAN },
+        fit: res,
+    })
+}
+
+/// Runs the whole identification: points, fit per direction, warnings.
+pub fn identify(ds: &Dataset, opts: &Options) -> Result<Report> {
+    let mut warnings = Vec::new();
+    let mut pts = points(ds, &mut warnings)?;
+    let mut fits = [None, None];
+    for (k, dir) in [Direction::Positive, Direction::Negative].into_iter().enumerate() {
+        let mine: Vec<&Point> = pts.iter().filter(|p| p.direction == dir).collect();
+        if mine.is_empty() {
+            warnings.push(format!("{}: no usable window in this direction: it is not identified", dir.name()));
+            continue;
+        }
+        match fit_direction(&mine, dir, ds, opts, &mut warnings) {
+            Ok(f) => fits[k] = Some(f),
+            Err(e) => warnings.push(format!("{}: fit failed: {e}", dir.name())),
+        }
+    }
+    let [positive, negative] = fits;
+    if positive.is_none() && negative.is_none() {
+        return Err(IdentifyError::Fit(format!("no direction could be fitted: {}", warnings.join("; "))));
+    }
+    for f in positive.iter().chain(negative.iter()) {
+        for (p, w) in pts.iter_mut().filter(|p| p.direction == f.direction).zip(&f.fit.robust_weights) {
+            p.weight = *w;
+        }
+    }
+    Ok(Report { positive, negative, points: pts, warnings })
+}
+
+impl Report {
+    /// Fits that exist, positive first.
+    pub fn fits(&self) -> impl Iterator<Item = &DirectionFit> {
+        self.positive.iter().chain(self.negative.iter())
+    }
+
+    /// RMS force residual over both directions [N].
+    pub fn rmse(&self) -> f64 {
+        let (mut s, mut n) = (0.0, 0usize);
+        for f in self.fits() {
+            s += f.fit.residuals.iter().map(|r| r * r).sum::<f64>();
+            n += f.points;
+        }
+        (s / n.max(1) as f64).sqrt()
+    }
+
+    /// The `--json` object (SI units; schema in issue 5).
+    pub fn to_json(&self) -> Value {
+        let dir = |f: &Option<DirectionFit>| match f {
+            None => Value::Null,
+            Some(f) => {
+                let mut se = serde_json::Map::new();
+                for (k, s) in f.stderr.iter().enumerate() {
+                    se.insert(DirectionFit::PARAMS[k].into(), json!(s));
+                }
+                json!({
+                    "F_S": f.f_s, "F_C": f.f_c, "v_s": f.v_s, "sigma2": f.sigma2, "alpha": f.alpha,
+                    "alpha_fitted": f.alpha_fitted, "sigma0": f.sigma0, "sigma1": f.sigma1,
+                    "stderr": se, "points": f.points, "rmse": f.rmse, "r2": f.r2,
+                })
+            }
+        };
+        json!({
+            "positive": dir(&self.positive),
+            "negative": dir(&self.negative),
+            "points": self.fits().map(|f| f.points).sum::<usize>(),
+            "rmse": self.rmse(),
+            "windows": self.points.iter().map(|p| json!({
+                "window": p.window, "direction": p.direction.name(), "v": p.v, "se_v": p.se_v,
+                "F": p.f, "se_F": p.se_f, "t_steady": [p.t_steady.0, p.t_steady.1], "weight": p.weight,
+            })).collect::<Vec<_>>(),
+            "warnings": self.warnings,
+        })
+    }
+
+    /// Human-readable report (bar, mm/s for reading; the JSON stays SI).
+    pub fn text(&self) -> String {
+        let mut s = String::new();
+        for f in self.fits() {
+            let e = &f.stderr;
+            s += &format!(
+                "{} direction ({} windows, RMSE {:.2} N, R² {:.4}):\n  F_S    = {:9.2} ± {:.2} N\n  F_C    = {:9.2} ± {:.2} N\n  v_s    = {:9.5} ± {:.2e} m/s\n  sigma2 = {:9.1} ± {:.1} N·s/m\n  alpha  = {:9.3}{}\n  sigma0 = {:.4e} N/m (rig{})\n  sigma1 = {:.1} N·s/m ({})\n",
+                f.direction.name(),
+                f.points,
+                f.rmse,
+                f.r2,
+                f.f_s,
+                e[0],
+                f.f_c,
+                e[1],
+                f.v_s,
+                e[2],
+                f.sigma2,
+                e[3],
+                f.alpha,
+                if f.alpha_fitted { format!(" ± {:.3}", e[4]) } else { " (fixed)".into() },
+                f.sigma0,
+                "",
+                f.sigma1,
+                "critical damping 2·√(σ0·m) − σ2, or as given"
+            );
+        }
+        for w in &self.warnings {
+            s += &format!("warning: {w}\n");
+        }
+        s
+    }
+
+    /// Plot: |F| against signed v per direction, fitted curves, residuals.
+    pub fn plot(&self, path: &Path) -> Result<()> {
+        let mut series = Vec::new();
+        for f in self.fits() {
+            let sg = f.direction.sign();
+            let pts: Vec<&Point> = self.points.iter().filter(|p| p.direction == f.direction).collect();
+            let vmax = pts.iter().map(|p| p.v.abs()).fold(0.0, f64::max);
+            series.push(Series {
+                label: f.direction.name().into(),
+                points: pts.iter().map(|p| (p.v * 1e3, p.f)).collect(),
+                curve: (0..=200).map(|k| vmax * k as f64 / 200.0).map(|v| (sg * v * 1e3, sg * f.force(v))).collect(),
+                residuals: pts.iter().map(|p| (p.v * 1e3, p.f - sg * f.force(p.v.abs()))).collect(),
+            });
+        }
+        let l = Labels {
+            title: "Friction map: F_h at steady velocity, LuGre steady-state fit",
+            x: "velocity v [mm/s]",
+            y: "friction force F [N]",
+            residual: "residual [N]",
+        };
+        fit_plot(path, &l, &series)
+    }
+
+    /// Writes F_S, F_C, v_s, σ2 (and α when fitted) per direction into the rig file.
+    pub fn write_rig(&self, path: &Path) -> Result<Vec<Change>> {
+        let mut e = RigEdit::open(path)?;
+        for f in self.fits() {
+            let t = ["friction", f.direction.name()];
+            e.set(&t, "F_S", quantity(f.f_s, "N"));
+            e.set(&t, "F_C", quantity(f.f_c, "N"));
+            e.set(&t, "v_s", quantity(f.v_s, "m/s"));
+            e.set(&t, "sigma2", quantity(f.sigma2, "N*s/m"));
+            if f.alpha_fitted {
+                e.set(
+                    &t,
+                    "alpha",
+                    toml_edit::Value::from(crate::rigwrite::sig(f.alpha, 5).parse::<f64>().unwrap_or(f.alpha)),
+                );
+            }
+        }
+        e.save()
+    }
+}

@@ -1,0 +1,204 @@
+//! `identify`: the command-line front of the identification library (argument
+//! parsing, printing, exit codes). Everything else lives in the library.
+
+use clap::{Args, Parser, Subcommand};
+use identify::error::IdentifyError;
+use identify::input::Dataset;
+use identify::rigwrite::Change;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Fit component parameters of the DEHA bench from identification recordings.
+#[derive(Parser, Debug)]
+#[command(name = "identify", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+/// Options every experiment takes.
+#[derive(Args, Debug)]
+struct Common {
+    /// The recording (MCAP, FORMAT.md).
+    recording: PathBuf,
+    /// Rig file for areas, valve geometry and fluid (default: the recording's rig.toml attachment).
+    #[arg(long)]
+    rig: Option<PathBuf>,
+    /// Print one JSON object (SI units) on stdout; the human report goes to stderr.
+    #[arg(long)]
+    json: bool,
+    /// Write a PNG plot of data, fit and residuals.
+    #[arg(long, value_name = "OUT.png")]
+    plot: Option<PathBuf>,
+    /// Write the identified values into this rig file (comments and layout kept).
+    #[arg(long, value_name = "R.toml")]
+    write_rig: Option<PathBuf>,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// LuGre steady-state friction per direction from a friction map.
+    Friction {
+        #[command(flatten)]
+        common: Common,
+        /// Fit the Stribeck exponent alpha too (default: fixed at 2).
+        #[arg(long)]
+        free_alpha: bool,
+        /// Bristle stiffness sigma0 [N/m] to report (default: the rig's).
+        #[arg(long)]
+        sigma0: Option<f64>,
+        /// Bristle damping sigma1 [N*s/m] to report (default: critical damping 2*sqrt(sigma0*m) - sigma2).
+        #[arg(long)]
+        sigma1: Option<f64>,
+    },
+    /// Valve response times t_SOD, t_SOR, t_SCD, t_SCR from command edges and the pressure trace.
+    ValveTiming {
+        #[command(flatten)]
+        common: Common,
+        /// Volume at the valve's port 1 of the timing bench [m^3], for --write-rig (default: bounded from the data).
+        #[arg(long)]
+        bench_volume: Option<f64>,
+        /// Flow of the timing bench [m^3/s], for --write-rig (default: from the open-valve pressure and the rig's k_v).
+        #[arg(long)]
+        bench_flow: Option<f64>,
+    },
+    /// Valve flow coefficients k_v per direction from steady flow windows.
+    FlowCoefficient {
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Pump displacement and leakage from delivered flow against outlet pressure.
+    PumpLeakage {
+        #[command(flatten)]
+        common: Common,
+        /// Write the leakage as a table (pressure -> leakage flow) instead of a coefficient.
+        #[arg(long)]
+        table: bool,
+    },
+}
+
+/// What each experiment's report offers the front end.
+trait Outcome {
+    fn json(&self) -> serde_json::Value;
+    fn text(&self) -> String;
+    fn plot(&self, path: &Path) -> identify::error::Result<()>;
+    fn write_rig(&self, path: &Path) -> identify::error::Result<Vec<Change>>;
+}
+
+macro_rules! outcome {
+    ($t:ty) => {
+        impl Outcome for $t {
+            fn json(&self) -> serde_json::Value {
+                self.to_json()
+            }
+            fn text(&self) -> String {
+                <$t>::text(self)
+            }
+            fn plot(&self, path: &Path) -> identify::error::Result<()> {
+                <$t>::plot(self, path)
+            }
+            fn write_rig(&self, path: &Path) -> identify::error::Result<Vec<Change>> {
+                <$t>::write_rig(self, path)
+            }
+        }
+    };
+}
+outcome!(identify::friction::Report);
+outcome!(identify::flow::Report);
+
+struct Leak(identify::leakage::Report, bool);
+impl Outcome for Leak {
+    fn json(&self) -> serde_json::Value {
+        self.0.to_json()
+    }
+    fn text(&self) -> String {
+        self.0.text()
+    }
+    fn plot(&self, path: &Path) -> identify::error::Result<()> {
+        self.0.plot(path)
+    }
+    fn write_rig(&self, path: &Path) -> identify::error::Result<Vec<Change>> {
+        self.0.write_rig(path, self.1)
+    }
+}
+outcome!(identify::timing::Report);
+
+fn run(cli: Cli) -> Result<(), IdentifyError> {
+    let (common, name) = match &cli.cmd {
+        Cmd::Friction { common, .. } => (common, "friction"),
+        Cmd::ValveTiming { common, .. } => (common, "valve-timing"),
+        Cmd::FlowCoefficient { common } => (common, "flow-coefficient"),
+        Cmd::PumpLeakage { common, .. } => (common, "pump-leakage"),
+    };
+    let started = std::time::Instant::now();
+    let ds = Dataset::open(&common.recording, common.rig.as_deref())?;
+    eprintln!(
+        "identify {name}: {} ({} samples, {} phases; rig constants from {})",
+        common.recording.display(),
+        ds.rec.sensors.len(),
+        ds.rec.phases().len(),
+        ds.rig_source
+    );
+    let out: Box<dyn Outcome> = match &cli.cmd {
+        Cmd::Friction { free_alpha, sigma0, sigma1, .. } => {
+            let o = identify::friction::Options { free_alpha: *free_alpha, sigma0: *sigma0, sigma1: *sigma1 };
+            Box::new(identify::friction::identify(&ds, &o)?)
+        }
+        Cmd::FlowCoefficient { .. } => Box::new(identify::flow::identify(&ds)?),
+        Cmd::PumpLeakage { table, .. } => Box::new(Leak(identify::leakage::identify(&ds)?, *table)),
+        Cmd::ValveTiming { bench_volume, bench_flow, .. } => {
+            for (name, v) in [("--bench-volume", bench_volume), ("--bench-flow", bench_flow)] {
+                if v.is_some_and(|x| !(x.is_finite() && x > 0.0)) {
+                    return Err(IdentifyError::input(&common.recording, name, "must be a positive number (SI)"));
+                }
+            }
+            let mut r = identify::timing::identify(&ds)?;
+            r.bench = identify::timing_match::BenchKnown { volume: *bench_volume, flow: *bench_flow };
+            Box::new(r)
+        }
+    };
+    eprint!("{}", out.text());
+    if let Some(p) = &common.plot {
+        out.plot(p)?;
+        eprintln!("plot: {}", p.display());
+    }
+    let mut changes = Vec::new();
+    if let Some(r) = &common.write_rig {
+        changes = out.write_rig(r)?;
+        eprintln!("{}: {} value(s) updated", r.display(), changes.len());
+        for c in &changes {
+            eprintln!("  {c}");
+        }
+    }
+    if common.json {
+        let mut j = out.json();
+        if let Some(o) = j.as_object_mut() {
+            if common.write_rig.is_some() {
+                let ch: Vec<_> =
+                    changes.iter().map(|c| serde_json::json!({"key": c.key, "old": c.old, "new": c.new})).collect();
+                o.insert("rig_changes".into(), ch.into());
+            }
+        }
+        println!("{j}");
+    }
+    eprintln!("done in {:.2} s", started.elapsed().as_secs_f64());
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("identify: error: {e}");
+            ExitCode::from(e.exit_code() as u8)
+        }
+    }
+}

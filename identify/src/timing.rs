@@ -1,0 +1,407 @@
+//! `identify valve-timing`: response times of on/off valves from command edges and
+//! the pressure trace of the valve-timing bench (MODEL.md §2, §7).
+//!
+//! For every edge of the valve under test (its column in `/bench/command`) inside a
+//! `valve-timing` window: the pressure baseline before the edge and the settled
+//! level after it are robust state levels (medians of the last 40 % of the stretch
+//! before the edge and of the stretch before the next edge), the thresholds are 10 %
+//! and 90 % of the change, and the crossing times are interpolated linearly between
+//! samples (sub-sample resolution). No filter is applied unless the noise exceeds
+//! 2 % of the change, and then only a symmetric (zero-phase) 3-tap filter: a causal
+//! filter would shift the crossings by its group delay. Delay = edge → 10 %,
+//! motion = 10 % → 90 %: energising edges give t_SOD/t_SOR, de-energising edges
+//! t_SCD/t_SCR. Edges whose change is not distinguishable from the noise are
+//! rejected with a warning.
+//!
+//! These are pressure-based times (they include the fluid's compressibility and the
+//! transmitter's response), not the model's parameters: `--write-rig` finds the
+//! model's solenoid delay and ω by simulating the model's valve-timing bench
+//! ([`crate::timing_match`]) until its crossing times match the measured ones.
+
+use crate::error::{IdentifyError, Result};
+use crate::input::{label, Dataset};
+use crate::plot::{fit_plot, Labels, Series};
+use crate::rigwrite::Change;
+use crate::stats::{mad_sigma, mean_std, median};
+use model::rig::Valve;
+use serde_json::{json, Value};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// One analysed command edge.
+#[derive(Debug, Clone)]
+pub struct Edge {
+    /// Window label.
+    pub window: String,
+    /// Energising (0 → 1) or de-energising edge.
+    pub energise: bool,
+    /// Command time [s].
+    pub t_cmd: f64,
+    /// Baseline before the edge [Pa].
+    pub p_before: f64,
+    /// Settled level after the edge [Pa].
+    pub p_after: f64,
+    /// 10 % and 90 % thresholds [Pa].
+    pub thresholds: (f64, f64),
+    /// Noise (robust σ) of the levels [Pa].
+    pub noise: f64,
+    /// Time of the 10 % crossing [s].
+    pub t10: f64,
+    /// Time of the 90 % crossing [s].
+    pub t90: f64,
+    /// Whether the zero-phase filter was applied.
+    pub filtered: bool,
+}
+
+impl Edge {
+    /// Command → 10 % [s].
+    pub fn delay(&self) -> f64 {
+        self.t10 - self.t_cmd
+    }
+    /// 10 % → 90 % [s].
+    pub fn motion(&self) -> f64 {
+        self.t90 - self.t10
+    }
+}
+
+/// Mean, standard deviation and count of one timing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stat {
+    /// Mean [s].
+    pub mean: f64,
+    /// Standard deviation [s] (0 for a single edge).
+    pub std: f64,
+    /// Edges.
+    pub n: usize,
+}
+
+fn stat(x: &[f64]) -> Option<Stat> {
+    if x.is_empty() {
+        return None;
+    }
+    let (m, s) = mean_std(x);
+    Some(Stat { mean: m, std: if x.len() > 1 { s } else { 0.0 }, n: x.len() })
+}
+
+/// Timings of one valve.
+#[derive(Debug, Clone, Default)]
+pub struct ValveTiming {
+    /// Analysed edges.
+    pub edges: Vec<Edge>,
+}
+
+impl ValveTiming {
+    /// (t_SOD, t_SOR, t_SCD, t_SCR) statistics.
+    pub fn stats(&self) -> [Option<Stat>; 4] {
+        let sel = |en: bool, delay: bool| -> Vec<f64> {
+            self.edges.iter().filter(|e| e.energise == en).map(|e| if delay { e.delay() } else { e.motion() }).collect()
+        };
+        [stat(&sel(true, true)), stat(&sel(true, false)), stat(&sel(false, true)), stat(&sel(false, false))]
+    }
+}
+
+/// Names of the four timings in [`ValveTiming::stats`] order.
+pub const TIMINGS: [&str; 4] = ["t_SOD", "t_SOR", "t_SCD", "t_SCR"];
+
+/// Pressure against time since the command, `(s, Pa)`, around one edge.
+pub type EdgeTrace = Vec<(f64, f64)>;
+
+/// Per valve: (energise, trace) of every analysed edge.
+pub type Traces = BTreeMap<String, Vec<(bool, EdgeTrace)>>;
+
+/// The result of `identify valve-timing`.
+#[derive(Debug, Clone)]
+pub struct Report {
+    /// Per valve name.
+    pub valves: BTreeMap<String, ValveTiming>,
+    /// Warnings.
+    pub warnings: Vec<String>,
+    /// What is known about the bench for the write-back (set by the caller).
+    pub bench: crate::timing_match::BenchKnown,
+    /// Rig file constants used by the write-back (fluid, valve geometry, sensor).
+    pub(crate) rig: bench::rigfile::RigFile,
+    /// Level traces around each edge for plotting and matching: per valve, per edge
+    /// (times relative to the command, pressure).
+    pub(crate) traces: Traces,
+}
+
+/// Sub-sample time where the sampled signal crosses `level` between samples `i` and
+/// `i + 1`: the cubic through samples i−1..i+2 (Lagrange), solved by bisection on
+/// the interval, falling back to the straight line at the ends of the data. A
+/// straight line between 1 kHz samples cuts the corner of a curved 3 ms transition
+/// and biases the 10 % time early and the 90 % time late by ≈ 0.1 ms.
+fn cross(t: &[f64], y: &[f64], i: usize, level: f64) -> f64 {
+    let lin = t[i] + (level - y[i]) / (y[i + 1] - y[i]) * (t[i + 1] - t[i]);
+    if y[i + 1] == y[i] {
+        return t[i];
+    }
+    if i == 0 || i + 2 >= y.len() {
+        return lin;
+    }
+    // Uniform sampling assumed locally (s in sample units from i).
+    let (a, b, c, d) = (y[i - 1], y[i], y[i + 1], y[i + 2]);
+    let f = |s: f64| {
+        let (s0, s1, s2, s3) = (s + 1.0, s, s - 1.0, s - 2.0);
+        -a * s1 * s2 * s3 / 6.0 + b * s0 * s2 * s3 / 2.0 - c * s0 * s1 * s3 / 2.0 + d * s0 * s1 * s2 / 6.0 - level
+    };
+    let (mut lo, mut hi) = (0.0, 1.0);
+    let (flo, fhi) = (f(lo), f(hi));
+    if flo * fhi > 0.0 {
+        return lin;
+    }
+    let rising = fhi > flo;
+    for _ in 0..40 {
+        let m = 0.5 * (lo + hi);
+        if (f(m) < 0.0) == rising {
+            lo = m;
+        } else {
+            hi = m;
+        }
+    }
+    t[i] + 0.5 * (lo + hi) * (t[i + 1] - t[i])
+}
+
+/// Analyses one edge. `t`, `p`: the samples between the previous and next edge
+/// (`k` = index of the first sample at or after the command).
+fn analyse(t: &[f64], p: &[f64], k: usize, t_cmd: f64) -> std::result::Result<(f64, f64, f64, f64, f64, bool), String> {
+    let n = t.len();
+    if k < 5 || n - k < 10 {
+        return Err(format!("too few samples around the edge ({k} before, {} after)", n - k));
+    }
+    let before = &p[k - (k * 2 / 5).max(5)..k];
+    let after_len = n - k;
+    let after = &p[n - (after_len * 2 / 5).max(5)..];
+    let (pb, pa) = (median(before), median(after));
+    let noise = mad_sigma(before).max(mad_sigma(after));
+    let d = pa - pb;
+    if d.abs() < (10.0 * noise).max(1e-9 * (pa.abs() + pb.abs())) || d.abs() < 1e3 {
+        return Err(format!(
+            "pressure change {:.3} bar is not distinguishable from the noise ({:.3} bar)",
+            d / 1e5,
+            noise / 1e5
+        ));
+    }
+    let filtered = noise > 0.02 * d.abs();
+    let y: Vec<f64> = if filtered {
+        (0..n)
+            .map(|i| if i == 0 || i + 1 == n { p[i] } else { 0.25 * p[i - 1] + 0.5 * p[i] + 0.25 * p[i + 1] })
+            .collect()
+    } else {
+        p.to_vec()
+    };
+    let s = d.signum();
+    let (l10, l90) = (pb + 0.1 * d, pb + 0.9 * d);
+    let j = (k..n).find(|&i| (y[i] - l90) * s >= 0.0).ok_or("the pressure never reaches 90 % of its change")?;
+    if j == 0 {
+        return Err("90 % reached before the edge".into());
+    }
+    let t90 = cross(t, &y, j - 1, l90);
+    let i = (0..j).rev().find(|&i| (y[i] - l10) * s < 0.0).ok_or("no sample below 10 % before the 90 % crossing")?;
+    let t10 = cross(t, &y, i, l10);
+    if t10 < t_cmd {
+        return Err(format!("the pressure changed {:.1} ms before the command", (t_cmd - t10) * 1e3));
+    }
+    Ok((pb, pa, noise, t10, t90, filtered))
+}
+
+/// Runs the analysis over all valve-timing windows.
+pub fn identify(ds: &Dataset) -> Result<Report> {
+    let file = ds.file().to_path_buf();
+    let phases = ds.phases("valve-timing")?;
+    let mut warnings = Vec::new();
+    let mut valves: BTreeMap<String, ValveTiming> = BTreeMap::new();
+    let mut traces: Traces = BTreeMap::new();
+    for ph in &phases {
+        let vname = ph.str("valve").unwrap_or("");
+        if Valve::from_name(vname).is_none() {
+            return Err(IdentifyError::input(
+                &file,
+                format!("window {} data.valve", label(ph)),
+                format!("\"{vname}\" is not a valve name (V_PA..V_RD, 1V1..1V3)"),
+            ));
+        }
+        let chan = ph.str("pressure").unwrap_or("p_v1").to_string();
+        let w = crate::input::window(&ds.rec.sensors, ph, &[chan.as_str()], 20)?;
+        let cmd_all = ds.rec.command.require(vname).map_err(|_| {
+            IdentifyError::input(&file, format!("/bench/command {vname}"), "the valve under test has no command column")
+        })?;
+        let ct = ds.rec.command.t();
+        let a = ct.partition_point(|&x| x < ph.t_start);
+        let b = match ph.t_end {
+            Some(e) => ct.partition_point(|&x| x <= e),
+            None => ct.len(),
+        };
+        let mut edges: Vec<(f64, bool)> = Vec::new();
+        for i in a.max(1)..b {
+            let (c0, c1) = (cmd_all[i - 1], cmd_all[i]);
+            if c0.is_finite() && c1.is_finite() && (c0 > 0.5) != (c1 > 0.5) {
+                edges.push((ct[i], c1 > 0.5));
+            }
+        }
+        if edges.is_empty() {
+            warnings.push(format!("window {}: no command edge of {vname} inside the window", label(ph)));
+            continue;
+        }
+        let (t, p) = (&w.t, &w.cols[0]);
+        for (m, &(te, en)) in edges.iter().enumerate() {
+            let lo = if m == 0 { 0 } else { t.partition_point(|&x| x < edges[m - 1].0) };
+            let hi = if m + 1 < edges.len() { t.partition_point(|&x| x < edges[m + 1].0) } else { t.len() };
+            let k = t.partition_point(|&x| x < te);
+            if k <= lo || hi <= k {
+                warnings.push(format!("window {}: edge at t = {te:.4} s has no samples around it", label(ph)));
+                continue;
+            }
+            match analyse(&t[lo..hi], &p[lo..hi], k - lo, te) {
+                Ok((pb, pa, noise, t10, t90, filtered)) => {
+                    let e = Edge {
+                        window: label(ph),
+                        energise: en,
+                        t_cmd: te,
+                        p_before: pb,
+                        p_after: pa,
+                        thresholds: (pb + 0.1 * (pa - pb), pb + 0.9 * (pa - pb)),
+                        noise,
+                        t10,
+                        t90,
+                        filtered,
+                    };
+                    let span = (t90 - te) * 3.0 + 0.01;
+                    let tr: Vec<(f64, f64)> = (lo..hi)
+                        .filter(|&i| t[i] >= te - 0.005 && t[i] <= te + span)
+                        .map(|i| (t[i] - te, p[i]))
+                        .collect();
+                    traces.entry(vname.to_string()).or_default().push((en, tr));
+                    valves.entry(vname.to_string()).or_default().edges.push(e);
+                }
+                Err(why) => warnings.push(format!(
+                    "window {}: {} edge of {vname} at t = {te:.4} s rejected: {why}",
+                    label(ph),
+                    if en { "energise" } else { "de-energise" }
+                )),
+            }
+        }
+    }
+    if valves.is_empty() {
+        return Err(IdentifyError::input(
+            file,
+            "valve-timing windows",
+            format!("no command edge could be timed: {}", warnings.join("; ")),
+        ));
+    }
+    Ok(Report { valves, warnings, bench: Default::default(), rig: ds.rig.clone(), traces })
+}
+
+impl Report {
+    /// The `--json` object.
+    pub fn to_json(&self) -> Value {
+        let mut m = serde_json::Map::new();
+        for (name, v) in &self.valves {
+            let mut o = serde_json::Map::new();
+            for (k, s) in v.stats().iter().enumerate() {
+                if let Some(s) = s {
+                    o.insert(TIMINGS[k].into(), json!({"mean": s.mean, "std": s.std, "n": s.n}));
+                }
+            }
+            let th: Vec<Value> = v
+                .edges
+                .iter()
+                .map(|e| {
+                    json!({"t_cmd": e.t_cmd, "energise": e.energise, "p_before": e.p_before, "p_after": e.p_after,
+                    "p_10": e.thresholds.0, "p_90": e.thresholds.1, "t_10": e.t10, "t_90": e.t90, "noise": e.noise,
+                    "filtered": e.filtered})
+                })
+                .collect();
+            o.insert("edges".into(), th.into());
+            m.insert(name.clone(), Value::Object(o));
+        }
+        json!({ "valves": m, "warnings": self.warnings })
+    }
+
+    /// Human-readable report, with the thresholds used per edge.
+    pub fn text(&self) -> String {
+        let mut s = String::new();
+        for (name, v) in &self.valves {
+            s += &format!("{name}:\n");
+            for (k, st) in v.stats().iter().enumerate() {
+                match st {
+                    Some(st) => {
+                        s += &format!(
+                            "  {} = {:7.3} ms (std {:.3} ms, n = {})\n",
+                            TIMINGS[k],
+                            st.mean * 1e3,
+                            st.std * 1e3,
+                            st.n
+                        )
+                    }
+                    None => s += &format!("  {}: no edge\n", TIMINGS[k]),
+                }
+            }
+            for e in &v.edges {
+                s += &format!(
+                    "    {} at {:.4} s: {:.2} → {:.2} bar, thresholds 10 % {:.2} bar / 90 % {:.2} bar{}, delay {:.3} ms, motion {:.3} ms\n",
+                    if e.energise { "energise   " } else { "de-energise" },
+                    e.t_cmd,
+                    e.p_before / 1e5,
+                    e.p_after / 1e5,
+                    e.thresholds.0 / 1e5,
+                    e.thresholds.1 / 1e5,
+                    if e.filtered { " (zero-phase 3-tap filter)" } else { "" },
+                    e.delay() * 1e3,
+                    e.motion() * 1e3
+                );
+            }
+        }
+        for w in &self.warnings {
+            s += &format!("warning: {w}\n");
+        }
+        s
+    }
+
+    /// Plot: pressure against time since the command, every edge, per valve and
+    /// direction; below, each edge's trace minus the mean trace of its group.
+    pub fn plot(&self, path: &Path) -> Result<()> {
+        let mut series = Vec::new();
+        for (name, tr) in &self.traces {
+            for en in [true, false] {
+                let group: Vec<&Vec<(f64, f64)>> = tr.iter().filter(|(e, _)| *e == en).map(|(_, v)| v).collect();
+                let Some(first) = group.first() else { continue };
+                let mean: Vec<(f64, f64)> = first
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &(t, _))| {
+                        let vals: Vec<f64> = group.iter().filter_map(|g| g.get(i).map(|p| p.1)).collect();
+                        (t * 1e3, vals.iter().sum::<f64>() / vals.len() as f64 / 1e5)
+                    })
+                    .collect();
+                let points: Vec<(f64, f64)> =
+                    group.iter().flat_map(|g| g.iter().map(|&(t, p)| (t * 1e3, p / 1e5))).collect();
+                let residuals = group
+                    .iter()
+                    .flat_map(|g| {
+                        g.iter().enumerate().filter_map(|(i, &(t, p))| mean.get(i).map(|m| (t * 1e3, p / 1e5 - m.1)))
+                    })
+                    .collect();
+                series.push(Series {
+                    label: format!("{name} {}", if en { "energise" } else { "de-energise" }),
+                    points,
+                    curve: mean,
+                    residuals,
+                });
+            }
+        }
+        let l = Labels {
+            title: "Valve timing: pressure after each command edge (mean trace as line)",
+            x: "time since command [ms]",
+            y: "pressure [bar]",
+            residual: "edge − mean [bar]",
+        };
+        fit_plot(path, &l, &series)
+    }
+
+    /// Writes the model parameters (solenoid delays t_SOD/t_SCD and ω_on/ω_off) per
+    /// valve, found by matching the simulated valve-timing bench to the measured
+    /// crossing times ([`crate::timing_match`]).
+    pub fn write_rig(&self, path: &Path) -> Result<Vec<Change>> {
+        crate::timing_match::write_rig(self, path)
+    }
+}

@@ -1,0 +1,301 @@
+//! `identify valve-timing --write-rig`: the model's valve parameters from measured
+//! pressure-based times (MODEL.md §2).
+//!
+//! The measured t_SOD … t_SCR include the fluid's compressibility and the
+//! transmitter's response, so they are not the model's solenoid delays and natural
+//! frequencies. This module rebuilds the valve-timing bench in the model
+//! (`model::circuits::timing_bench`) with a set-up estimated from the recording —
+//! flow from the open-valve pressure and the rig's k_v, bypass from the closed
+//! level, volume from the steepest pressure rise (dp/dt = β·q/V once the valve has
+//! closed) — and the transmitter's response time from the rig's sensor list, then
+//! chooses per edge the ω whose simulated 10 → 90 % time matches the measured one
+//! (bisection in log ω: the motion time falls monotonically with ω) and the delay
+//! as the remaining difference of the 10 % time (a pure delay shifts the whole
+//! response). Written: t_SOD/omega_on and t_SCD/omega_off from the match, t_SOR and
+//! t_SCR as measured (the rig file's published, pressure-based times).
+
+use crate::error::{IdentifyError, Result};
+use crate::rigwrite::{quantity, Change, RigEdit};
+use crate::stats::median;
+use crate::timing::Report;
+use model::circuits::timing_bench::{TimingBench, TimingBenchSetup};
+use model::rig::{ReliefParams, Rig, Valve};
+use std::path::Path;
+
+/// The model parameters matched for one edge direction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Matched {
+    /// Solenoid delay [s].
+    pub delay: f64,
+    /// Natural frequency [rad/s].
+    pub omega: f64,
+    /// Simulated command → 10 % time with these parameters [s].
+    pub t10: f64,
+    /// Simulated 10 → 90 % time [s].
+    pub motion: f64,
+}
+
+/// The simulated valve-timing bench of one valve, settled in both states.
+#[derive(Debug, Clone)]
+pub struct BenchModel {
+    valve: Valve,
+    /// Settled de-energised, and settled energised.
+    settled: [TimingBench; 2],
+    levels: [f64; 2],
+    tau: f64,
+}
+
+impl BenchModel {
+    /// Builds and settles the bench for `valve` of `rig` with `setup`; `tau` is the
+    /// pressure transmitter's response time.
+    pub fn new(rig: &Rig, valve: Valve, setup: TimingBenchSetup, tau: f64) -> std::result::Result<BenchModel, String> {
+        let mut off = TimingBench::new(rig, valve, setup, Default::default());
+        off.advance(0.5).map_err(|e| e.to_string())?;
+        let mut on = off.clone();
+        on.command(true);
+        on.advance(1.0).map_err(|e| e.to_string())?;
+        let levels = [off.p_v1(), on.p_v1()];
+        Ok(BenchModel { valve, settled: [off, on], levels, tau })
+    }
+
+    /// Simulated (command → 10 %, 10 → 90 %) of the edge to `energise` with solenoid
+    /// delay `delay` and natural frequency `omega` on that edge.
+    pub fn times(&self, energise: bool, delay: f64, omega: f64) -> std::result::Result<(f64, f64), String> {
+        let from = usize::from(!energise);
+        let mut b = self.settled[from].clone();
+        let p = &mut b.net.valves[0].params;
+        if energise {
+            p.t_sod = delay;
+            p.omega_on = omega;
+        } else {
+            p.t_scd = delay;
+            p.omega_off = omega;
+        }
+        let (p0, p1) = (self.levels[from], self.levels[1 - from]);
+        let d = p1 - p0;
+        let (l10, l90) = (p0 + 0.1 * d, p0 + 0.9 * d);
+        let t0 = b.time();
+        b.command(energise);
+        let dt = 2e-5;
+        let a = if self.tau > 0.0 { 1.0 - (-dt / self.tau).exp() } else { 1.0 };
+        let mut y = p0;
+        let (mut prev_t, mut prev_y) = (0.0, p0);
+        let mut t10 = None;
+        let limit = delay + 200.0 / omega + 0.2;
+        let mut t = 0.0;
+        while t < limit {
+            t += dt;
+            b.advance(t0 + t).map_err(|e| e.to_string())?;
+            y += a * (b.p_v1() - y);
+            if t10.is_none() && (y - l10) * d.signum() >= 0.0 {
+                t10 = Some(prev_t + (l10 - prev_y) / (y - prev_y) * (t - prev_t));
+            }
+            if (y - l90) * d.signum() >= 0.0 {
+                let t90 = prev_t + (l90 - prev_y) / (y - prev_y) * (t - prev_t);
+                let t10 = t10.unwrap_or(t90);
+                return Ok((t10, t90 - t10));
+            }
+            (prev_t, prev_y) = (t, y);
+        }
+        Err(format!("{}: the simulated pressure never reached 90 % of its change", self.valve.name()))
+    }
+
+    /// The (delay, ω) whose simulated crossing times match `t10` and `motion`.
+    ///
+    /// The motion time falls with ω until the valve is so fast that the bench's own
+    /// response dominates (at extreme ω it may even rise again, numerically): a coarse
+    /// log-spaced scan from ω0/30 to 30·ω0 brackets the measured time on the first
+    /// falling stretch, then bisection in log ω refines it.
+    pub fn fit(&self, energise: bool, t10: f64, motion: f64, omega0: f64) -> std::result::Result<Matched, String> {
+        // A zero delay would put the solenoid edge exactly on the command instant,
+        // which the integrator's break-point logic does not see; the search uses a
+        // 1 ms reference delay (a pure delay only shifts the response).
+        const REF: f64 = 1e-3;
+        let m_at = |lw: f64| self.times(energise, REF, lw.exp()).map(|x| x.1);
+        let grid: Vec<f64> = (0..=16).map(|k| (omega0 / 30.0).ln() + k as f64 * (900f64).ln() / 16.0).collect();
+        let mut vals = Vec::with_capacity(grid.len());
+        let mut bracket = None;
+        for (k, &lw) in grid.iter().enumerate() {
+            let m = m_at(lw)?;
+            vals.push(m);
+            if k > 0 && vals[k - 1] >= motion && m <= motion {
+                bracket = Some((grid[k - 1], lw));
+                break;
+            }
+        }
+        let Some((mut lo, mut hi)) = bracket else {
+            let fastest = vals.iter().copied().fold(f64::INFINITY, f64::min);
+            return Err(format!(
+                "measured 10–90 % time {:.3} ms is outside what the bench model gives for ω in {:.0}..{:.0} rad/s \
+                 (fastest {:.3} ms, slowest {:.3} ms)",
+                motion * 1e3,
+                omega0 / 30.0,
+                omega0 * 30.0,
+                fastest * 1e3,
+                vals.first().copied().unwrap_or(f64::NAN) * 1e3
+            ));
+        };
+        for _ in 0..40 {
+            let mid = 0.5 * (lo + hi);
+            let m = m_at(mid)?;
+            if (m - motion).abs() < 1e-6 {
+                lo = mid;
+                hi = mid;
+                break;
+            }
+            if m > motion {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        let omega = (0.5 * (lo + hi)).exp();
+        let (t10_ref, _) = self.times(energise, REF, omega)?;
+        let delay = (t10 - (t10_ref - REF)).max(0.0);
+        let (t10_sim, m_sim) = self.times(energise, delay, omega)?;
+        Ok(Matched { delay, omega, t10: t10_sim, motion: m_sim })
+    }
+}
+
+/// What the user knows about the valve-timing bench (`--bench-volume`,
+/// `--bench-flow`); unknown values are estimated from the recording.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct BenchKnown {
+    /// Volume at the valve's port 1 [m³].
+    pub volume: Option<f64>,
+    /// Bench flow [m³/s].
+    pub flow: Option<f64>,
+}
+
+/// The bench set-up estimated from the recording (see the module docs).
+pub fn estimate_setup(r: &Report, name: &str) -> Option<TimingBenchSetup> {
+    let rig = &r.rig.rig;
+    let valve = Valve::from_name(name)?;
+    let v = r.valves.get(name)?;
+    let hi: Vec<f64> = v.edges.iter().map(|e| e.p_before.max(e.p_after)).collect();
+    let lo: Vec<f64> = v.edges.iter().map(|e| e.p_before.min(e.p_after)).collect();
+    let (p_hi, p_lo) = (median(&hi), median(&lo));
+    let q = r.bench.flow.unwrap_or_else(|| rig.valve(valve).k_v(true, rig.fluid.density) * p_lo.max(0.0).sqrt());
+    let k_by = 1e-9;
+    // Steepest rise of the pressure at the port, with the transmitter's first-order
+    // lag undone (u = y + τ·dy/dt), which otherwise flattens the rise.
+    let tau = r.rig.sensor("p_v1").and_then(|s| s.response_time).unwrap_or(0.0);
+    let mut slopes = Vec::new();
+    for (_, tr) in r.traces.get(name)? {
+        if tr.len() < 4 {
+            continue;
+        }
+        let u: Vec<(f64, f64)> = (1..tr.len() - 1)
+            .map(|i| {
+                let dy = (tr[i + 1].1 - tr[i - 1].1) / (tr[i + 1].0 - tr[i - 1].0);
+                (tr[i].0, tr[i].1 + tau * dy)
+            })
+            .collect();
+        let s = u.windows(2).map(|w| (w[1].1 - w[0].1) / (w[1].0 - w[0].0)).fold(0.0, f64::max);
+        if s > 0.0 {
+            slopes.push(s);
+        }
+    }
+    let volume = match r.bench.volume {
+        Some(v) => v,
+        None if slopes.is_empty() => 5e-5,
+        None => (rig.fluid.bulk_modulus * q / median(&slopes)).clamp(1e-6, 1e-2),
+    };
+    Some(TimingBenchSetup {
+        volume,
+        flow: q,
+        bypass: ReliefParams { p_set: (p_hi - q / k_by).max(p_lo), k: k_by },
+        tank_pressure: 0.0,
+    })
+}
+
+/// Matches and writes every valve of the report (see the module docs).
+///
+/// The bench volume is only bounded by the data: at 1 kHz the steepest sampled rise
+/// is limited by the valve's own motion, so β·q/slope is an upper bound. The
+/// largest volume at or below it (halving from the bound) for which every edge of
+/// the valve can be matched is used, unless the user gave the volume
+/// ([`BenchKnown`]): then ω and the delay are determined, otherwise only the
+/// crossing times are guaranteed (a smaller volume with a slower valve gives the
+/// same times).
+pub fn write_rig(r: &Report, path: &Path) -> Result<Vec<Change>> {
+    let mut e = RigEdit::open(path)?;
+    let tau = r.rig.sensor("p_v1").and_then(|s| s.response_time).unwrap_or(0.0);
+    let mut skipped = Vec::new();
+    for (name, vt) in &r.valves {
+        let Some(valve) = Valve::from_name(name) else { continue };
+        let setup0 = estimate_setup(r, name)
+            .ok_or_else(|| IdentifyError::Fit(format!("{name}: cannot estimate the valve-timing bench set-up")))?;
+        let st = vt.stats();
+        let p = r.rig.rig.valve(valve);
+        let mut last_err = String::new();
+        let mut done = None;
+        // A known volume is used as is; an estimated one is an upper bound.
+        let tries = if r.bench.volume.is_some() { 1 } else { 10 };
+        for k in 0..tries {
+            let setup = TimingBenchSetup { volume: setup0.volume * 0.5f64.powi(k), ..setup0 };
+            let bm = match BenchModel::new(&r.rig.rig, valve, setup, tau) {
+                Ok(b) => b,
+                Err(x) => {
+                    last_err = x;
+                    continue;
+                }
+            };
+            let mut found = Vec::new();
+            let mut ok = true;
+            for (energise, (sd, sr)) in [(true, (st[0], st[1])), (false, (st[2], st[3]))] {
+                let (Some(sd), Some(sr)) = (sd, sr) else { continue };
+                let omega0 = if energise { p.omega_on } else { p.omega_off };
+                match bm.fit(energise, sd.mean, sr.mean, omega0) {
+                    Ok(m) if (m.t10 - sd.mean).abs() <= 1e-4 && (m.motion - sr.mean).abs() <= 1e-4 => {
+                        found.push((energise, m, sr.mean))
+                    }
+                    Ok(m) => {
+                        last_err = format!(
+                            "the bench model matches the measured times only to {:+.3} / {:+.3} ms",
+                            (m.t10 - sd.mean) * 1e3,
+                            (m.motion - sr.mean) * 1e3
+                        );
+                        ok = false;
+                    }
+                    Err(x) => {
+                        last_err = x;
+                        ok = false;
+                    }
+                }
+                if !ok {
+                    break;
+                }
+            }
+            if ok {
+                done = Some((setup, found));
+                break;
+            }
+        }
+        let Some((setup, found)) = done else {
+            skipped.push(format!("{name}: {last_err}"));
+            continue;
+        };
+        eprintln!(
+            "{name}: bench model with q = {:.2} L/min, V = {:.1} cm³, bypass {:.1} bar, transmitter {:.2} ms",
+            setup.flow * 6e4,
+            setup.volume * 1e6,
+            setup.bypass.p_set / 1e5,
+            tau * 1e3
+        );
+        let t = ["valves", name.as_str()];
+        for (energise, m, motion) in found {
+            let (kd, kw, kr) = if energise { ("t_SOD", "omega_on", "t_SOR") } else { ("t_SCD", "omega_off", "t_SCR") };
+            e.set(&t, kd, quantity(m.delay * 1e3, "ms"));
+            e.set(&t, kw, quantity(m.omega, "rad/s"));
+            e.set(&t, kr, quantity(motion * 1e3, "ms"));
+        }
+    }
+    for w in &skipped {
+        eprintln!("warning: not written: {w}");
+    }
+    if e.changes().is_empty() {
+        return Err(IdentifyError::Fit(format!("no valve edge could be matched: {}", skipped.join("; "))));
+    }
+    e.save()
+}

@@ -1,0 +1,108 @@
+//! Export: the simulated run written in the recording format (FORMAT.md), so any tool
+//! that opens bench recordings (Foxglove, Python's `mcap`, `daq export`) can overlay
+//! model and bench.
+//!
+//! The file has the recording's tick grid (`seq` and `t` of the bench), the simulated
+//! sensors (the nine compared signals plus the `p_T` and `F_L` inputs that drove the
+//! model), the commands the model received, the controller's decisions (closed loop)
+//! and the set points. Metadata: the recording's, with `software` = validate and
+//! `validate_source`, `validate_mode`, `validate_rig` added; attachments: the
+//! `--rig` file as `rig.toml` and the recording's `experiment.toml`.
+
+use crate::align::Aligned;
+use crate::replay::Simulated;
+use crate::{Mode, ValidateError, SIGNALS};
+use bench::recording::{
+    self as rec, Attachment, Command, Controller, RecordingWriter, RunMetadata, Sensors, Setpoint, Software,
+};
+use model::velocity_set::ChamberMode;
+use std::path::Path;
+use std::time::Duration;
+
+/// The recording's name of a chamber mode.
+pub(crate) fn chamber_mode(m: ChamberMode) -> rec::ChamberMode {
+    match m {
+        ChamberMode::F0 => rec::ChamberMode::F0,
+        ChamberMode::FB => rec::ChamberMode::FB,
+        ChamberMode::FD => rec::ChamberMode::FD,
+        ChamberMode::B0 => rec::ChamberMode::B0,
+        ChamberMode::BA => rec::ChamberMode::BA,
+        ChamberMode::BC => rec::ChamberMode::BC,
+        ChamberMode::Stop => rec::ChamberMode::Stop,
+    }
+}
+
+/// Pushes a message, waiting for room (an export must not drop samples).
+fn push(w: &mut RecordingWriter, m: impl Into<rec::Message>) {
+    while w.free_slots() == 0 && !w.failed() {
+        std::thread::sleep(Duration::from_micros(200));
+    }
+    w.push(m);
+}
+
+/// What the export needs besides the signals.
+pub struct ExportContext<'a> {
+    /// The recording's metadata.
+    pub metadata: &'a RunMetadata,
+    /// The recording's `experiment.toml`, if any.
+    pub experiment: Option<&'a Attachment>,
+    /// The `--rig` file's text.
+    pub rig_text: &'a str,
+    /// The `--rig` file's path (for the metadata).
+    pub rig_path: &'a Path,
+    /// The replay mode.
+    pub mode: Mode,
+}
+
+/// Writes the simulated run to `out`.
+pub fn write(out: &Path, data: &Aligned, sim: &Simulated, ctx: &ExportContext<'_>) -> Result<(), ValidateError> {
+    let fail = |e: rec::RecordingError| ValidateError::Export { file: out.to_path_buf(), message: e.to_string() };
+    let mut metadata = ctx.metadata.clone();
+    metadata.software =
+        Software { name: "validate".into(), version: env!("CARGO_PKG_VERSION").into(), git: "unknown".into() };
+    metadata.extra.insert("validate_source".into(), data.file.display().to_string());
+    metadata.extra.insert("validate_mode".into(), ctx.mode.as_str().into());
+    metadata.extra.insert("validate_rig".into(), ctx.rig_path.display().to_string());
+    let mut attachments = vec![Attachment::toml("rig.toml", ctx.rig_text)];
+    if let Some(e) = ctx.experiment {
+        attachments.push(e.clone());
+    }
+    let mut channels: Vec<String> = SIGNALS.iter().map(|s| s.to_string()).collect();
+    channels.push("p_T".into());
+    channels.push("F_L".into());
+    let mut w = RecordingWriter::create(out, &metadata, &attachments, &channels).map_err(fail)?;
+    let mut values = vec![0.0; channels.len()];
+    for k in 0..data.len() {
+        let seq = data.seq0 + k as u64;
+        let t = data.t[k];
+        for (v, (_, col)) in values.iter_mut().zip(&sim.signals) {
+            *v = col[k];
+        }
+        values[SIGNALS.len()] = sim.p_tank[k];
+        values[SIGNALS.len() + 1] = sim.f_load[k];
+        push(&mut w, Sensors::new(seq, t, &values));
+        let mode = if data.run[k] { rec::Mode::Run } else { rec::Mode::Safe };
+        push(&mut w, Command { seq, t, valves: sim.commands[k].map(u8::from), mode });
+        if let Some(outs) = &sim.controller {
+            let o = &outs[k];
+            push(
+                &mut w,
+                Controller {
+                    seq,
+                    t,
+                    x_ref: o.x_ref,
+                    e: o.e,
+                    u1: o.u1,
+                    index: o.index as u32,
+                    v_sel: o.v_sel,
+                    chamber_mode: chamber_mode(o.chamber_mode),
+                    pumps: rec::Pumps(o.pumps),
+                },
+            );
+        }
+        let x_ref = data.x_ref.as_ref().map(|r| r[k]);
+        push(&mut w, Setpoint { seq, t, x_ref, f_l_set: Some(sim.f_load[k]), ..Default::default() });
+    }
+    w.finish().map_err(fail)?;
+    Ok(())
+}
