@@ -886,9 +886,31 @@ mod tests {
     }
 
     #[test]
-    fn other_kinds_are_not_yet_supported() {
-        let e = parse("kind = \"friction-map\"\n", Path::new("f.toml")).unwrap_err();
-        assert!(e.to_string().contains("\"friction-map\" is not yet supported"), "{e}");
+    fn identification_kinds_parse_with_defaults_and_name_bad_keys() {
+        let e = parse("kind = \"friction-map\"\nname = \"f\"\n", Path::new("f.toml")).unwrap_err();
+        assert!(e.to_string().starts_with("f.toml:1: key drive: missing"), "{e}");
+        let ok = parse(
+            "kind = \"pump-leakage\"\nname = \"p\"\npumps = [2]\npressures = [\"10 bar\", 2e6]\n",
+            Path::new("p.toml"),
+        )
+        .unwrap();
+        let ExperimentKind::PumpLeakage(p) = ok.kind else { panic!("kind") };
+        assert_eq!(p.pumps, vec![1], "1-based in the file");
+        assert_eq!(p.pressures, vec![10e5, 2e6]);
+        assert_eq!((p.hold, p.rest), (1.0, 0.5));
+        let e = parse("kind = \"pump-leakage\"\nname = \"p\"\npumps = [4]\npressures = [1]\n", Path::new("p.toml"))
+            .unwrap_err();
+        assert!(e.to_string().starts_with("p.toml:3: key pumps[0]: expected a list of whole numbers 1..3"), "{e}");
+        let e = parse(
+            "kind = \"flow-coefficient\"\nname = \"q\"\nvalves = [\"V_PA\"]\nflows = [\"1 bar\"]\n",
+            Path::new("q.toml"),
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("q.toml:4: key flows[0]"), "{e}");
+        let e =
+            parse("kind = \"valve-timing\"\nname = \"v\"\nvalves = [\"V_PA\"]\ncycles = 2.5\n", Path::new("v.toml"))
+                .unwrap_err();
+        assert!(e.to_string().contains("v.toml:4: key cycles"), "{e}");
     }
 
     #[test]

@@ -506,9 +506,9 @@ mod tests {
         assert!(matches!(e, VirtualRigError::Unknown { .. }), "{e}");
         assert_eq!(e.location().unwrap().key, "sensors.p_A.adc_bitz");
 
-        let t = SENSORS.replacen("[sensors.p_B]", "[sensors.q_m]", 1);
+        let t = SENSORS.replacen("[sensors.p_B]", "[sensors.p_L1]", 1);
         let e = err(&t);
-        assert_eq!(e.location().unwrap().key, "sensors.q_m");
+        assert_eq!(e.location().unwrap().key, "sensors.p_L1");
 
         let t = SENSORS.replacen("noise = \"0.05 bar\"\n", "", 1);
         let e = err(&t);

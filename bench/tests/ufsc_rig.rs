@@ -137,7 +137,10 @@ fn controller_defaults() {
 fn sensors_and_boosters() {
     let rf = load();
     let names: Vec<&str> = rf.sensors.iter().map(|s| s.name.as_str()).collect();
-    assert_eq!(names, ["p_A", "p_B", "p_C", "p_D", "p_1", "p_2", "p_3", "p_S", "p_T", "x", "F_L"]);
+    assert_eq!(
+        names,
+        ["p_A", "p_B", "p_C", "p_D", "p_1", "p_2", "p_3", "p_S", "p_T", "x", "F_L", "p_v1", "p_v2", "q_m"]
+    );
     for n in ["p_A", "p_B", "p_C", "p_D"] {
         let s = rf.sensor(n).unwrap();
         assert_eq!(s.transmitter, "IFM PU5401");

@@ -21,7 +21,7 @@ use bench::units::{self, Kind};
 use clap::{Args, ValueEnum};
 use daq::backend::calibration::ScanCalibration;
 use daq::backend::sim::SimBackend;
-use daq::backend::Backend as _;
+use daq::backend::{Backend as _, Configuration, Plant};
 use daq::program::{self, Program};
 use daq::runner::{self, Channels, RunControl, RunOptions, RunReport, Safety, Speed};
 use model::controller::Controller;
@@ -113,7 +113,7 @@ pub fn run(args: RunArgs) -> Result<(), Failure> {
 
 /// Everything a run needs, checked before the recording is created.
 pub struct Prepared {
-    backend: SimBackend,
+    backend: Box<dyn Plant + Send>,
     program: Box<dyn Program>,
     channels: Channels,
     options: RunOptions,
@@ -211,14 +211,12 @@ fn sim_backend(
 
 /// Parses and checks everything, builds backend and program, creates the recording.
 pub fn prepare(args: &RunArgs) -> Result<Prepared, Failure> {
-    if args.backend == BackendArg::Hardware {
-        return Err(Failure::input(
-            "--backend hardware: hardware backend not available in this build (use --backend sim)",
-        ));
-    }
     let rf: RigFile = bench::rigfile::load(&args.rig).map_err(input)?;
     let exp = experiment::load(&args.experiment).map_err(input)?;
     let mut program = build_program(&exp, &rf.rig, &args.experiment)?;
+    if args.backend == BackendArg::Hardware {
+        return prepare_hardware(args, rf, exp, program);
+    }
 
     let vr_path = match (&args.virtual_rig, &rf.virtual_twin) {
         (Some(p), _) => p.clone(),
@@ -231,8 +229,10 @@ pub fn prepare(args: &RunArgs) -> Result<Prepared, Failure> {
         }
     };
     let mut vr = bench::virtual_rig::load(&vr_path).map_err(input)?;
-    let backend = sim_backend(&exp, &mut vr, args.seed, program.as_ref())
-        .map_err(|e| Failure::input(format!("{}: {e}", vr_path.display())))?;
+    let backend: Box<dyn Plant + Send> = Box::new(
+        sim_backend(&exp, &mut vr, args.seed, program.as_ref())
+            .map_err(|e| Failure::input(format!("{}: {e}", vr_path.display())))?,
+    );
     let channels = backend.capabilities().channels.clone();
     for need in program.required_channels() {
         if !channels.iter().any(|c| c == need) {
@@ -322,6 +322,69 @@ pub fn prepare(args: &RunArgs) -> Result<Prepared, Failure> {
     })
 }
 
+/// The hardware backend (comedi analog inputs + CAN boosters from the rig's
+/// `[hardware]`): a missing device is bad input naming it. Only the DEHA configuration
+/// runs on the real bench.
+fn prepare_hardware(
+    args: &RunArgs,
+    rf: RigFile,
+    exp: Experiment,
+    mut program: Box<dyn Program>,
+) -> Result<Prepared, Failure> {
+    if program.configuration() != Configuration::Deha {
+        return Err(Failure::input(format!(
+            "{}: kind {}: the {} bench is a separate configuration; run it with --backend sim, or on its own bench",
+            args.experiment.display(),
+            exp.kind.name(),
+            exp.kind.name()
+        )));
+    }
+    let hw = daq::backend::hardware::open(&rf)
+        .map_err(|e| Failure::input(format!("--backend hardware ({}): {e}", args.rig.display())))?;
+    let channels = hw.capabilities().channels.clone();
+    program.bind(&channels).map_err(|e| Failure::input(format!("{}: {e}", args.experiment.display())))?;
+    let map =
+        rf.hardware.as_ref().ok_or_else(|| Failure::input(format!("{}: no [hardware] section", args.rig.display())))?;
+    let calibration = daq::backend::hardware::scan_calibration(&rf, map)
+        .map_err(|e| Failure::input(format!("{}: {e}", args.rig.display())))?;
+    let pressure_limits = channels
+        .iter()
+        .map(|c| rf.sensor(c).filter(|s| s.quantity == Kind::Pressure).map(|_| rf.safety.pressure_limit_of(c)))
+        .collect();
+    let position = channels.iter().position(|c| c == "x");
+    // The card's scan clock paces the loop: no software deadline on top of it.
+    let speed = Speed::Max;
+    let metadata = RunMetadata {
+        operator: std::env::var("USER").unwrap_or_else(|_| "unknown".into()),
+        started_utc: rec::rfc3339_from_unix_ns(now_unix_ns()),
+        host: host(),
+        software: Software {
+            name: "daq".into(),
+            version: env!("CARGO_PKG_VERSION").into(),
+            git: option_env!("DAQ_GIT_REVISION").unwrap_or("unknown").into(),
+        },
+        backend: rec::Backend::Hardware,
+        seed: None,
+        experiment: exp.name.clone(),
+        rig: rf.rig.name.clone(),
+        extra: Default::default(),
+    };
+    let attachments =
+        [Attachment::toml("rig.toml", rf.text.clone()), Attachment::toml("experiment.toml", exp.text.clone())];
+    let writer = RecordingWriter::create(&args.out, &metadata, &attachments, &channels)
+        .map_err(|e| Failure::input(format!("{}: {e}", args.out.display())))?;
+    let title = format!("{} ({}) on {} (hardware backend)", exp.name, exp.kind.name(), rf.rig.name);
+    Ok(Prepared {
+        backend: Box::new(hw),
+        program,
+        channels: Channels { calibration, pressure_limits, position },
+        options: RunOptions { speed, safety: Safety::from_rig(&rf.safety) },
+        writer,
+        out: args.out.clone(),
+        title,
+    })
+}
+
 /// Runs a prepared experiment: the loop on its own thread, progress (when `progress`
 /// and stderr is a terminal) and the signal flag watched here. Returns when the
 /// recording is closed.
@@ -350,7 +413,7 @@ pub fn execute(
                 })
                 .collect();
             let report =
-                runner::run(&mut backend, program.as_mut(), &channels, &options, &mut writer, &loop_control, notes);
+                runner::run(backend.as_mut(), program.as_mut(), &channels, &options, &mut writer, &loop_control, notes);
             (report, writer, refused)
         })
         .map_err(|e| Failure::failed(format!("cannot start the loop thread: {e}")))?;

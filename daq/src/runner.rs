@@ -442,7 +442,7 @@ pub fn run<B: Plant + ?Sized>(
         } else {
             consecutive_overruns = 0;
         }
-        if (k + 1) % ticks_per_s == 0 {
+        if (k + 1).is_multiple_of(ticks_per_s) {
             let (p50, p99, max) = percentiles(&mut second);
             second.clear();
             let health = rec::Health {

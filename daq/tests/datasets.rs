@@ -45,7 +45,7 @@ fn every_archived_dataset_regenerates_identically() {
         let o = daq().current_dir(&root).args(&command[1..]).arg("--out").arg(&out).output().unwrap();
         assert!(o.status.success(), "{file}: {}", String::from_utf8_lossy(&o.stderr));
         let new = Recording::open(&out).unwrap();
-        let old = Recording::open(&root.join("datasets").join(file)).unwrap();
+        let old = Recording::open(root.join("datasets").join(file)).unwrap();
         for (a, b) in [
             (&old.sensors, &new.sensors),
             (&old.command, &new.command),

@@ -123,7 +123,8 @@ fn incomplete_or_unknown_kind_and_hardware_backend_are_exit_2() {
         .args(["--backend", "hardware"])
         .assert()
         .code(2)
-        .stderr(contains("hardware backend not available in this build"));
+        .stderr(contains("--backend hardware"))
+        .stderr(contains("comedi"));
 }
 
 #[test]

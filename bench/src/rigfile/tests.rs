@@ -40,7 +40,7 @@ fn error_at(text: &str, line: usize, key: &str) -> (RigError, String) {
 #[test]
 fn documented_rig_parses() {
     let rf = parse_text(UFSC).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(rf.sensors.len(), 11);
+    assert_eq!(rf.sensors.len(), 14, "11 on the DEHA, p_v1 p_v2 q_m on the identification benches");
     assert_eq!(rf.rig.valves.len(), 11);
     assert_eq!(rf.path, Path::new(FILE));
     assert_eq!(rf.text, UFSC);

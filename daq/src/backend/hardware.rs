@@ -240,10 +240,6 @@ impl<A: AnalogInput, B: CanBus> Drop for HardwareBackend<A, B> {
     }
 }
 
-/// The real bench runs the DEHA configuration only, and its apparatus (load
-/// cylinder, power unit) is set by the technician: the trait's defaults.
-impl<A: AnalogInput, B: CanBus> super::Plant for HardwareBackend<A, B> {}
-
 /// The calibration of the hardware scan: the rig's `[[sensors]]` for the mapped
 /// channels, a sensor without a documented `signal` taking the one its channel map
 /// implies (the load cell's 0–10 V amplifier).

@@ -213,3 +213,7 @@ pub trait Plant: Backend {
     /// The apparatus settings of this tick.
     fn set_apparatus(&mut self, _a: &Apparatus) {}
 }
+
+/// The real bench: the DEHA configuration only (re-plumbing for an identification
+/// bench is the technician's job), apparatus driven by the technician.
+impl<A: hardware::AnalogInput, B: booster::CanBus> Plant for hardware::HardwareBackend<A, B> {}

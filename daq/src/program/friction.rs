@@ -53,7 +53,7 @@ impl FrictionMapProgram {
 
     /// Window `w`: (driving force, +1 forward / −1 backward).
     fn window(&self, w: usize) -> (f64, f64) {
-        (self.s.drive[w / 2], if w % 2 == 0 { 1.0 } else { -1.0 })
+        (self.s.drive[w / 2], if w.is_multiple_of(2) { 1.0 } else { -1.0 })
     }
 
     /// p_BD for a hydraulic force `f` (positive forward).
