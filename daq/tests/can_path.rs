@@ -223,3 +223,53 @@ fn a_silent_board_fails_the_run() {
     assert!(e.contains("booster board 0 silent"), "{e}");
     assert!((50..=60).contains(&k), "after about 50 ticks: {k}");
 }
+
+#[test]
+fn configuration_mismatch_is_a_trip_in_the_loop_and_the_recording() {
+    use bench::recording::{Attachment, EventKind, Recording, RecordingWriter};
+    use daq::program::{PositionProgram, Program};
+    use daq::runner::{self, Channels, RunControl, RunOptions, Safety, Speed};
+    use model::experiment::Profile;
+    let (rf, vr) = (rig(), twin());
+    let mut emu = Emulator::bench();
+    emu.board_mut(0).unwrap().inject(Fault::Supply(20.0));
+    let mut b = CanSimBackend::with_emulator(SimBackend::new(vr, 1, 0.1, 0.0).unwrap(), settings(), emu).unwrap();
+    let channels = b.capabilities().channels.clone();
+    let mut p = PositionProgram::new(
+        Profile::constant(0.1),
+        Profile::constant(0.0),
+        0.5,
+        Controller::new(&rf.rig, &rf.rig.controller),
+    );
+    p.bind(&channels).unwrap();
+    let ch = Channels {
+        calibration: ScanCalibration::new(&channels, &vr.truth.sensors).unwrap(),
+        pressure_limits: vec![None; channels.len()],
+        position: channels.iter().position(|c| c == "x"),
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("mismatch.mcap");
+    let meta = bench::recording::RunMetadata {
+        operator: "t".into(),
+        started_utc: bench::recording::rfc3339_from_unix_ns(0),
+        host: "t".into(),
+        software: bench::recording::Software { name: "daq".into(), version: "0".into(), git: "-".into() },
+        backend: bench::recording::Backend::Sim,
+        seed: Some(1),
+        experiment: "mismatch".into(),
+        rig: "ufsc-deha".into(),
+        extra: Default::default(),
+    };
+    let mut w =
+        RecordingWriter::create(&out, &meta, &[Attachment::toml("rig.toml", rf.text.clone())], &channels).unwrap();
+    let opts = RunOptions { speed: Speed::Max, safety: Safety::from_rig(&rf.safety) };
+    let report = runner::run(&mut b, &mut p, &ch, &opts, &mut w, &RunControl::default(), Vec::new());
+    w.finish().unwrap();
+    assert_eq!(report.trips.len(), 1, "{:?}", report.trips);
+    assert_eq!(report.trips[0].name, "backend_failure");
+    assert!(report.trips[0].detail.contains("configuration mismatch"), "{}", report.trips[0].detail);
+    let rec = Recording::open(&out).unwrap();
+    let trip = rec.events.iter().find(|e| e.kind == EventKind::Trip).expect("trip event");
+    assert!(trip.data["message"].as_str().unwrap().contains("V_PEAK sent 24.00 V, confirmed 20.00 V"));
+    assert_eq!(rec.sensors.len(), 0, "no sample is taken from a misconfigured bench");
+}
