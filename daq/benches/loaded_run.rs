@@ -28,9 +28,10 @@ fn main() {
 
     let dir = std::env::temp_dir().join(format!("daq-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
-    let out = dir.join("position-load.mcap");
     let mut runs = Vec::new();
     for seed in 1..=3 {
+        // A recording is never overwritten: one file per run.
+        let out = dir.join(format!("position-load-{seed}.mcap"));
         let t0 = Instant::now();
         let o = Command::new(env!("CARGO_BIN_EXE_daq"))
             .args(["run", "--rig"])
