@@ -175,9 +175,9 @@ fn build_program(exp: &Experiment, rig: &model::Rig, path: &Path) -> Result<Box<
             Box::new(program::VelocityOpenLoopProgram::new(v.clone(), set, controller))
         }
         ExperimentKind::FrictionMap(f) => Box::new(program::FrictionMapProgram::new(f.clone(), rig)),
-        ExperimentKind::FlowCoefficient(f) => Box::new(program::FlowCoefficientProgram::new(f)),
-        ExperimentKind::ValveTiming(v) => Box::new(program::ValveTimingProgram::new(v)),
-        ExperimentKind::PumpLeakage(p) => Box::new(program::PumpLeakageProgram::new(p, rig)),
+        ExperimentKind::FlowCoefficient(f) => Box::new(program::flow_coefficient(f)),
+        ExperimentKind::ValveTiming(v) => Box::new(program::valve_timing(v)),
+        ExperimentKind::PumpLeakage(p) => Box::new(program::pump_leakage(p, rig)),
     })
 }
 

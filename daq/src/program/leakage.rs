@@ -3,79 +3,42 @@
 //! experiment, pump 1-based, speed rev/s, D_nominal m³/rev from the documented rig,
 //! p_set). The pump's valve is energised (pump to system) throughout. Setpoint `p_set`.
 
-use super::timeline::{Step, Timeline};
-use super::{Output, Program};
+use super::timeline::{Step, TimelineProgram};
 use crate::backend::Configuration;
 use crate::data;
 use bench::experiment::PumpLeakageExperiment;
 use bench::recording as rec;
 use model::{Rig, Valve};
 
-/// The pump-leakage sequence.
-pub struct PumpLeakageProgram {
-    timeline: Timeline,
-    first: Configuration,
-}
-
-impl PumpLeakageProgram {
-    /// The sequence; speed and nominal displacement from the documented rig.
-    pub fn new(s: &PumpLeakageExperiment, rig: &Rig) -> PumpLeakageProgram {
-        let mut steps = Vec::new();
-        for &pump in &s.pumps {
-            let mut commands = [false; 11];
-            commands[Valve::PUMP[pump].index()] = true;
-            let p0 = s.pressures.first().copied().unwrap_or(0.0);
-            let mut run_in = Step::new(s.rest);
-            run_in.configure = Some(Configuration::PumpLeakage { pump });
-            run_in.commands = commands;
-            run_in.apparatus.p_set = p0;
-            run_in.setpoint = rec::Setpoint { p_set: Some(p0), ..Default::default() };
-            steps.push(run_in);
-            for &p in &s.pressures {
-                let mut w = Step::new(s.hold);
-                w.commands = commands;
-                w.apparatus.p_set = p;
-                w.setpoint = rec::Setpoint { p_set: Some(p), ..Default::default() };
-                steps.push(w.window(
-                    "pump-leakage",
-                    data! {
-                        "experiment": "pump-leakage",
-                        "pump": (pump + 1) as u64,
-                        "speed": rig.pump.speed,
-                        "D_nominal": rig.pump.pumps[pump].displacement,
-                        "p_set": p,
-                    },
-                ));
-            }
+/// The sequence; speed and nominal displacement from the documented rig.
+pub fn pump_leakage(s: &PumpLeakageExperiment, rig: &Rig) -> TimelineProgram {
+    let mut steps = Vec::new();
+    for &pump in &s.pumps {
+        let mut commands = [false; 11];
+        commands[Valve::PUMP[pump].index()] = true;
+        let p0 = s.pressures.first().copied().unwrap_or(0.0);
+        let mut run_in = Step::new(s.rest);
+        run_in.configure = Some(Configuration::PumpLeakage { pump });
+        run_in.commands = commands;
+        run_in.apparatus.p_set = p0;
+        run_in.setpoint = rec::Setpoint { p_set: Some(p0), ..Default::default() };
+        steps.push(run_in);
+        for &p in &s.pressures {
+            let mut w = Step::new(s.hold);
+            w.commands = commands;
+            w.apparatus.p_set = p;
+            w.setpoint = rec::Setpoint { p_set: Some(p), ..Default::default() };
+            steps.push(w.window(
+                "pump-leakage",
+                data! {
+                    "experiment": "pump-leakage",
+                    "pump": (pump + 1) as u64,
+                    "speed": rig.pump.speed,
+                    "D_nominal": rig.pump.pumps[pump].displacement,
+                    "p_set": p,
+                },
+            ));
         }
-        let timeline = Timeline::new(steps);
-        let first = timeline.first_configuration().unwrap_or(Configuration::PumpLeakage { pump: 0 });
-        PumpLeakageProgram { timeline, first }
     }
-}
-
-impl Program for PumpLeakageProgram {
-    fn configuration(&self) -> Configuration {
-        self.first
-    }
-
-    fn required_channels(&self) -> &'static [&'static str] {
-        &["q_m"]
-    }
-
-    fn bind(&mut self, channels: &[String]) -> Result<(), String> {
-        super::channel(channels, "q_m").map(|_| ())
-    }
-
-    fn planned_duration(&self) -> f64 {
-        self.timeline.duration()
-    }
-
-    fn max_duration(&self) -> f64 {
-        self.timeline.duration() + 0.01
-    }
-
-    fn tick(&mut self, t: f64, _values: &[f64], out: &mut Output) {
-        self.timeline.tick(t, out);
-    }
+    TimelineProgram::new(steps, Configuration::PumpLeakage { pump: 0 }, &["q_m"])
 }

@@ -16,12 +16,12 @@ pub mod timeline;
 mod timing;
 mod velocity;
 
-pub use flow::FlowCoefficientProgram;
+pub use flow::flow_coefficient;
 pub use friction::FrictionMapProgram;
-pub use leakage::PumpLeakageProgram;
+pub use leakage::pump_leakage;
 pub use position::PositionProgram;
-pub use timeline::{Step, Timeline};
-pub use timing::ValveTimingProgram;
+pub use timeline::{Step, Timeline, TimelineProgram};
+pub use timing::valve_timing;
 pub use velocity::VelocityOpenLoopProgram;
 
 /// What a program asks for this tick. The loop resets `configure` and `events` before

@@ -44,7 +44,7 @@ fn flow_sequence_opens_the_valve_before_the_flow_and_marks_every_step() {
         hold: 0.01,
         rest: 0.005,
     };
-    let mut p = FlowCoefficientProgram::new(&s);
+    let mut p = flow_coefficient(&s);
     let n = (p.planned_duration() / 1e-3).round() as usize + 2;
     let outs = play(&mut p, &[], n);
     assert!(outs.last().unwrap().done);

@@ -123,3 +123,48 @@ impl Timeline {
         }
     }
 }
+
+/// A program that plays a fixed timeline (flow coefficient, valve timing, pump
+/// leakage): the sequences differ only in the steps they build.
+#[derive(Debug, Clone)]
+pub struct TimelineProgram {
+    timeline: Timeline,
+    first: Configuration,
+    required: &'static [&'static str],
+}
+
+impl TimelineProgram {
+    /// Plays `steps`; starts plumbed as the first step's configuration, else
+    /// `fallback`; `required` channels must be in the run.
+    pub fn new(steps: Vec<Step>, fallback: Configuration, required: &'static [&'static str]) -> TimelineProgram {
+        let timeline = Timeline::new(steps);
+        let first = timeline.first_configuration().unwrap_or(fallback);
+        TimelineProgram { timeline, first, required }
+    }
+}
+
+impl super::Program for TimelineProgram {
+    fn configuration(&self) -> Configuration {
+        self.first
+    }
+
+    fn required_channels(&self) -> &'static [&'static str] {
+        self.required
+    }
+
+    fn bind(&mut self, channels: &[String]) -> Result<(), String> {
+        self.required.iter().try_for_each(|c| super::channel(channels, c).map(|_| ()))
+    }
+
+    fn planned_duration(&self) -> f64 {
+        self.timeline.duration()
+    }
+
+    fn max_duration(&self) -> f64 {
+        self.timeline.duration() + 0.01
+    }
+
+    fn tick(&mut self, t: f64, _values: &[f64], out: &mut Output) {
+        self.timeline.tick(t, out);
+    }
+}

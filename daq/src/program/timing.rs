@@ -4,85 +4,45 @@
 //! whole train is one window (`data`: experiment, valve, pressure = "p_v1"), the
 //! command edges are in `/bench/command` and the setpoint's `valve_cmd`.
 
-use super::timeline::{Step, Timeline};
-use super::{Output, Program};
+use super::timeline::{Step, TimelineProgram};
 use crate::backend::Configuration;
 use crate::data;
 use bench::experiment::ValveTimingExperiment;
 use bench::recording as rec;
 use model::Valve;
 
-/// The valve-timing sequence.
-pub struct ValveTimingProgram {
-    timeline: Timeline,
-    first: Configuration,
-}
-
-impl ValveTimingProgram {
-    /// The sequence.
-    pub fn new(s: &ValveTimingExperiment) -> ValveTimingProgram {
-        let mut steps = Vec::new();
-        for &valve in &s.valves {
-            let off = |d: f64| {
-                let mut st = Step::new(d);
-                st.setpoint = rec::Setpoint { valve_cmd: Some(0), ..Default::default() };
-                st
-            };
-            let mut settle = off(s.settle);
-            settle.configure =
-                Some(Configuration::ValveTiming { valve, flow: s.flow, bypass_pressure: s.bypass_pressure });
-            steps.push(settle);
-            // The window opens 50 ms before the first edge (baseline) and closes at the
-            // end of the last de-energised period.
-            let mut lead = off(0.05);
-            lead.opens = Some((
-                "valve-timing",
-                data! { "experiment": "valve-timing", "valve": valve.name(), "pressure": "p_v1" },
-            ));
-            steps.push(lead);
-            for _ in 0..s.cycles {
-                let mut on = Step::new(s.on_time);
-                on.commands[valve.index()] = true;
-                on.setpoint = rec::Setpoint { valve_cmd: Some(1), ..Default::default() };
-                steps.push(on);
-                steps.push(off(s.off_time));
-            }
-            if let Some(last) = steps.last_mut() {
-                last.closes = true;
-            }
+/// The sequence.
+pub fn valve_timing(s: &ValveTimingExperiment) -> TimelineProgram {
+    let mut steps = Vec::new();
+    for &valve in &s.valves {
+        let off = |d: f64| {
+            let mut st = Step::new(d);
+            st.setpoint = rec::Setpoint { valve_cmd: Some(0), ..Default::default() };
+            st
+        };
+        let mut settle = off(s.settle);
+        settle.configure = Some(Configuration::ValveTiming { valve, flow: s.flow, bypass_pressure: s.bypass_pressure });
+        steps.push(settle);
+        // The window opens 50 ms before the first edge (baseline) and closes at the
+        // end of the last de-energised period.
+        let mut lead = off(0.05);
+        lead.opens =
+            Some(("valve-timing", data! { "experiment": "valve-timing", "valve": valve.name(), "pressure": "p_v1" }));
+        steps.push(lead);
+        for _ in 0..s.cycles {
+            let mut on = Step::new(s.on_time);
+            on.commands[valve.index()] = true;
+            on.setpoint = rec::Setpoint { valve_cmd: Some(1), ..Default::default() };
+            steps.push(on);
+            steps.push(off(s.off_time));
         }
-        let timeline = Timeline::new(steps);
-        let first = timeline.first_configuration().unwrap_or(Configuration::ValveTiming {
-            valve: Valve::PA,
-            flow: s.flow,
-            bypass_pressure: s.bypass_pressure,
-        });
-        ValveTimingProgram { timeline, first }
+        if let Some(last) = steps.last_mut() {
+            last.closes = true;
+        }
     }
-}
-
-impl Program for ValveTimingProgram {
-    fn configuration(&self) -> Configuration {
-        self.first
-    }
-
-    fn required_channels(&self) -> &'static [&'static str] {
-        &["p_v1"]
-    }
-
-    fn bind(&mut self, channels: &[String]) -> Result<(), String> {
-        super::channel(channels, "p_v1").map(|_| ())
-    }
-
-    fn planned_duration(&self) -> f64 {
-        self.timeline.duration()
-    }
-
-    fn max_duration(&self) -> f64 {
-        self.timeline.duration() + 0.01
-    }
-
-    fn tick(&mut self, t: f64, _values: &[f64], out: &mut Output) {
-        self.timeline.tick(t, out);
-    }
+    TimelineProgram::new(
+        steps,
+        Configuration::ValveTiming { valve: Valve::PA, flow: s.flow, bypass_pressure: s.bypass_pressure },
+        &["p_v1"],
+    )
 }
