@@ -109,18 +109,27 @@ fn is_timeout(e: &io::Error) -> bool {
     matches!(e.kind(), io::ErrorKind::TimedOut | io::ErrorKind::WouldBlock | io::ErrorKind::Interrupted)
 }
 
+/// The peer of a socket pair is gone: it closed its end (`EPIPE` on send, end of file
+/// on receive) or it closed it with frames it never read, as a killed process does
+/// (`ECONNRESET`, reported once and ahead of the frames it sent before, which can still
+/// be read; end of file after them).
+fn is_closed(e: &io::Error) -> bool {
+    matches!(e.kind(), io::ErrorKind::BrokenPipe | io::ErrorKind::ConnectionReset | io::ErrorKind::UnexpectedEof)
+}
+
 impl CanBus for socketcan::CanSocket {
     fn send(&self, frame: &Frame) -> Result<(), BusError> {
         let f = to_socketcan(frame)?;
         match self.write_frame(&f) {
             Ok(()) => Ok(()),
-            Err(e) if e.kind() == io::ErrorKind::BrokenPipe => Err(BusError::Closed),
+            Err(e) if is_closed(&e) => Err(BusError::Closed),
             Err(e) => Err(BusError::Io(e)),
         }
     }
 
     fn recv_timeout(&self, timeout: Duration) -> Result<Option<Frame>, BusError> {
         let deadline = Instant::now() + timeout;
+        let mut reset = false;
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
             match self.read_frame_timeout(left) {
@@ -130,8 +139,14 @@ impl CanBus for socketcan::CanSocket {
                     }
                 }
                 Err(e) if is_timeout(&e) => return Ok(None),
-                // A closed socket pair reads as an empty (short) datagram.
-                Err(e) if e.kind() == io::ErrorKind::UnexpectedEof => return Err(BusError::Closed),
+                // The peer closed with frames unread: what it sent before is still queued
+                // (read on: those frames, then end of file).
+                Err(e) if e.kind() == io::ErrorKind::ConnectionReset && !reset => {
+                    reset = true;
+                    continue;
+                }
+                // A closed socket pair reads as an empty (short) datagram, or as a reset.
+                Err(e) if is_closed(&e) => return Err(BusError::Closed),
                 Err(e) => return Err(BusError::Io(e)),
             }
             if Instant::now() >= deadline {
@@ -285,6 +300,44 @@ mod tests {
         drop(b);
         assert!(a.send(&Frame::new(1, &[]).unwrap()).is_err());
         assert!(a.recv_timeout(Duration::from_millis(10)).is_err());
+    }
+
+    #[test]
+    fn peer_closed_with_unread_frames_delivers_what_it_sent_then_is_closed() {
+        // A killed process closes its socket with frames it never read: the kernel then
+        // resets the connection: ECONNRESET once, ahead of the frames it had sent, then
+        // end of file.
+        let (a, b) = socket_pair().unwrap();
+        let f = Frame::new(0x123, &[1]).unwrap();
+        a.send(&f).unwrap();
+        let g = Frame::new(0x124, &[2]).unwrap();
+        b.send(&g).unwrap();
+        drop(b);
+        // What the peer sent before it went is still delivered, then the end.
+        assert_eq!(a.recv_timeout(Duration::from_millis(10)).unwrap(), Some(g));
+        for _ in 0..3 {
+            let r = a.recv_timeout(Duration::from_millis(10));
+            assert!(matches!(r, Err(BusError::Closed)), "{r:?}");
+        }
+        assert!(matches!(a.send(&f), Err(BusError::Closed)));
+    }
+
+    #[test]
+    fn emulator_thread_survives_a_peer_that_dies_with_unread_frames() {
+        use crate::emulator::{Emulator, EmulatorThread};
+        let (daemon, boards) = socket_pair().unwrap();
+        let emu = EmulatorThread::spawn(boards, Emulator::bench()).unwrap();
+        // The boards report status from power-up; the "daemon" never reads it.
+        let t = Instant::now();
+        while daemon.recv_timeout(Duration::ZERO).is_ok_and(|f| f.is_none()) {
+            assert!(t.elapsed() < Duration::from_secs(5), "no status frame from the emulator");
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        std::thread::sleep(Duration::from_millis(30));
+        drop(daemon);
+        std::thread::sleep(Duration::from_millis(30));
+        // The thread is still serving (it returns only when stopped), without an error.
+        emu.stop().unwrap();
     }
 
     #[test]

@@ -424,16 +424,19 @@ impl Drop for EmulatorThread {
 fn serve(bus: &dyn CanBus, emulator: &Mutex<Emulator>, stop: &AtomicBool) -> Result<(), BusError> {
     let start = Instant::now();
     let mut out = Vec::with_capacity(8);
-    let mut peer_gone = false;
+    // A dead daemon shows on both directions, not at the same moment: a failed status
+    // send must not stop the reading of commands it sent before it died (dropping them
+    // would trip the watchdog early), and reading stops only when the bus says closed.
+    let (mut rx_closed, mut tx_closed) = (false, false);
     while !stop.load(Ordering::Relaxed) {
-        let received = if peer_gone {
+        let received = if rx_closed {
             std::thread::sleep(Duration::from_micros(500));
             None
         } else {
             match bus.recv_timeout(Duration::from_micros(500)) {
                 Ok(f) => f,
                 Err(BusError::Closed) => {
-                    peer_gone = true;
+                    rx_closed = true;
                     None
                 }
                 Err(e) => return Err(e),
@@ -448,10 +451,13 @@ fn serve(bus: &dyn CanBus, emulator: &Mutex<Emulator>, stop: &AtomicBool) -> Res
             e.tick(now, &mut out);
         }
         for f in out.drain(..) {
+            if tx_closed {
+                continue;
+            }
             match bus.send(&f) {
                 Ok(()) => {}
-                Err(BusError::Closed) => peer_gone = true,
-                Err(BusError::Io(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => peer_gone = true,
+                Err(BusError::Closed) => tx_closed = true,
+                Err(BusError::Io(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => tx_closed = true,
                 Err(e) => return Err(e),
             }
         }

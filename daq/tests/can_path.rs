@@ -130,50 +130,283 @@ fn stalled_daemon_the_watchdog_switches_the_virtual_rig_valves_off() {
     assert!(b.sim().valve_opening(model::Valve::P1) > 0.99);
 }
 
+/// The environment variable that makes [`killed_daemon_child`] the daemon process of
+/// [`killed_daemon_the_boards_drop_all_outputs_after_the_timeout`] (its value: the
+/// descriptor of the daemon's end of the CAN socket pair).
+const CHILD_FD_VAR: &str = "DAQ_CAN_CHILD_FD";
+/// The descriptor the daemon's end of the socket pair gets in the child.
+const CHILD_FD: libc::c_int = 3;
+/// The prefix of the child's protocol lines on its stdout (libtest prints there too).
+const CHILD_TAG: &str = "DAQ_CAN_CHILD";
+/// Commands the child sends before it reports ready.
+const CHILD_READY_AFTER: u32 = 50;
+/// The watchdog of the killed-daemon test: 50 ms (20 ms in the simulated-time test
+/// above): it runs in wall-clock time on a shared machine, and a descheduled daemon
+/// must not look like a dead one.
+const KILL_WATCHDOG: Duration = Duration::from_millis(50);
+
+/// `CLOCK_MONOTONIC` in nanoseconds: one clock for the test and its child process (what
+/// `Instant` reads on Linux, so it also orders with the emulator thread's clock).
+fn mono_ns() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid timespec for clock_gettime to fill.
+    let r = unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    assert_eq!(r, 0, "clock_gettime: {}", std::io::Error::last_os_error());
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+fn ms(ns: u64) -> f64 {
+    ns as f64 * 1e-6
+}
+
+/// The daemon process of the killed-daemon test: the daemon's real CAN client on the
+/// socket it inherited as descriptor 3, commanding every valve on every millisecond
+/// until it is killed. Run as a test without [`CHILD_FD_VAR`], it does nothing.
+///
+/// Protocol on stdout (one line each, flushed): `DAQ_CAN_CHILD SENT <counter>
+/// <ns>` after each command (`<ns>`: `CLOCK_MONOTONIC` read just *before* the send, so
+/// the board received that command no earlier), and `DAQ_CAN_CHILD READY` once after
+/// the first [`CHILD_READY_AFTER`] commands. Any error (the boards not armed, the socket
+/// or stdout gone) panics, so the child does not outlive a dead test.
+#[test]
+fn killed_daemon_child() {
+    use booster::bus::CanSocket;
+    use std::io::Write;
+    use std::os::fd::{FromRawFd, OwnedFd};
+    let Ok(fd) = std::env::var(CHILD_FD_VAR) else { return };
+    let fd: libc::c_int = fd.parse().expect("a descriptor number");
+    // SAFETY: the parent dup2'ed the daemon's end of the socket pair to this descriptor
+    // for this process; nothing else here owns it.
+    let sock = CanSocket::from(unsafe { OwnedFd::from_raw_fd(fd) });
+    let settings = BoosterSettings::from_rig(&rig().boosters.unwrap(), KILL_WATCHDOG).unwrap();
+    let mut c = BoosterClient::new(sock, settings);
+    c.start(START_TIMEOUT).expect("handshake with the emulator");
+    let mut out = std::io::stdout().lock();
+    let v = [true; VALVES];
+    for n in 1u32.. {
+        let t = mono_ns();
+        c.send_command(&v).expect("command sent");
+        writeln!(out, "{CHILD_TAG} SENT {} {t}", c.counter()).unwrap();
+        if n == CHILD_READY_AFTER {
+            writeln!(out, "{CHILD_TAG} READY").unwrap();
+        }
+        out.flush().unwrap();
+        c.poll().expect("the boards follow the daemon");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// What the test reads from the child's stdout.
+enum ChildLine {
+    Ready,
+    /// Counter and `CLOCK_MONOTONIC` before the send, in ns.
+    Sent(u8, u64),
+    Eof,
+}
+
+/// Kills (SIGKILL) and reaps the child on every way out of the test.
+struct ChildGuard(std::process::Child);
+
+impl Drop for ChildGuard {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 #[test]
 fn killed_daemon_the_boards_drop_all_outputs_after_the_timeout() {
-    // A 50 ms watchdog here (20 ms in the simulated-time test above): this test runs in
-    // wall-clock time on a shared machine, and a descheduled daemon thread must not
-    // look like a dead one.
-    let spec = rig().boosters.unwrap();
-    let settings = BoosterSettings::from_rig(&spec, Duration::from_millis(50)).unwrap();
+    use booster::bus::CanSocket;
+    use booster::CanBus;
+    use std::io::BufRead;
+    use std::os::fd::{AsFd, AsRawFd};
+    use std::os::unix::process::CommandExt;
+    use std::process::{Command, Stdio};
+    use std::sync::mpsc;
+
     let (daemon, boards) = socket_pair().unwrap();
+    // A second handle on the boards' end, to leave a frame unread in the daemon's
+    // receive queue when it dies (below).
+    let inject = CanSocket::from(boards.as_fd().try_clone_to_owned().unwrap());
     let emu = EmulatorThread::spawn(boards, Emulator::bench()).unwrap();
-    // The daemon: handshake, then commands every millisecond until it is "killed":
-    // the thread ends without any goodbye frame and its socket closes, as the kernel
-    // does for a killed process.
-    let daemon = std::thread::spawn(move || {
-        let mut c = BoosterClient::new(daemon, settings);
-        c.start(START_TIMEOUT).unwrap();
-        let v = [true; VALVES];
-        for _ in 0..60 {
-            c.send_command(&v).unwrap();
-            std::thread::sleep(Duration::from_millis(1));
+    // The daemon: this test binary again, running only `killed_daemon_child`, with the
+    // daemon's end of the pair as its descriptor 3.
+    let src = daemon.as_raw_fd();
+    let mut cmd = Command::new(std::env::current_exe().unwrap());
+    cmd.args(["--exact", "killed_daemon_child", "--nocapture", "--test-threads=1"])
+        .env(CHILD_FD_VAR, CHILD_FD.to_string())
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit());
+    // SAFETY: between fork and exec the closure only makes async-signal-safe calls
+    // (dup2, fcntl, prctl) on descriptors it does not otherwise touch.
+    unsafe {
+        cmd.pre_exec(move || {
+            if src == CHILD_FD {
+                // dup2 onto itself would keep FD_CLOEXEC: clear it.
+                if libc::fcntl(src, libc::F_SETFD, 0) == -1 {
+                    return Err(std::io::Error::last_os_error());
+                }
+            } else if libc::dup2(src, CHILD_FD) == -1 {
+                return Err(std::io::Error::last_os_error());
+            }
+            // Belt and braces: the child dies with the test (it also panics once the
+            // emulator's end of the socket is closed).
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+            Ok(())
+        });
+    }
+    let mut child = ChildGuard(cmd.spawn().expect("spawn the daemon process"));
+    // Only the child holds the daemon's end now: killing it closes the socket, as on
+    // the bench.
+    drop(daemon);
+
+    let stdout = child.0.stdout.take().unwrap();
+    let (tx, rx) = mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        for line in std::io::BufReader::new(stdout).lines() {
+            let Ok(line) = line else { break };
+            let mut w = line.split_whitespace();
+            if w.next() != Some(CHILD_TAG) {
+                continue; // libtest's own lines
+            }
+            let msg = match (w.next(), w.next(), w.next()) {
+                (Some("READY"), ..) => ChildLine::Ready,
+                (Some("SENT"), Some(n), Some(t)) => ChildLine::Sent(n.parse().unwrap(), t.parse().unwrap()),
+                _ => panic!("child: {line}"),
+            };
+            if tx.send(msg).is_err() {
+                break;
+            }
         }
-        let healthy = c.poll();
-        (Instant::now(), healthy.map_err(|e| e.to_string()))
+        let _ = tx.send(ChildLine::Eof);
     });
-    let (killed, healthy) = daemon.join().unwrap();
-    assert_eq!(healthy, Ok(()), "the boards followed the daemon while it ran");
+
+    // Wait for the child to run: exec, handshake, 50 commands.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let mut last_sent = None;
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        match rx.recv_timeout(left) {
+            Ok(ChildLine::Ready) => break,
+            Ok(ChildLine::Sent(n, t)) => last_sent = Some((n, t)),
+            Ok(ChildLine::Eof) => {
+                let status = child.0.wait();
+                panic!("the daemon process ended before it was ready: {status:?}");
+            }
+            Err(_) => panic!("the daemon process was not ready within 20 s (last command: {last_sent:?})"),
+        }
+    }
+    assert!(last_sent.is_some_and(|(n, _)| u32::from(n) == CHILD_READY_AFTER), "{last_sent:?}");
+    // Let it run a little longer, so the kill falls anywhere in its loop.
+    std::thread::sleep(Duration::from_millis(20));
+    assert_eq!(emu.lock().valves(), [true; VALVES], "the boards follow the daemon process");
+
+    // A killed daemon usually leaves status frames unread; closing a socket with unread
+    // data resets the connection (the emulator then reads ECONNRESET, not end of file).
+    // Make that certain: stop the child, queue a frame for it, then kill it. In between,
+    // let the emulator take in every command the child sent (its receive queue empty):
+    // it stops reading once it finds the peer gone, so a backlog left by a descheduled
+    // emulator thread would be lost and the timeout would seem to run from an earlier
+    // command.
+    let pid = child.0.id() as libc::pid_t;
+    // SAFETY: plain syscalls on our own child's pid (not yet reaped: the guard holds it).
+    let stopped = unsafe {
+        let mut st = 0;
+        libc::kill(pid, libc::SIGSTOP) == 0
+            && libc::waitpid(pid, &mut st, libc::WUNTRACED) == pid
+            && libc::WIFSTOPPED(st)
+    };
+    assert!(stopped, "SIGSTOP the daemon process: {}", std::io::Error::last_os_error());
+    let stopped_at = mono_ns();
+    loop {
+        let mut queued: libc::c_int = 0;
+        // SAFETY: FIONREAD writes one int; `inject` is an open socket.
+        let r = unsafe { libc::ioctl(inject.as_raw_fd(), libc::FIONREAD, &mut queued) };
+        assert_eq!(r, 0, "FIONREAD: {}", std::io::Error::last_os_error());
+        if queued == 0 {
+            break;
+        }
+        assert!(mono_ns() - stopped_at < 5_000_000_000, "the emulator does not read its commands");
+        std::thread::sleep(Duration::from_micros(100));
+    }
+    inject.send(&booster::Frame::new(0x7FF, &[]).unwrap()).unwrap();
+    drop(inject);
+    // SIGKILL: no goodbye frame; the kernel closes the socket when the process is gone.
+    child.0.kill().unwrap();
+    let killed = mono_ns();
     let on_at_kill = emu.lock().valves();
-    let mut off_after = None;
-    while killed.elapsed() < Duration::from_millis(500) {
+    let mut reaped = None;
+    let mut off = None;
+    while mono_ns() - killed < 500_000_000 {
+        if reaped.is_none() {
+            if let Some(status) = child.0.try_wait().unwrap() {
+                reaped = Some((mono_ns(), status));
+            }
+        }
         if emu.lock().valves() == [false; VALVES] {
-            off_after = Some(killed.elapsed());
+            off = Some(mono_ns());
             break;
         }
         std::thread::sleep(Duration::from_micros(200));
     }
-    let off_after = off_after.expect("outputs dropped within 500 ms");
+    let status = match reaped {
+        Some((_, s)) => s,
+        None => child.0.wait().unwrap(),
+    };
+    let reaped_after = reaped.map(|(t, _)| t - killed);
+    // The child's last report: the last command it sent before it died.
+    let mut reports = 0u32;
+    while let Ok(m) = rx.recv_timeout(Duration::from_secs(5)) {
+        match m {
+            ChildLine::Sent(n, t) => {
+                last_sent = Some((n, t));
+                reports += 1;
+            }
+            ChildLine::Ready => {}
+            ChildLine::Eof => break,
+        }
+    }
+    reader.join().unwrap();
+    let (last_counter, last_ns) = last_sent.unwrap();
+
+    use std::os::unix::process::ExitStatusExt;
+    assert_eq!(status.signal(), Some(libc::SIGKILL), "the daemon process was killed: {status:?}");
     assert_eq!(on_at_kill, [true; VALVES], "outputs were on when the daemon died");
-    assert!(off_after >= Duration::from_millis(45), "not before the timeout: {off_after:?}");
-    assert!(off_after <= Duration::from_millis(400), "{off_after:?}");
+    let Some(off) = off else {
+        let outputs = emu.lock().valves();
+        panic!("outputs {outputs:?} still on 500 ms after the kill; the emulator thread: {:?}", emu.stop());
+    };
+    let (off_after_kill, off_after_last) = (off - killed, off - last_ns);
+    eprintln!(
+        "watchdog {KILL_WATCHDOG:?}: all outputs off {:.2} ms after SIGKILL, {:.2} ms after the daemon's last \
+         command (counter {last_counter}, {:.2} ms before the kill, {} reported after READY; SIGSTOP {:.3} ms \
+         before the kill); daemon reaped {} after the kill",
+        ms(off_after_kill),
+        ms(off_after_last),
+        ms(killed.saturating_sub(last_ns)),
+        reports,
+        ms(killed - stopped_at),
+        reaped_after.map_or("after the outputs went off".into(), |t| format!("{:.2} ms", ms(t))),
+    );
+    // The board received the last command no earlier than `last_ns`, and trips only once
+    // more than the timeout has passed since the last valid command.
+    assert!(
+        off_after_last >= KILL_WATCHDOG.as_nanos() as u64,
+        "not before the timeout: off {:.2} ms after the last command",
+        ms(off_after_last)
+    );
+    assert!(off_after_kill <= 400_000_000, "off {:.2} ms after the kill", ms(off_after_kill));
     // Latched: still off (tripped) later, though nothing re-armed the boards.
     std::thread::sleep(Duration::from_millis(60));
-    let e = emu.lock();
-    assert_eq!(e.valves(), [false; VALVES]);
-    assert!(e.boards().iter().all(|b| b.state() == BoardState::WatchdogTripped));
-    eprintln!("watchdog: all outputs off {off_after:?} after the daemon's last command");
+    {
+        let e = emu.lock();
+        assert_eq!(e.valves(), [false; VALVES]);
+        assert!(e.boards().iter().all(|b| b.state() == BoardState::WatchdogTripped));
+    }
+    // The emulator's thread outlived the closed socket: it is still serving (it only
+    // returns when stopped) and stops without an error.
+    emu.stop().expect("the emulator thread survived the daemon's death");
 }
 
 #[test]
