@@ -60,9 +60,9 @@ impl SensorModel {
         raw_range(self.signal)
     }
 
-    /// Coefficient `a` of the exact discretisation of the first-order lag for a
-    /// sample period `dt` (input held over the period): `s_k = y_k + a·(s_{k−1} − y_k)`,
-    /// `a = exp(−dt/τ)`; 0 for an instantaneous sensor.
+    /// Coefficient `a = exp(−dt/τ)` of the exact discretisation of the first-order
+    /// lag over a step `dt` (`s₁ = y + a·(s₀ − y)` for an input `y` held over the
+    /// step); 0 for an instantaneous sensor.
     pub fn lag_coefficient(&self, dt: f64) -> f64 {
         if self.response_time > 0.0 {
             (-dt / self.response_time).exp()

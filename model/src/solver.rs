@@ -173,6 +173,18 @@ impl Integrator {
     /// Integrate to `t_end` exactly, stopping at every valve breakpoint on the way.
     pub fn advance(&mut self, net: &mut Network, t_end: f64) -> Result<(), SolverError> {
         while self.t < t_end {
+            self.step_toward(net, t_end)?;
+        }
+        net.advance_valves(self.t);
+        Ok(())
+    }
+
+    /// One accepted step toward `t_end` (it may end on `t_end` or on a valve edge before
+    /// it), the valves brought to the new time: for callers that follow the solution
+    /// between output points (the virtual rig's transmitters integrate their lag over
+    /// the solver's own steps). [`Integrator::advance`] is a loop of these.
+    pub fn step_toward(&mut self, net: &mut Network, t_end: f64) -> Result<(), SolverError> {
+        while self.t < t_end {
             net.advance_valves(self.t);
             net.update_stop(&self.y);
             let bp = net.next_breakpoint(self.t).map_or(t_end, |b| b.min(t_end));
@@ -190,19 +202,18 @@ impl Integrator {
                 self.lu_age = u32::MAX;
             }
             let (accepted, h_next) = self.try_step(net, h)?;
+            self.h = h_next;
             if accepted {
                 if hit_bp {
                     self.t = bp;
                 }
-                self.h = h_next;
-            } else {
-                self.h = h_next;
-                if self.h < self.opts.h_min {
-                    return Err(SolverError::StepTooSmall { t: self.t });
-                }
+                net.advance_valves(self.t);
+                return Ok(());
+            }
+            if self.h < self.opts.h_min {
+                return Err(SolverError::StepTooSmall { t: self.t });
             }
         }
-        net.advance_valves(self.t);
         Ok(())
     }
 

@@ -139,8 +139,10 @@ const LEAKAGE_BENCH: LeakageBenchSetup = LeakageBenchSetup { volume: 2e-5, valve
 pub struct SensorChain {
     /// The sensor model.
     pub model: SensorModel,
-    lag: f64,
-    state: Option<f64>,
+    /// Sample period [s].
+    dt: f64,
+    /// Last (time, true input, output) of the lag.
+    state: Option<(f64, f64, f64)>,
     noise: Normal<f64>,
     phase_mains: f64,
     phase_inverter: f64,
@@ -155,23 +157,50 @@ impl SensorChain {
         let phase = Uniform::new(0.0, TAU).expect("valid range");
         let phase_mains = phase.sample(rng);
         let phase_inverter = phase.sample(rng);
-        Ok(SensorChain { lag: model.lag_coefficient(dt), model, state: None, noise, phase_mains, phase_inverter })
+        Ok(SensorChain { dt, model, state: None, noise, phase_mains, phase_inverter })
     }
 
-    /// Sensor output (SI) of the lag alone for a new true value: the first sample
+    /// Whether the sensor has a first-order response (then it is worth following the
+    /// true value between samples, [`SensorChain::follow`]).
+    pub fn lags(&self) -> bool {
+        self.model.response_time > 0.0
+    }
+
+    /// The lag's output (SI) at time `t` for the true value `y` then, the input taken
+    /// as linear since the previous point (first-order hold, solved exactly):
+    /// `s₁ = a·s₀ + y₁ − a·y₀ − (τ/h)(1 − a)(y₁ − y₀)`, `a = exp(−h/τ)`. The first point
     /// starts the lag at the input.
-    pub fn respond(&mut self, y: f64) -> f64 {
+    ///
+    /// The sim backend calls it at every step of the model's solver and at every
+    /// sample, so the transmitter follows the true signal at the solver's resolution:
+    /// over a 1 ms sample period a steep valve edge is far from linear (about 1 bar
+    /// of error on a 30 bar edge, 0.1 ms on its 10 %/90 % times), and holding the
+    /// input constant would even make the transmitter lead a ramp by 0.42 ms
+    /// (τ = dt = 1 ms), a bias the valve-timing identification would measure.
+    pub fn follow(&mut self, y: f64, t: f64) -> f64 {
+        let tau = self.model.response_time;
         let s = match self.state {
-            None => y,
-            Some(prev) => y + self.lag * (prev - y),
+            Some((t0, y0, s0)) if tau > 0.0 && t > t0 => {
+                let h = t - t0;
+                let a = (-h / tau).exp();
+                a * s0 + y - a * y0 - tau / h * (1.0 - a) * (y - y0)
+            }
+            Some((t0, _, s0)) if tau > 0.0 && t <= t0 => s0,
+            _ => y,
         };
-        self.state = Some(s);
+        self.state = Some((t, y, s));
         s
+    }
+
+    /// [`SensorChain::follow`] one sample period after the previous point.
+    pub fn respond(&mut self, y: f64) -> f64 {
+        let t = self.state.map_or(0.0, |s| s.0 + self.dt);
+        self.follow(y, t)
     }
 
     /// One raw sample (mA or V) for the true value `y` (SI) at time `t`.
     pub fn sample(&mut self, y: f64, t: f64, rng: &mut ChaCha8Rng) -> f64 {
-        let s = self.respond(y);
+        let s = self.follow(y, t);
         let m = &self.model;
         let v = s
             + self.noise.sample(rng)
@@ -278,7 +307,10 @@ impl SimBackend {
         })
     }
 
-    fn timing_setup(flow: f64, bypass_pressure: f64) -> TimingBenchSetup {
+    /// The valve-timing bench this backend plumbs for a bench `flow` [m³/s] and a
+    /// bypass relief setting [Pa] (the apparatus of MODEL.md §7: volume at port 1,
+    /// bypass gain, tank at 0 bar), for anyone who simulates the same bench.
+    pub fn timing_setup(flow: f64, bypass_pressure: f64) -> TimingBenchSetup {
         TimingBenchSetup {
             volume: TIMING_BENCH_VOLUME,
             flow,
@@ -380,14 +412,36 @@ impl SimBackend {
             }
     }
 
+    /// Advances the model to `t`, one solver step at a time, the lagged
+    /// transmitters following the true values at every step ([`SensorChain::follow`]).
     fn advance(&mut self, t: f64) -> Result<(), model::solver::SolverError> {
         let local = t - self.t0;
-        match &mut self.circuit {
-            Circuit::Deha(b) => b.advance(local),
-            Circuit::Friction(b) => b.advance(local),
-            Circuit::Flow(b, _) => b.advance(local),
-            Circuit::Timing(b, _) => b.advance(local),
-            Circuit::Leakage(b, _) => b.advance(local),
+        let lagged = self.chains.iter().any(SensorChain::lags);
+        loop {
+            let (integ, net) = match &mut self.circuit {
+                Circuit::Deha(b) => (&mut b.integ, &mut b.net),
+                Circuit::Friction(b) => (&mut b.integ, &mut b.net),
+                Circuit::Flow(b, _) => (&mut b.integ, &mut b.net),
+                Circuit::Timing(b, _) => (&mut b.integ, &mut b.net),
+                Circuit::Leakage(b, _) => (&mut b.integ, &mut b.net),
+            };
+            if !lagged {
+                return integ.advance(net, local);
+            }
+            if integ.t >= local {
+                net.advance_valves(integ.t);
+                return Ok(());
+            }
+            integ.step_toward(net, local)?;
+            let now = integ.t;
+            if now < local {
+                let truth = self.truth();
+                for (chain, source) in self.chains.iter_mut().zip(&self.sources) {
+                    if chain.lags() {
+                        chain.follow(source.value(&truth), now + self.t0);
+                    }
+                }
+            }
         }
     }
 
@@ -611,10 +665,67 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let mut ch = SensorChain::new(m, PERIOD, &mut rng).unwrap();
         ch.respond(0.0);
-        let ys: Vec<f64> = (0..5).map(|_| ch.respond(100e5)).collect();
-        let want = 100e5 * (1.0 - (-1.0f64).exp());
-        assert!((ys[4] - want).abs() < 1e-6 * 100e5, "{} vs {want}", ys[4]);
-        assert!(ys[3] < want);
+        // Sampled, the step is a ramp over the first period, then constant: the
+        // continuous lag's answer is U·(1 − (τ/dt)(e^{dt/τ} − 1)·e^{−t/τ}) for t ≥ dt.
+        let (u, tau) = (100e5, 0.005);
+        let ys: Vec<f64> = (0..5).map(|_| ch.respond(u)).collect();
+        for (k, y) in ys.iter().enumerate() {
+            let t = (k + 1) as f64 * PERIOD;
+            let want = u * (1.0 - tau / PERIOD * ((PERIOD / tau).exp() - 1.0) * (-t / tau).exp());
+            assert!((y - want).abs() < 1e-9 * u, "sample {k}: {y} vs {want}");
+        }
+        // About 63 % one time constant after the step.
+        assert!((ys[4] / u - 0.63).abs() < 0.05, "{}", ys[4] / u);
+    }
+
+    #[test]
+    fn followed_between_samples_the_lag_matches_the_continuous_response_to_a_fast_sine() {
+        // 100 Hz through τ = 1 ms: steady state A/√(1+(ωτ)²)·sin(ωt − atan ωτ). Followed
+        // at 10 µs (as the solver's steps do on an edge) the 1 kHz samples match it;
+        // followed only at the samples (input linear over 1 ms) they are off.
+        let mut m = quiet("p_1");
+        m.noise = 0.0;
+        m.response_time = 0.001;
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let (amp, w, tau) = (10e5, TAU * 100.0, 0.001);
+        let u = |t: f64| amp * (w * t).sin();
+        let want = |t: f64| amp / (1.0 + (w * tau).powi(2)).sqrt() * (w * t - (w * tau).atan()).sin();
+        let mut fine = SensorChain::new(m.clone(), PERIOD, &mut rng).unwrap();
+        let mut coarse = SensorChain::new(m, PERIOD, &mut rng).unwrap();
+        let (mut worst_fine, mut worst_coarse) = (0.0f64, 0.0f64);
+        for k in 0..100 {
+            let t = k as f64 * PERIOD;
+            if k > 0 {
+                for j in 1..100 {
+                    let ts = t - PERIOD + j as f64 * 1e-5;
+                    fine.follow(u(ts), ts);
+                }
+            }
+            let (yf, yc) = (fine.follow(u(t), t), coarse.follow(u(t), t));
+            if k >= 50 {
+                worst_fine = worst_fine.max((yf - want(t)).abs());
+                worst_coarse = worst_coarse.max((yc - want(t)).abs());
+            }
+        }
+        assert!(worst_fine < 1e-3 * amp, "followed at 10 µs: {worst_fine}");
+        assert!(worst_coarse > 10.0 * worst_fine, "at the samples only: {worst_coarse} vs {worst_fine}");
+    }
+
+    #[test]
+    fn the_lag_follows_a_ramp_exactly_one_time_constant_late() {
+        let mut m = quiet("p_1");
+        m.noise = 0.0;
+        m.response_time = 0.001;
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut ch = SensorChain::new(m, PERIOD, &mut rng).unwrap();
+        let r = 1e8; // Pa/s
+        let mut last = 0.0;
+        for k in 0..40 {
+            last = ch.respond(r * k as f64 * PERIOD);
+        }
+        // Continuous first-order lag of a ramp, after the transient: r·(t − τ).
+        let want = r * (39.0 * PERIOD - 0.001);
+        assert!((last - want).abs() < 1e-6 * r * PERIOD, "{last} vs {want}");
     }
 
     #[test]
