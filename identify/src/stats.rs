@@ -164,7 +164,13 @@ pub fn steady_range(t: &[f64], signals: &[(&[f64], Steady)], rel_tol: f64) -> st
                 let b = (i + h + 1).min(n);
                 (cs[b] - cs[a]) / (b - a) as f64
             };
-            let thr = 4.0 * sigma / (m as f64).sqrt() + rel_tol * f.level.abs() + 1e-12 * (1.0 + f.level.abs());
+            // The smoothed residual's own spread on the reference part: σ/√m for white
+            // noise, but slow fluctuations (a steady velocity that wanders by a few µm,
+            // interference below the averaging frequency) pass a short moving average
+            // unattenuated and must not read as a transient.
+            let smoothed: Vec<f64> = (r0..r1).map(smooth).collect();
+            let spread = (sigma / (m as f64).sqrt()).max(mad_sigma(&smoothed));
+            let thr = 4.0 * spread + rel_tol * f.level.abs() + 1e-12 * (1.0 + f.level.abs());
             let mid = (r0 + r1) / 2;
             let mut s = mid;
             while s > start && smooth(s - 1).abs() <= thr {
@@ -249,6 +255,25 @@ mod tests {
         assert!(r.end > 950, "{r:?}");
         let f = fit_line(&t[r.clone()], &y[r], false);
         assert!((f.level - 10.0).abs() < 3.0 * f.se_level + 1e-3, "{f:?}");
+    }
+
+    #[test]
+    fn a_slow_fluctuation_is_not_mistaken_for_a_transient() {
+        // A level with white noise and a slow 5 Hz fluctuation (a velocity that wanders
+        // a little, flow pulsation) many times the white noise's σ/√m: the whole
+        // window after the transient is steady.
+        let t: Vec<f64> = (0..2000).map(|i| i as f64 * 1e-3).collect();
+        let noise = |i: usize| ((i * 7919 % 1000) as f64 / 1000.0 - 0.5) * 0.02;
+        let y: Vec<f64> = t
+            .iter()
+            .enumerate()
+            .map(|(i, &t)| {
+                10.0 - 5.0 * (-t / 0.03).exp() + 0.05 * (2.0 * std::f64::consts::PI * 5.0 * t + 0.3).sin() + noise(i)
+            })
+            .collect();
+        let r = steady_range(&t, &[(&y, Steady::Level)], 0.0);
+        assert!(r.start > 120 && r.start < 400, "{r:?}");
+        assert!(r.end > 1900, "{r:?}");
     }
 
     #[test]

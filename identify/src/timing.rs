@@ -51,6 +51,10 @@ pub struct Edge {
     pub t90: f64,
     /// Whether the zero-phase filter was applied.
     pub filtered: bool,
+    /// Sample period around the edge [s] and the time from the command to the first
+    /// sample at or after it [s]: how the edge was sampled, for a bench model that
+    /// takes its crossing times the same way ([`crate::timing_match`]).
+    pub sampling: (f64, f64),
 }
 
 impl Edge {
@@ -130,7 +134,7 @@ pub struct Report {
 /// the interval, falling back to the straight line at the ends of the data. A
 /// straight line between 1 kHz samples cuts the corner of a curved 3 ms transition
 /// and biases the 10 % time early and the 90 % time late by ≈ 0.1 ms.
-fn cross(t: &[f64], y: &[f64], i: usize, level: f64) -> f64 {
+pub(crate) fn cross(t: &[f64], y: &[f64], i: usize, level: f64) -> f64 {
     let lin = t[i] + (level - y[i]) / (y[i + 1] - y[i]) * (t[i + 1] - t[i]);
     if y[i + 1] == y[i] {
         return t[i];
@@ -161,6 +165,26 @@ fn cross(t: &[f64], y: &[f64], i: usize, level: f64) -> f64 {
     t[i] + 0.5 * (lo + hi) * (t[i + 1] - t[i])
 }
 
+/// The 10 % and 90 % crossing times of a sampled edge starting at sample `k`: the
+/// first sample at or past `l90`, and the last sample before it still short of
+/// `l10`, each interpolated with [`cross`].
+pub(crate) fn crossings(t: &[f64], y: &[f64], k: usize, l10: f64, l90: f64) -> std::result::Result<(f64, f64), String> {
+    let s = (l90 - l10).signum();
+    let j = (k..y.len()).find(|&i| (y[i] - l90) * s >= 0.0).ok_or("the pressure never reaches 90 % of its change")?;
+    if j == 0 {
+        return Err("90 % reached before the edge".into());
+    }
+    let t90 = cross(t, y, j - 1, l90);
+    let i = (0..j).rev().find(|&i| (y[i] - l10) * s < 0.0).ok_or("no sample below 10 % before the 90 % crossing")?;
+    Ok((cross(t, y, i, l10), t90))
+}
+
+/// Median sample period of `t` [s].
+fn median_period(t: &[f64]) -> f64 {
+    let d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    median(&d)
+}
+
 /// Analyses one edge. `t`, `p`: the samples between the previous and next edge
 /// (`k` = index of the first sample at or after the command).
 fn analyse(t: &[f64], p: &[f64], k: usize, t_cmd: f64) -> std::result::Result<(f64, f64, f64, f64, f64, bool), String> {
@@ -189,15 +213,7 @@ fn analyse(t: &[f64], p: &[f64], k: usize, t_cmd: f64) -> std::result::Result<(f
     } else {
         p.to_vec()
     };
-    let s = d.signum();
-    let (l10, l90) = (pb + 0.1 * d, pb + 0.9 * d);
-    let j = (k..n).find(|&i| (y[i] - l90) * s >= 0.0).ok_or("the pressure never reaches 90 % of its change")?;
-    if j == 0 {
-        return Err("90 % reached before the edge".into());
-    }
-    let t90 = cross(t, &y, j - 1, l90);
-    let i = (0..j).rev().find(|&i| (y[i] - l10) * s < 0.0).ok_or("no sample below 10 % before the 90 % crossing")?;
-    let t10 = cross(t, &y, i, l10);
+    let (t10, t90) = crossings(t, &y, k, pb + 0.1 * d, pb + 0.9 * d)?;
     if t10 < t_cmd {
         return Err(format!("the pressure changed {:.1} ms before the command", (t_cmd - t10) * 1e3));
     }
@@ -264,6 +280,7 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
                         t10,
                         t90,
                         filtered,
+                        sampling: (median_period(&t[lo..hi]), t[k] - te),
                     };
                     let span = (t90 - te) * 3.0 + 0.01;
                     let tr: Vec<(f64, f64)> = (lo..hi)

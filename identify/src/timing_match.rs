@@ -43,6 +43,9 @@ pub struct BenchModel {
     settled: [TimingBench; 2],
     levels: [f64; 2],
     tau: f64,
+    /// Sample period and command → first sample time, when the crossing times are
+    /// to be taken from samples the way the measurement takes them.
+    sampling: Option<(f64, f64)>,
 }
 
 impl BenchModel {
@@ -55,7 +58,19 @@ impl BenchModel {
         on.command(true);
         on.advance(1.0).map_err(|e| e.to_string())?;
         let levels = [off.p_v1(), on.p_v1()];
-        Ok(BenchModel { valve, settled: [off, on], levels, tau })
+        Ok(BenchModel { valve, settled: [off, on], levels, tau, sampling: None })
+    }
+
+    /// Takes the crossing times from the simulated transmitter signal sampled every
+    /// `period`, the first sample `phase` after the command, interpolated as the
+    /// measurement interpolates ([`crate::timing::crossings`]) instead of from the
+    /// continuous signal. At 1 kHz a 2–3 ms edge's sampled 10 % time comes out
+    /// ≈ 0.2 ms early and its 10–90 % time ≈ 0.3 ms long; a bench model matched to
+    /// measured times must carry the same error, or ω absorbs it (40 % low for the
+    /// LCU valves).
+    pub fn with_sampling(mut self, period: f64, phase: f64) -> BenchModel {
+        self.sampling = Some((period, phase));
+        self
     }
 
     /// Simulated (command → 10 %, 10 → 90 %) of the edge to `energise` with solenoid
@@ -77,23 +92,62 @@ impl BenchModel {
         let t0 = b.time();
         b.command(energise);
         let dt = 2e-5;
-        let a = if self.tau > 0.0 { 1.0 - (-dt / self.tau).exp() } else { 1.0 };
-        let mut y = p0;
+        // The transmitter's first-order lag, exact for an input linear over dt.
+        let (a, hold) = if self.tau > 0.0 {
+            let a = (-dt / self.tau).exp();
+            (a, self.tau / dt * (1.0 - a))
+        } else {
+            (0.0, 0.0)
+        };
+        let (mut u, mut y) = (p0, p0);
         let (mut prev_t, mut prev_y) = (0.0, p0);
         let mut t10 = None;
+        let mut t90 = None;
+        // Samples: three before the command (settled), then one every period.
+        let mut samples: Vec<(f64, f64)> = Vec::new();
+        let mut next_sample = 0.0;
+        if let Some((period, phase)) = self.sampling {
+            samples.extend((1..=3).rev().map(|j| (phase - j as f64 * period, p0)));
+            next_sample = phase;
+        }
+        let mut after_90 = 0;
         let limit = delay + 200.0 / omega + 0.2;
         let mut t = 0.0;
         while t < limit {
             t += dt;
             b.advance(t0 + t).map_err(|e| e.to_string())?;
-            y += a * (b.p_v1() - y);
+            let u1 = b.p_v1();
+            y = a * y + u1 - a * u - hold * (u1 - u);
+            u = u1;
             if t10.is_none() && (y - l10) * d.signum() >= 0.0 {
                 t10 = Some(prev_t + (l10 - prev_y) / (y - prev_y) * (t - prev_t));
             }
-            if (y - l90) * d.signum() >= 0.0 {
-                let t90 = prev_t + (l90 - prev_y) / (y - prev_y) * (t - prev_t);
-                let t10 = t10.unwrap_or(t90);
-                return Ok((t10, t90 - t10));
+            if t90.is_none() && (y - l90) * d.signum() >= 0.0 {
+                t90 = Some(prev_t + (l90 - prev_y) / (y - prev_y) * (t - prev_t));
+            }
+            match self.sampling {
+                None => {
+                    if let Some(t90) = t90 {
+                        let t10 = t10.unwrap_or(t90);
+                        return Ok((t10, t90 - t10));
+                    }
+                }
+                Some((period, _)) => {
+                    while next_sample <= t {
+                        let ys = prev_y + (y - prev_y) * (next_sample - prev_t) / (t - prev_t);
+                        samples.push((next_sample, ys));
+                        next_sample += period;
+                        if t90.is_some() {
+                            after_90 += 1;
+                        }
+                    }
+                    // The cubic interpolation needs two samples beyond the crossing.
+                    if after_90 >= 3 {
+                        let (ts, ys): (Vec<f64>, Vec<f64>) = samples.iter().copied().unzip();
+                        let (t10, t90) = crate::timing::crossings(&ts, &ys, 3, l10, l90)?;
+                        return Ok((t10, t90 - t10));
+                    }
+                }
             }
             (prev_t, prev_y) = (t, y);
         }
@@ -102,16 +156,33 @@ impl BenchModel {
 
     /// The (delay, ω) whose simulated crossing times match `t10` and `motion`.
     ///
+    /// Continuous crossings: a pure delay only shifts the response, so ω is found at a
+    /// reference delay and the delay follows from the 10 % time. Sampled crossings
+    /// ([`BenchModel::with_sampling`]) move with the delay's phase against the
+    /// samples: a few alternating passes converge.
+    pub fn fit(&self, energise: bool, t10: f64, motion: f64, omega0: f64) -> std::result::Result<Matched, String> {
+        // A zero delay would put the solenoid edge exactly on the command instant,
+        // which the integrator's break-point logic does not see: start from 1 ms.
+        const REF: f64 = 1e-3;
+        let passes = if self.sampling.is_some() { 4 } else { 1 };
+        let (mut delay, mut omega) = (REF, omega0);
+        for _ in 0..passes {
+            omega = self.omega_for(energise, delay, motion, omega0)?;
+            let (t10_sim, _) = self.times(energise, delay, omega)?;
+            delay = (delay + t10 - t10_sim).max(0.0);
+        }
+        let (t10_sim, m_sim) = self.times(energise, delay, omega)?;
+        Ok(Matched { delay, omega, t10: t10_sim, motion: m_sim })
+    }
+
+    /// The ω whose simulated 10–90 % time at `delay` is `motion`.
+    ///
     /// The motion time falls with ω until the valve is so fast that the bench's own
     /// response dominates (at extreme ω it may even rise again, numerically): a coarse
     /// log-spaced scan from ω0/30 to 30·ω0 brackets the measured time on the first
     /// falling stretch, then bisection in log ω refines it.
-    pub fn fit(&self, energise: bool, t10: f64, motion: f64, omega0: f64) -> std::result::Result<Matched, String> {
-        // A zero delay would put the solenoid edge exactly on the command instant,
-        // which the integrator's break-point logic does not see; the search uses a
-        // 1 ms reference delay (a pure delay only shifts the response).
-        const REF: f64 = 1e-3;
-        let m_at = |lw: f64| self.times(energise, REF, lw.exp()).map(|x| x.1);
+    fn omega_for(&self, energise: bool, delay: f64, motion: f64, omega0: f64) -> std::result::Result<f64, String> {
+        let m_at = |lw: f64| self.times(energise, delay, lw.exp()).map(|x| x.1);
         let grid: Vec<f64> = (0..=16).map(|k| (omega0 / 30.0).ln() + k as f64 * (900f64).ln() / 16.0).collect();
         let mut vals = Vec::with_capacity(grid.len());
         let mut bracket = None;
@@ -149,11 +220,7 @@ impl BenchModel {
                 hi = mid;
             }
         }
-        let omega = (0.5 * (lo + hi)).exp();
-        let (t10_ref, _) = self.times(energise, REF, omega)?;
-        let delay = (t10 - (t10_ref - REF)).max(0.0);
-        let (t10_sim, m_sim) = self.times(energise, delay, omega)?;
-        Ok(Matched { delay, omega, t10: t10_sim, motion: m_sim })
+        Ok((0.5 * (lo + hi)).exp())
     }
 }
 
@@ -228,6 +295,9 @@ pub fn write_rig(r: &Report, path: &Path) -> Result<Vec<Change>> {
             .ok_or_else(|| IdentifyError::Fit(format!("{name}: cannot estimate the valve-timing bench set-up")))?;
         let st = vt.stats();
         let p = r.rig.rig.valve(valve);
+        // The bench model samples its signal as the recording sampled this valve's edges.
+        let period = median(&vt.edges.iter().map(|e| e.sampling.0).collect::<Vec<_>>());
+        let phase = median(&vt.edges.iter().map(|e| e.sampling.1).collect::<Vec<_>>());
         let mut last_err = String::new();
         let mut done = None;
         // A known volume is used as is; an estimated one is an upper bound.
@@ -235,7 +305,7 @@ pub fn write_rig(r: &Report, path: &Path) -> Result<Vec<Change>> {
         for k in 0..tries {
             let setup = TimingBenchSetup { volume: setup0.volume * 0.5f64.powi(k), ..setup0 };
             let bm = match BenchModel::new(&r.rig.rig, valve, setup, tau) {
-                Ok(b) => b,
+                Ok(b) => b.with_sampling(period, phase),
                 Err(x) => {
                     last_err = x;
                     continue;

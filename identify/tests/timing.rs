@@ -89,7 +89,7 @@ fn write_back_matches_the_measured_crossing_times() {
                     volume: setup0.volume * 0.5f64.powi(k),
                     ..setup0
                 };
-                let bm = identify::timing_match::BenchModel::new(&rf.rig, v, setup, tau).ok()?;
+                let bm = identify::timing_match::BenchModel::new(&rf.rig, v, setup, tau).ok()?.with_sampling(1e-3, 0.0);
                 let (a, b) = bm.times(true, p.t_sod, p.omega_on).ok()?;
                 let (c, d) = bm.times(false, p.t_scd, p.omega_off).ok()?;
                 let ok = (a - st[0].unwrap().mean).abs() < 1e-4 && (b - st[1].unwrap().mean).abs() < 1e-4;
