@@ -1,0 +1,224 @@
+//! The identification tools (issue 5) on recordings this daemon makes on the virtual
+//! rig, for two truths — the UFSC virtual rig and a clearly different rebuilt bench
+//! (`rigs/virtual/rebuilt-deha.toml`) — and two noise seeds each: the recovered
+//! parameters against the truth the daemon simulated, within the issue's tolerances.
+//!
+//! The daemon runs as the lab runs it (`daq run --rig rigs/ufsc-deha.toml
+//! --virtual-rig V --seed N`); the tools get the documented rig only. The truth is
+//! read here, by the test. Valve timings are compared with the crossing times of the
+//! noise-free transmitter signal, computed here by simulating the daemon's valve-timing
+//! bench at 10 µs resolution (the valve model's delay and ω are not 10/90 % times).
+
+use bench::experiment::{ExperimentKind, ValveTimingExperiment};
+use daq::backend::sim::SimBackend;
+use identify::input::Dataset;
+use model::circuits::timing_bench::TimingBench;
+use model::rig::{PumpLeakage, Rig, Valve};
+use model::solver::SolverOptions;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+
+fn root() -> &'static Path {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+}
+
+/// One truth: its virtual-rig file and the friction map suited to its breakaway force.
+struct Truth {
+    name: &'static str,
+    virtual_rig: &'static str,
+    friction_map: &'static str,
+}
+
+const TRUTHS: [Truth; 2] = [
+    Truth { name: "ufsc", virtual_rig: "rigs/virtual/ufsc-deha.toml", friction_map: "experiments/friction-map.toml" },
+    Truth {
+        name: "rebuilt",
+        virtual_rig: "rigs/virtual/rebuilt-deha.toml",
+        friction_map: "experiments/friction-map-rebuilt.toml",
+    },
+];
+const SEEDS: [u64; 2] = [1, 2];
+
+impl Truth {
+    fn load(&self) -> bench::virtual_rig::VirtualRig {
+        bench::virtual_rig::load(&root().join(self.virtual_rig)).unwrap()
+    }
+}
+
+/// `daq run` of `experiment` on the truth's virtual rig with `seed`; the recording.
+fn record(truth: &Truth, experiment: &str, seed: u64, dir: &Path) -> PathBuf {
+    let stem = Path::new(experiment).file_stem().unwrap().to_string_lossy();
+    let out = dir.join(format!("{}-{stem}-{seed}.mcap", truth.name));
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_daq"))
+        .current_dir(root())
+        .args(["run", "--rig", "rigs/ufsc-deha.toml", "--virtual-rig", truth.virtual_rig, "--experiment", experiment])
+        .arg("--out")
+        .arg(&out)
+        .args(["--speed", "max", "--seed", &seed.to_string()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "daq run {experiment} ({}): {}", truth.name, String::from_utf8_lossy(&o.stderr));
+    out
+}
+
+/// The tool's JSON report on `path` (the documented rig gives areas and geometry).
+fn dataset(path: &Path) -> Dataset {
+    Dataset::open(path, Some(&root().join("rigs/ufsc-deha.toml"))).unwrap()
+}
+
+fn within(what: &str, got: &Value, want: f64, rel: f64) {
+    let got = got.as_f64().unwrap_or_else(|| panic!("{what}: not a number: {got}"));
+    let e = (got - want) / want;
+    eprintln!("{what}: {got:.6e}, truth {want:.6e} ({:+.2} %)", 100.0 * e);
+    assert!(e.abs() <= rel, "{what}: {got} against the truth {want}: {:+.2} % (limit ±{} %)", 100.0 * e, 100.0 * rel);
+}
+
+#[test]
+fn friction_for_two_truths_and_two_seeds() {
+    let dir = tempfile::tempdir().unwrap();
+    for truth in &TRUTHS {
+        let t = truth.load().truth.rig;
+        for seed in SEEDS {
+            let f = record(truth, truth.friction_map, seed, dir.path());
+            let r = identify::friction::identify(&dataset(&f), &Default::default()).unwrap();
+            for w in &r.warnings {
+                eprintln!("{} seed {seed}: warning: {w}", truth.name);
+            }
+            let j = r.to_json();
+            for (dir, set) in [("positive", t.friction.positive), ("negative", t.friction.negative)] {
+                let p = &j[dir];
+                let name = |k: &str| format!("{} seed {seed} {dir} {k}", truth.name);
+                within(&name("F_S"), &p["F_S"], set.f_s, 0.03);
+                within(&name("F_C"), &p["F_C"], set.f_c, 0.03);
+                within(&name("sigma2"), &p["sigma2"], set.sigma2, 0.05);
+                within(&name("v_s"), &p["v_s"], set.v_s, 0.10);
+            }
+        }
+    }
+}
+
+#[test]
+fn flow_coefficients_for_two_truths_and_two_seeds() {
+    let dir = tempfile::tempdir().unwrap();
+    for truth in &TRUTHS {
+        let t = truth.load().truth.rig;
+        for seed in SEEDS {
+            let f = record(truth, "experiments/flow-coefficient.toml", seed, dir.path());
+            let j = identify::flow::identify(&dataset(&f)).unwrap().to_json();
+            for v in Valve::ALL {
+                for (forward, key) in [(true, "k_v_12"), (false, "k_v_21")] {
+                    let want = t.valve(v).k_v(forward, t.fluid.density);
+                    let what = format!("{} seed {seed} {} {key}", truth.name, v.name());
+                    within(&what, &j["valves"][v.name()][key], want, 0.02);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn pump_displacement_and_leakage_for_two_truths_and_two_seeds() {
+    let dir = tempfile::tempdir().unwrap();
+    for truth in &TRUTHS {
+        let t = truth.load().truth.rig;
+        for seed in SEEDS {
+            let f = record(truth, "experiments/pump-leakage.toml", seed, dir.path());
+            let j = identify::leakage::identify(&dataset(&f)).unwrap().to_json();
+            for (i, pump) in t.pump.pumps.iter().enumerate() {
+                let p = &j["pumps"][(i + 1).to_string()];
+                let what = |k: &str| format!("{} seed {seed} P{} {k}", truth.name, i + 1);
+                within(&what("D"), &p["D"], pump.displacement, 0.01);
+                let PumpLeakage::Laminar(k) = pump.leakage else { panic!("both truths' leakage is laminar") };
+                within(&what("k_leak"), &p["k_leak"], k, 0.05);
+            }
+        }
+    }
+}
+
+/// Crossing times `[t_SOD, t_SOR, t_SCD, t_SCR]` of the noise-free transmitter signal
+/// of `valve` on the daemon's valve-timing bench: the model bench of the truth, the
+/// transmitter's first-order lag `tau` solved exactly between 10 µs points, the
+/// second of two cycles (the recording's edges start from the same periodic state).
+fn true_crossings(truth: &Rig, tau: f64, exp: &ValveTimingExperiment, valve: Valve) -> [f64; 4] {
+    let setup = SimBackend::timing_setup(exp.flow, exp.bypass_pressure);
+    let mut b = TimingBench::new(truth, valve, setup, SolverOptions::default());
+    let h = 1e-5;
+    b.advance(exp.settle).unwrap();
+    let (a, hold) = if tau > 0.0 { ((-h / tau).exp(), tau / h * (1.0 - (-h / tau).exp())) } else { (0.0, 0.0) };
+    let (mut u, mut y) = (b.p_v1(), b.p_v1());
+    let mut out = [0.0; 4];
+    for cycle in 0..2 {
+        for (energise, length) in [(true, exp.on_time), (false, exp.off_time)] {
+            let t_edge = b.time();
+            b.command(energise);
+            let steps = (length / h).round() as usize;
+            let mut trace = Vec::with_capacity(steps + 1);
+            trace.push((t_edge, y));
+            for k in 1..=steps {
+                b.advance(t_edge + k as f64 * h).unwrap();
+                let u1 = b.p_v1();
+                y = a * y + u1 - a * u - hold * (u1 - u);
+                u = u1;
+                trace.push((b.time(), y));
+            }
+            if cycle == 0 {
+                continue;
+            }
+            let (before, after) = (trace[0].1, trace[steps].1);
+            let d = after - before;
+            let cross = |level: f64| {
+                let j = trace.iter().position(|&(_, v)| (v - level) * d.signum() >= 0.0).unwrap();
+                let ((t0, y0), (t1, y1)) = (trace[j - 1], trace[j]);
+                t0 + (level - y0) / (y1 - y0) * (t1 - t0)
+            };
+            let (t10, t90) = (cross(before + 0.1 * d), cross(before + 0.9 * d));
+            let i = if energise { 0 } else { 2 };
+            out[i] = t10 - t_edge;
+            out[i + 1] = t90 - t10;
+        }
+    }
+    out
+}
+
+#[test]
+fn valve_timings_for_two_truths_and_two_seeds_against_the_noise_free_crossings() {
+    let experiment = "experiments/valve-timing.toml";
+    let ExperimentKind::ValveTiming(exp) = bench::experiment::load(&root().join(experiment)).unwrap().kind else {
+        panic!("{experiment} is a valve-timing experiment");
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let mut worst: f64 = 0.0;
+    for truth in &TRUTHS {
+        let vr = truth.load();
+        let tau = vr.sensor("p_v1").expect("the virtual rig has the p_v1 transmitter").response_time;
+        let want: Vec<[f64; 4]> = exp.valves.iter().map(|&v| true_crossings(&vr.truth.rig, tau, &exp, v)).collect();
+        for seed in SEEDS {
+            let f = record(truth, experiment, seed, dir.path());
+            let r = identify::timing::identify(&dataset(&f)).unwrap();
+            for w in &r.warnings {
+                eprintln!("{} seed {seed}: warning: {w}", truth.name);
+            }
+            let j = r.to_json();
+            for (v, want) in exp.valves.iter().zip(&want) {
+                for (k, name) in identify::timing::TIMINGS.iter().enumerate() {
+                    let s = &j["valves"][v.name()][name];
+                    let got = s["mean"].as_f64().unwrap_or_else(|| panic!("{} {name}: {s}", v.name()));
+                    let err = got - want[k];
+                    worst = worst.max(err.abs());
+                    eprintln!(
+                        "{} seed {seed} {} {name}: {:.3} ms (n {}), noise-free crossing {:.3} ms, error {:+.3} ms",
+                        truth.name,
+                        v.name(),
+                        got * 1e3,
+                        s["n"],
+                        want[k] * 1e3,
+                        err * 1e3
+                    );
+                    assert_eq!(s["n"].as_u64(), Some(exp.cycles as u64), "{} {name}: every edge measured", v.name());
+                    assert!(err.abs() <= 0.5e-3, "{} {} {name}: error {:+.3} ms", truth.name, v.name(), err * 1e3);
+                }
+            }
+        }
+    }
+    eprintln!("valve timing: worst error {:.3} ms over both truths and seeds", worst * 1e3);
+}
