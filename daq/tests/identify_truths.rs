@@ -222,3 +222,34 @@ fn valve_timings_for_two_truths_and_two_seeds_against_the_noise_free_crossings()
     }
     eprintln!("valve timing: worst error {:.3} ms over both truths and seeds", worst * 1e3);
 }
+
+#[test]
+fn friction_standard_errors_are_honest_over_seeds_of_the_daemons_recordings() {
+    // Twelve noise seeds of the same truth: the spread of each estimate against the
+    // standard error the tool reports (root mean square over the seeds).
+    let dir = tempfile::tempdir().unwrap();
+    let truth = &TRUTHS[0];
+    let seeds: Vec<u64> = (10..22).collect();
+    let (mut est, mut se): (Vec<[f64; 8]>, Vec<[f64; 8]>) = (Vec::new(), Vec::new());
+    for &seed in &seeds {
+        let f = record(truth, truth.friction_map, seed, dir.path());
+        let r = identify::friction::identify(&dataset(&f), &Default::default()).unwrap();
+        let (a, b) = (r.positive.unwrap(), r.negative.unwrap());
+        est.push([a.f_s, a.f_c, a.v_s, a.sigma2, b.f_s, b.f_c, b.v_s, b.sigma2]);
+        let (x, y) = (&a.stderr, &b.stderr);
+        se.push([x[0], x[1], x[2], x[3], y[0], y[1], y[2], y[3]]);
+        std::fs::remove_file(&f).unwrap();
+    }
+    let names = ["+F_S", "+F_C", "+v_s", "+sigma2", "-F_S", "-F_C", "-v_s", "-sigma2"];
+    let n = seeds.len() as f64;
+    for (k, name) in names.iter().enumerate() {
+        let m = est.iter().map(|e| e[k]).sum::<f64>() / n;
+        let spread = (est.iter().map(|e| (e[k] - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        let reported = (se.iter().map(|s| s[k] * s[k]).sum::<f64>() / n).sqrt();
+        let ratio = spread / reported;
+        eprintln!(
+            "{name}: spread over {n} seeds {spread:.3e}, reported standard error {reported:.3e}, ratio {ratio:.2}"
+        );
+        assert!((0.5..=2.0).contains(&ratio), "{name}: spread/stderr = {ratio:.2}");
+    }
+}

@@ -15,22 +15,8 @@ use crate::{Mode, ValidateError, SIGNALS};
 use bench::recording::{
     self as rec, Attachment, Command, Controller, RecordingWriter, RunMetadata, Sensors, Setpoint, Software,
 };
-use model::velocity_set::ChamberMode;
 use std::path::Path;
 use std::time::Duration;
-
-/// The recording's name of a chamber mode.
-pub(crate) fn chamber_mode(m: ChamberMode) -> rec::ChamberMode {
-    match m {
-        ChamberMode::F0 => rec::ChamberMode::F0,
-        ChamberMode::FB => rec::ChamberMode::FB,
-        ChamberMode::FD => rec::ChamberMode::FD,
-        ChamberMode::B0 => rec::ChamberMode::B0,
-        ChamberMode::BA => rec::ChamberMode::BA,
-        ChamberMode::BC => rec::ChamberMode::BC,
-        ChamberMode::Stop => rec::ChamberMode::Stop,
-    }
-}
 
 /// Pushes a message, waiting for room (an export must not drop samples).
 fn push(w: &mut RecordingWriter, m: impl Into<rec::Message>) {
@@ -95,7 +81,7 @@ pub fn write(out: &Path, data: &Aligned, sim: &Simulated, ctx: &ExportContext<'_
                     u1: o.u1,
                     index: o.index as u32,
                     v_sel: o.v_sel,
-                    chamber_mode: chamber_mode(o.chamber_mode),
+                    chamber_mode: o.chamber_mode.into(),
                     pumps: rec::Pumps(o.pumps),
                 },
             );

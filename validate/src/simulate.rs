@@ -121,7 +121,7 @@ pub fn model_recording(
                 u1: s.ctrl.u1,
                 index: s.ctrl.index as u32,
                 v_sel: s.ctrl.v_sel,
-                chamber_mode: crate::export::chamber_mode(s.ctrl.chamber_mode),
+                chamber_mode: s.ctrl.chamber_mode.into(),
                 pumps: rec::Pumps(s.ctrl.pumps),
             },
         );

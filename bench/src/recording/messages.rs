@@ -116,6 +116,22 @@ pub enum ChamberMode {
     Stop,
 }
 
+/// The controller's chamber mode (model) as the recording spells it.
+impl From<model::velocity_set::ChamberMode> for ChamberMode {
+    fn from(m: model::velocity_set::ChamberMode) -> ChamberMode {
+        use model::velocity_set::ChamberMode as M;
+        match m {
+            M::F0 => ChamberMode::F0,
+            M::FB => ChamberMode::FB,
+            M::FD => ChamberMode::FD,
+            M::B0 => ChamberMode::B0,
+            M::BA => ChamberMode::BA,
+            M::BC => ChamberMode::BC,
+            M::Stop => ChamberMode::Stop,
+        }
+    }
+}
+
 impl ChamberMode {
     /// All modes, in FORMAT.md order.
     pub const ALL: [ChamberMode; 7] = [
@@ -637,6 +653,15 @@ fn civil_from_days(z: i64) -> (i64, i64, i64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_controller_chamber_mode_keeps_its_name_in_the_recording() {
+        use model::velocity_set::ChamberMode as M;
+        let all = M::MOVING.iter().copied().chain([M::Stop]);
+        for m in all {
+            assert_eq!(ChamberMode::from(m).as_str(), m.name());
+        }
+    }
 
     #[test]
     fn rfc3339_round_trip() {

@@ -6,7 +6,6 @@ use crate::backend::Configuration;
 use bench::recording as rec;
 use model::controller::Controller;
 use model::experiment::Profile;
-use model::velocity_set::ChamberMode;
 
 /// The position experiment.
 pub struct PositionProgram {
@@ -27,19 +26,6 @@ impl PositionProgram {
     }
 }
 
-/// FORMAT.md's spelling of a chamber mode.
-pub(crate) fn chamber_mode(m: ChamberMode) -> rec::ChamberMode {
-    match m {
-        ChamberMode::F0 => rec::ChamberMode::F0,
-        ChamberMode::FB => rec::ChamberMode::FB,
-        ChamberMode::FD => rec::ChamberMode::FD,
-        ChamberMode::B0 => rec::ChamberMode::B0,
-        ChamberMode::BA => rec::ChamberMode::BA,
-        ChamberMode::BC => rec::ChamberMode::BC,
-        ChamberMode::Stop => rec::ChamberMode::Stop,
-    }
-}
-
 /// The `deha.Controller` record of a controller output.
 pub(crate) fn controller_record(out: &model::controller::ControllerOutput) -> rec::Controller {
     rec::Controller {
@@ -50,7 +36,7 @@ pub(crate) fn controller_record(out: &model::controller::ControllerOutput) -> re
         u1: out.u1,
         index: out.index as u32,
         v_sel: out.v_sel,
-        chamber_mode: chamber_mode(out.chamber_mode),
+        chamber_mode: out.chamber_mode.into(),
         pumps: rec::Pumps(out.pumps),
     }
 }

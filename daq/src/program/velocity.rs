@@ -5,7 +5,7 @@
 //! one `phase_start`/`phase_end` window (`data`: experiment, index, nominal velocity,
 //! chamber mode, pumps); the setpoint's `index` is the entry held.
 
-use super::position::{chamber_mode, controller_record};
+use super::position::controller_record;
 use super::{channel, phase_end, phase_start, Clock, Output, Program};
 use crate::backend::Configuration;
 use crate::data;
@@ -163,7 +163,7 @@ impl Program for VelocityOpenLoopProgram {
                     u1: 0.0,
                     index: stop as u32,
                     v_sel: e.velocity,
-                    chamber_mode: chamber_mode(e.chamber_mode),
+                    chamber_mode: e.chamber_mode.into(),
                     pumps: rec::Pumps(e.pumps),
                 });
                 out.setpoint = rec::Setpoint { index: Some(stop as u32), f_l_set: Some(0.0), ..Default::default() };
@@ -198,7 +198,7 @@ impl VelocityOpenLoopProgram {
             u1: e.velocity,
             index: i as u32,
             v_sel: e.velocity,
-            chamber_mode: chamber_mode(e.chamber_mode),
+            chamber_mode: e.chamber_mode.into(),
             pumps: rec::Pumps(e.pumps),
         });
         out.setpoint = rec::Setpoint { index: Some(i as u32), f_l_set: Some(0.0), ..Default::default() };
