@@ -253,3 +253,51 @@ fn friction_standard_errors_are_honest_over_seeds_of_the_daemons_recordings() {
         assert!((0.5..=2.0).contains(&ratio), "{name}: spread/stderr = {ratio:.2}");
     }
 }
+
+#[test]
+fn valve_timing_write_back_recovers_each_truths_delays_and_omega() {
+    // The technician's sequence (rigs/identify-all.sh): flow coefficients into the rig
+    // file, then the valve timings with the bench's volume and flow given. The model's
+    // delay and ω follow from pressure-based times only through the bench's hydraulic
+    // capacitance V/β, so the rig file gets the truth's β here (no experiment of
+    // MODEL.md §7 identifies it; with the documented β the LCU valves' ω come out
+    // 15-25 % low on the UFSC truth).
+    let experiment = "experiments/valve-timing.toml";
+    let ExperimentKind::ValveTiming(exp) = bench::experiment::load(&root().join(experiment)).unwrap().kind else {
+        panic!("{experiment} is a valve-timing experiment");
+    };
+    let volume = SimBackend::timing_setup(exp.flow, exp.bypass_pressure).volume;
+    let dir = tempfile::tempdir().unwrap();
+    for truth in &TRUTHS {
+        let t = truth.load().truth.rig;
+        let rig = dir.path().join(format!("{}.toml", truth.name));
+        let documented = std::fs::read_to_string(root().join("rigs/ufsc-deha.toml")).unwrap();
+        assert!(documented.contains("bulk_modulus = \"1.3e9 Pa\""));
+        let text = documented
+            .replace("virtual_twin = \"virtual/ufsc-deha.toml\"", "")
+            .replace("bulk_modulus = \"1.3e9 Pa\"", &format!("bulk_modulus = {}", t.fluid.bulk_modulus));
+        std::fs::write(&rig, text).unwrap();
+        let open = |f: &Path| Dataset::open(f, Some(&rig)).unwrap();
+        let flow = record(truth, "experiments/flow-coefficient.toml", 1, dir.path());
+        identify::flow::identify(&open(&flow)).unwrap().write_rig(&rig).unwrap();
+        let timing = record(truth, experiment, 1, dir.path());
+        let mut r = identify::timing::identify(&open(&timing)).unwrap();
+        r.bench = identify::timing_match::BenchKnown { volume: Some(volume), flow: Some(exp.flow) };
+        r.write_rig(&rig).unwrap();
+        let written = bench::rigfile::load(&rig).unwrap().rig;
+        for &v in &exp.valves {
+            let (got, want) = (written.valve(v), t.valve(v));
+            for (what, g, w) in [("t_SOD", got.t_sod, want.t_sod), ("t_SCD", got.t_scd, want.t_scd)] {
+                eprintln!("{} {} {what}: {:.3} ms, truth {:.3} ms", truth.name, v.name(), g * 1e3, w * 1e3);
+                assert!((g - w).abs() <= 0.5e-3, "{} {} {what}: {g} against the truth {w}", truth.name, v.name());
+            }
+            for (what, g, w) in
+                [("omega_on", got.omega_on, want.omega_on), ("omega_off", got.omega_off, want.omega_off)]
+            {
+                let e = (g - w) / w;
+                eprintln!("{} {} {what}: {g:.1} rad/s, truth {w:.1} rad/s ({:+.1} %)", truth.name, v.name(), 100.0 * e);
+                assert!(e.abs() <= 0.15, "{} {} {what}: {g} against the truth {w}", truth.name, v.name());
+            }
+        }
+    }
+}
