@@ -487,82 +487,6 @@ pub fn run<B: Plant + ?Sized>(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::backend::calibration::ScanCalibration;
-    use crate::backend::sim::{Fault, SimBackend};
-    use crate::backend::Backend;
-    use crate::program::PositionProgram;
-    use bench::recording::{Attachment, Backend as RecBackend, Recording, RunMetadata, Software};
-    use model::controller::Controller;
-    use model::experiment::Profile;
-    use std::path::Path;
-
-    fn metadata() -> RunMetadata {
-        RunMetadata {
-            operator: "test".into(),
-            started_utc: rec::rfc3339_from_unix_ns(1_700_000_000_000_000_000),
-            host: "test".into(),
-            software: Software { name: "daq".into(), version: "0".into(), git: "none".into() },
-            backend: RecBackend::Sim,
-            seed: Some(3),
-            experiment: "unit".into(),
-            rig: "ufsc-deha".into(),
-            extra: Default::default(),
-        }
-    }
-
-    #[test]
-    fn wire_break_trips_to_the_safe_state_and_the_run_continues() {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-        let rf = bench::rigfile::load(&root.join("rigs/ufsc-deha.toml")).unwrap();
-        let vr = bench::virtual_rig::load(&root.join("rigs/virtual/ufsc-deha.toml")).unwrap();
-        let mut b = SimBackend::new(&vr, 3, 0.05, 0.0).unwrap();
-        let channels = b.capabilities().channels.clone();
-        let p_a = channels.iter().position(|c| c == "p_A").unwrap();
-        b.inject(Fault::WireBreak(p_a));
-        let cal = ScanCalibration::new(&channels, &vr.truth.sensors).unwrap();
-        let mut program = PositionProgram::new(
-            Profile::constant(0.06),
-            Profile::constant(0.0),
-            0.2,
-            Controller::new(&rf.rig, &rf.rig.controller),
-        );
-        program.bind(&channels).unwrap();
-        let ch = Channels {
-            calibration: cal,
-            pressure_limits: channels.iter().map(|c| c.starts_with("p_").then_some(150e5)).collect(),
-            position: channels.iter().position(|c| c == "x"),
-        };
-        let dir = tempfile::tempdir().unwrap();
-        let out = dir.path().join("t.mcap");
-        let mut w =
-            RecordingWriter::create(&out, &metadata(), &[Attachment::toml("rig.toml", rf.text.clone())], &channels)
-                .unwrap();
-        let opts = RunOptions { speed: Speed::Max, safety: Safety::from_rig(&rf.safety) };
-        let report = run(&mut b, &mut program, &ch, &opts, &mut w, &RunControl::default(), Vec::new());
-        w.finish().unwrap();
-        assert_eq!(report.samples, 200);
-        assert_eq!(report.trips.len(), 1, "{:?}", report.trips);
-        assert_eq!(report.trips[0].name, "sensor_fault");
-        assert_eq!(report.trips[0].t, 0.0);
-        let rec = Recording::open(&out).unwrap();
-        assert_eq!(rec.command.len(), 200);
-        let mode = rec.command.text("mode").unwrap();
-        assert!(mode.iter().all(|m| m == Some("safe")));
-        for v in rec::VALVES {
-            assert!(rec.command.require(v).unwrap().iter().all(|&c| c == 0.0), "{v}");
-        }
-        let trip = rec.events.iter().find(|e| e.kind == EventKind::Trip).unwrap();
-        assert_eq!(trip.data.get("channel").and_then(|c| c.as_str()), Some("p_A"));
-        // The broken channel is absent from the samples, never NaN or 0.
-        assert!(rec.sensors.f64("p_A").is_none_or(|c| c.iter().all(|v| v.is_nan())));
-    }
-}
-
-/// Safety: every trip condition injected through the virtual rig's fault hooks puts
-/// the bench in the safe state in the tick that detects it, and is logged.
-#[cfg(test)]
 mod safety_tests {
     use super::*;
     use crate::backend::calibration::ScanCalibration;
@@ -725,6 +649,33 @@ mod safety_tests {
         let (rf, _) = rigs();
         let vs = VelocitySet::from_rig(&rf.rig);
         vs.entries.iter().find(|e| e.chamber_mode == ChamberMode::F0 && e.pumps == 0b111).unwrap().valve_commands()
+    }
+
+    #[test]
+    fn wire_break_trips_to_the_safe_state_and_the_run_continues() {
+        let (rf, vr) = rigs();
+        let p_a = SimBackend::new(vr, 1, 0.05, 0.0).unwrap().capabilities().channel("p_A").unwrap();
+        let mut program = PositionProgram::new(
+            Profile::constant(0.06),
+            Profile::constant(0.0),
+            0.2,
+            Controller::new(&rf.rig, &rf.rig.controller),
+        );
+        let (report, rec) = run_with(&mut program, &[Fault::WireBreak(p_a)], 0, 0.05);
+        assert_eq!(report.samples, 200);
+        assert_eq!(report.trips.len(), 1, "{:?}", report.trips);
+        assert_eq!(report.trips[0].name, "sensor_fault");
+        assert_eq!(report.trips[0].t, 0.0);
+        assert_eq!(rec.command.len(), 200);
+        let mode = rec.command.text("mode").unwrap();
+        assert!(mode.iter().all(|m| m == Some("safe")));
+        for v in rec::VALVES {
+            assert!(rec.command.require(v).unwrap().iter().all(|&c| c == 0.0), "{v}");
+        }
+        let trip = rec.events.iter().find(|e| e.kind == EventKind::Trip).unwrap();
+        assert_eq!(trip.data.get("channel").and_then(|c| c.as_str()), Some("p_A"));
+        // The broken channel is absent from the samples, never NaN or 0.
+        assert!(rec.sensors.f64("p_A").is_none_or(|c| c.iter().all(|v| v.is_nan())));
     }
 
     #[test]
