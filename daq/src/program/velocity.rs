@@ -152,21 +152,7 @@ impl Program for VelocityOpenLoopProgram {
             }
             Step::Hold { entry } => self.hold_tick(t, entry, x, out),
             Step::Rest { entry } => {
-                let stop = self.set.stop_index();
-                out.commands = self.controller.step_index(t, stop);
-                let e = &self.set.entries[stop];
-                out.controller = Some(rec::Controller {
-                    seq: 0,
-                    t: 0.0,
-                    x_ref: x,
-                    e: 0.0,
-                    u1: 0.0,
-                    index: stop as u32,
-                    v_sel: e.velocity,
-                    chamber_mode: e.chamber_mode.into(),
-                    pumps: rec::Pumps(e.pumps),
-                });
-                out.setpoint = rec::Setpoint { index: Some(stop as u32), f_l_set: Some(0.0), ..Default::default() };
+                self.hold_entry(t, self.set.stop_index(), x, 0.0, out);
                 if self.clock.elapsed(t) >= self.s.rest {
                     self.clock.restart(t);
                     if entry + 1 < self.indices.len() {
@@ -186,8 +172,9 @@ impl Program for VelocityOpenLoopProgram {
 }
 
 impl VelocityOpenLoopProgram {
-    fn hold_tick(&mut self, t: f64, entry: usize, x: f64, out: &mut Output) {
-        let i = self.indices[entry];
+    /// Velocity-set entry `i` held open loop this tick: its valve commands, and the
+    /// controller and setpoint records that say so (`u1` = the velocity asked of it).
+    fn hold_entry(&mut self, t: f64, i: usize, x: f64, u1: f64, out: &mut Output) {
         out.commands = self.controller.step_index(t, i);
         let e = &self.set.entries[i];
         out.controller = Some(rec::Controller {
@@ -195,14 +182,20 @@ impl VelocityOpenLoopProgram {
             t: 0.0,
             x_ref: x,
             e: 0.0,
-            u1: e.velocity,
+            u1,
             index: i as u32,
             v_sel: e.velocity,
             chamber_mode: e.chamber_mode.into(),
             pumps: rec::Pumps(e.pumps),
         });
         out.setpoint = rec::Setpoint { index: Some(i as u32), f_l_set: Some(0.0), ..Default::default() };
-        let past_end = if e.velocity >= 0.0 { x >= self.s.travel.1 } else { x <= self.s.travel.0 };
+    }
+
+    fn hold_tick(&mut self, t: f64, entry: usize, x: f64, out: &mut Output) {
+        let i = self.indices[entry];
+        let v = self.set.entries[i].velocity;
+        self.hold_entry(t, i, x, v, out);
+        let past_end = if v >= 0.0 { x >= self.s.travel.1 } else { x <= self.s.travel.0 };
         if self.clock.elapsed(t) >= self.s.hold || past_end {
             out.events.push(phase_end(t, "velocity", self.window_data(entry)));
             self.step = Step::Rest { entry };
