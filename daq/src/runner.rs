@@ -19,7 +19,9 @@
 //!
 //! Nothing is allocated per tick except events: buffers are sized before the loop.
 //! [`Speed::Realtime`] paces against absolute deadlines (start + k·period) and counts
-//! overruns; a late tick is late, never skipped (the time base is the tick count).
+//! overruns; a late tick is late, never skipped (the time base is the tick count). A
+//! scan the backend marks late (`Scan::late`: the hardware scan clock ran ahead of the
+//! loop) is an overrun at any speed.
 //! [`Speed::Max`] runs as fast as the backend allows (it waits for the logger
 //! instead of dropping samples).
 
@@ -56,7 +58,8 @@ impl Speed {
 pub struct Safety {
     /// Soft position limits (x_min, x_max) [m].
     pub soft_limits: (f64, f64),
-    /// Consecutive overruns (realtime) that trip the bench.
+    /// Consecutive overruns (late ticks at realtime, late scans on any backend) that
+    /// trip the bench.
     pub overrun_limit: u32,
 }
 
@@ -305,7 +308,7 @@ pub fn run<B: Plant + ?Sized>(
     let speed = options.speed;
     let safety = options.safety;
 
-    let mut scan = Scan { index: 0, raw: Vec::with_capacity(n_ch) };
+    let mut scan = Scan { index: 0, raw: Vec::with_capacity(n_ch), late: false };
     let mut cal = Vec::with_capacity(n_ch);
     let mut values = vec![f64::NAN; n_ch];
     let mut periods: Vec<u32> = Vec::with_capacity(max_ticks.min(100_000_000) as usize);
@@ -435,7 +438,7 @@ pub fn run<B: Plant + ?Sized>(
         samples = k + 1;
         control.ticks.store(samples, Ordering::Relaxed);
 
-        if speed == Speed::Realtime && Instant::now() > start + Duration::from_secs_f64(t + period) {
+        if scan.late || (speed == Speed::Realtime && Instant::now() > start + Duration::from_secs_f64(t + period)) {
             overruns += 1;
             second_overruns += 1;
             consecutive_overruns += 1;
@@ -564,6 +567,19 @@ mod safety_tests {
         x0: f64,
         pump_limit: Option<f64>,
     ) -> (RunReport, Recording) {
+        run_injected(program, faults, at, x0, pump_limit, false)
+    }
+
+    /// As [`run_limited`]; with `late`, every scan from tick `at` on is marked late, as
+    /// a hardware backend marks the scans of a loop behind the scan clock.
+    fn run_injected(
+        program: &mut dyn Program,
+        faults: &[Fault],
+        at: u64,
+        x0: f64,
+        pump_limit: Option<f64>,
+        late: bool,
+    ) -> (RunReport, Recording) {
         let (rf, vr) = rigs();
         let mut safety = rf.safety;
         if let Some(l) = pump_limit {
@@ -592,6 +608,7 @@ mod safety_tests {
             faults: &'a [Fault],
             at: u64,
             k: u64,
+            late: bool,
         }
         impl Backend for Injecting<'_> {
             fn capabilities(&self) -> &crate::backend::Capabilities {
@@ -604,7 +621,9 @@ mod safety_tests {
                     }
                 }
                 self.k += 1;
-                self.b.read_scan(scan)
+                self.b.read_scan(scan)?;
+                scan.late = self.late && self.k > self.at;
+                Ok(())
             }
             fn write_command(&mut self, cmd: &[bool; 11]) -> Result<(), BackendError> {
                 self.b.write_command(cmd)
@@ -618,7 +637,7 @@ mod safety_tests {
                 self.b.set_apparatus(a)
             }
         }
-        let mut inj = Injecting { b: &mut b, faults, at, k: 0 };
+        let mut inj = Injecting { b: &mut b, faults, at, k: 0, late };
         let report = run(&mut inj, program, &ch, &opts, &mut w, &RunControl::default(), Vec::new());
         w.finish().unwrap();
         let rec = Recording::open(&out).unwrap();
@@ -693,6 +712,25 @@ mod safety_tests {
         let k = assert_tripped_safely(&report, &rec, "sensor_fault");
         assert_eq!(k, 200, "detected in the first faulty sample");
         assert_eq!(report.samples, 200 + 500, "the run records the safe state for AFTER_TRIP, then ends");
+    }
+
+    #[test]
+    fn late_scans_trip_as_overruns_at_any_speed() {
+        // A hardware backend behind its scan clock marks the scans late; the loop runs
+        // at Speed::Max there, and the rig's overrun limit (100) still trips it.
+        let (rf, _) = rigs();
+        let mut p = PositionProgram::new(
+            Profile::constant(0.1),
+            Profile::constant(0.0),
+            1.0,
+            Controller::new(&rf.rig, &rf.rig.controller),
+        );
+        let (report, rec) = run_injected(&mut p, &[], 100, 0.1, None, true);
+        let k = assert_tripped_safely(&report, &rec, "overrun");
+        // More than the limit in a row (ticks 100..=200 are late), tripped by the next tick
+        // as a late realtime tick is.
+        assert_eq!(k, 100 + rf.safety.overrun_limit as u64 + 1);
+        assert!(report.overruns > rf.safety.overrun_limit as u64, "counted: {}", report.overruns);
     }
 
     #[test]

@@ -6,8 +6,9 @@
 //!   with `Speed::Max`: a software timer on top would only add jitter); the sample
 //!   index counts scans, not wall-clock time.
 //! - Overruns: when more than [`BACKLOG_LIMIT`] scans wait in the card's buffer the
-//!   loop is behind the scan clock: [`Health::Degraded`], and a buffer overflow fails
-//!   the backend.
+//!   loop is behind the scan clock: the scan is marked late (the loop counts it as an
+//!   overrun and trips after the rig's `overrun_limit` in a row) and the health is
+//!   [`Health::Degraded`]; a buffer overflow fails the backend.
 //! - Raw values: the card measures volts; the rig's channel map
 //!   ([`bench::rigfile::HardwareMap`]) turns them into the scan's raw values (mA across a
 //!   shunt, V directly, trimmed), and [`scan_calibration`] into SI with the rig's
@@ -142,7 +143,7 @@ pub struct HardwareBackend<A: AnalogInput = Box<dyn AnalogInput + Send>, B: CanB
     caps: Capabilities,
     volts: Vec<f64>,
     next_index: u64,
-    degraded: Option<String>,
+    backlog: u32,
     failed: Option<String>,
 }
 
@@ -175,7 +176,7 @@ impl<A: AnalogInput, B: CanBus> HardwareBackend<A, B> {
             map: map.clone(),
             caps,
             next_index: 0,
-            degraded: None,
+            backlog: 0,
             failed,
         }
     }
@@ -204,8 +205,8 @@ impl<A: AnalogInput, B: CanBus> Backend for HardwareBackend<A, B> {
             Ok(i) => i,
             Err(m) => return Err(self.fail(format!("DAQ card: {m}"))),
         };
-        self.degraded = (info.backlog > BACKLOG_LIMIT)
-            .then(|| format!("overrun: the loop is {} scans behind the scan clock", info.backlog));
+        self.backlog = info.backlog;
+        scan.late = info.backlog > BACKLOG_LIMIT;
         scan.index = self.next_index;
         scan.raw.clear();
         scan.raw.extend(self.map.channels.iter().zip(&self.volts).map(|(c, &v)| c.raw_from_volts(v)));
@@ -224,10 +225,12 @@ impl<A: AnalogInput, B: CanBus> Backend for HardwareBackend<A, B> {
     }
 
     fn health(&self) -> Health {
-        match (&self.failed, &self.degraded) {
-            (Some(m), _) => Health::Failed(m.clone()),
-            (None, Some(m)) => Health::Degraded(m.clone()),
-            (None, None) => Health::Ok,
+        match &self.failed {
+            Some(m) => Health::Failed(m.clone()),
+            None if self.backlog > BACKLOG_LIMIT => {
+                Health::Degraded(format!("overrun: the loop is {} scans behind the scan clock", self.backlog))
+            }
+            None => Health::Ok,
         }
     }
 }
@@ -408,6 +411,7 @@ mod tests {
         let mut b = HardwareBackend::new(&hw, adc, BoosterClient::new(bus.endpoint(), settings));
         let mut scan = Scan::default();
         b.read_scan(&mut scan).unwrap();
+        assert!(scan.late, "a scan that waited behind 5 others is late");
         assert!(matches!(b.health(), Health::Degraded(m) if m.contains("5 scans behind")));
         emu.lock().board_mut(0).unwrap().inject(BoardFault::ShortCircuit(1));
         let mut cmd = [false; VALVES];

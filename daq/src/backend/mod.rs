@@ -44,6 +44,10 @@ pub struct Scan {
     pub index: u64,
     /// Raw values in channel order (mA for current loops, V for voltage outputs).
     pub raw: Vec<f64>,
+    /// The backend's clock ran ahead of the loop: this scan waited for it (a
+    /// hardware backlog). The loop counts it as an overrun, as a late tick at
+    /// `--speed realtime`.
+    pub late: bool,
 }
 
 /// State of a backend as it reports it.
