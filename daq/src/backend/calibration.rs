@@ -47,6 +47,10 @@ pub struct Calibration {
     pub min: f64,
     /// SI value at the high end (20 mA / 10 V).
     pub max: f64,
+    /// [`Calibration::decimal_exponent`] and 10^|exponent|, from `min` and `max` once
+    /// (every value of every tick is rounded with them).
+    exponent: i32,
+    scale: f64,
 }
 
 /// Lower wire-break threshold of a current loop [mA].
@@ -58,7 +62,9 @@ impl Calibration {
     /// Calibration from the rig file's sensor entry (needs its `signal`).
     pub fn from_spec(spec: &SensorSpec) -> Result<Calibration, NoSignal> {
         let signal = spec.signal.ok_or_else(|| NoSignal { name: spec.name.clone() })?;
-        Ok(Calibration { name: spec.name.clone(), signal, min: spec.min, max: spec.max })
+        let exponent = ((spec.max - spec.min) / 65536.0).log10().floor() as i32;
+        let scale = 10f64.powi(exponent.abs());
+        Ok(Calibration { name: spec.name.clone(), signal, min: spec.min, max: spec.max, exponent, scale })
     }
 
     /// Raw value (mA or V) → SI value, or the fault the raw value indicates.
@@ -91,18 +97,16 @@ impl Calibration {
     /// Finer digits are below the resolution: dropping them loses nothing and makes
     /// the recordings compress several times better.
     pub fn decimal_exponent(&self) -> i32 {
-        ((self.max - self.min) / 65536.0).log10().floor() as i32
+        self.exponent
     }
 
     /// `v` rounded to [`Calibration::decimal_exponent`] (exact decimal, so the
     /// recording prints it short).
     pub fn round(&self, v: f64) -> f64 {
-        let e = self.decimal_exponent();
-        if e < 0 {
-            let k = 10f64.powi(-e);
+        let k = self.scale;
+        if self.exponent < 0 {
             (v * k).round() / k
         } else {
-            let k = 10f64.powi(e);
             (v / k).round() * k
         }
     }
