@@ -38,6 +38,8 @@ pub struct VelocityOpenLoopProgram {
     /// The entries held, in order (default: every moving entry).
     indices: Vec<usize>,
     set: VelocitySet,
+    /// The set's stop entry (held between entries).
+    stop: usize,
     controller: Controller,
     step: Step,
     clock: Clock,
@@ -57,7 +59,18 @@ impl VelocityOpenLoopProgram {
         let indices =
             s.indices.clone().unwrap_or_else(|| set.entries.iter().filter(|e| !e.is_stop()).map(|e| e.index).collect());
         let step = if indices.is_empty() { Step::Done } else { Step::Return { entry: 0, settled_since: None } };
-        VelocityOpenLoopProgram { s, indices, set, controller, step, clock: Clock::default(), x: 0, x_last: f64::NAN }
+        let stop = set.stop_index();
+        VelocityOpenLoopProgram {
+            s,
+            indices,
+            set,
+            stop,
+            controller,
+            step,
+            clock: Clock::default(),
+            x: 0,
+            x_last: f64::NAN,
+        }
     }
 
     fn start_of(&self, entry: usize) -> f64 {
@@ -152,7 +165,7 @@ impl Program for VelocityOpenLoopProgram {
             }
             Step::Hold { entry } => self.hold_tick(t, entry, x, out),
             Step::Rest { entry } => {
-                self.hold_entry(t, self.set.stop_index(), x, 0.0, out);
+                self.hold_entry(t, self.stop, x, 0.0, out);
                 if self.clock.elapsed(t) >= self.s.rest {
                     self.clock.restart(t);
                     if entry + 1 < self.indices.len() {
