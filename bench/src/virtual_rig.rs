@@ -60,17 +60,6 @@ impl SensorModel {
         raw_range(self.signal)
     }
 
-    /// Coefficient `a = exp(−dt/τ)` of the exact discretisation of the first-order
-    /// lag over a step `dt` (`s₁ = y + a·(s₀ − y)` for an input `y` held over the
-    /// step); 0 for an instantaneous sensor.
-    pub fn lag_coefficient(&self, dt: f64) -> f64 {
-        if self.response_time > 0.0 {
-            (-dt / self.response_time).exp()
-        } else {
-            0.0
-        }
-    }
-
     /// SI value → electrical value in raw units (linear over the measuring range;
     /// not saturated, not quantised).
     pub fn to_raw(&self, si: f64) -> f64 {
@@ -476,21 +465,6 @@ mod tests {
         let x = vr.sensor("x").unwrap();
         assert!((x.to_raw(0.05) - 2.5).abs() < 1e-12);
         assert!((x.quantisation_step() - 10.0 / 65536.0).abs() < 1e-15);
-    }
-
-    #[test]
-    fn first_order_lag_reaches_63_percent_at_tau() {
-        let vr = load(&repo_file("rigs/virtual/ufsc-deha.toml")).unwrap();
-        let mut m = vr.sensor("p_1").unwrap().clone();
-        m.response_time = 0.010;
-        let a = m.lag_coefficient(0.001);
-        let mut s = 0.0;
-        for _ in 0..10 {
-            s = 1.0 + a * (s - 1.0);
-        }
-        assert!((s - (1.0 - (-1.0f64).exp())).abs() < 1e-12, "{s}");
-        m.response_time = 0.0;
-        assert_eq!(m.lag_coefficient(0.001), 0.0);
     }
 
     #[test]

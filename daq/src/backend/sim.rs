@@ -139,8 +139,6 @@ const LEAKAGE_BENCH: LeakageBenchSetup = LeakageBenchSetup { volume: 2e-5, valve
 pub struct SensorChain {
     /// The sensor model.
     pub model: SensorModel,
-    /// Sample period [s].
-    dt: f64,
     /// Last (time, true input, output) of the lag.
     state: Option<(f64, f64, f64)>,
     noise: Normal<f64>,
@@ -149,15 +147,14 @@ pub struct SensorChain {
 }
 
 impl SensorChain {
-    /// Chain for a model, sampled every `dt`; the interference phases are drawn from
-    /// `rng`.
-    pub fn new(model: SensorModel, dt: f64, rng: &mut ChaCha8Rng) -> Result<SensorChain, BackendError> {
+    /// Chain for a model; the interference phases are drawn from `rng`.
+    pub fn new(model: SensorModel, rng: &mut ChaCha8Rng) -> Result<SensorChain, BackendError> {
         let noise = Normal::new(0.0, model.noise)
             .map_err(|e| BackendError::BadSensor { channel: model.spec.name.clone(), reason: format!("noise: {e}") })?;
         let phase = Uniform::new(0.0, TAU).expect("valid range");
         let phase_mains = phase.sample(rng);
         let phase_inverter = phase.sample(rng);
-        Ok(SensorChain { dt, model, state: None, noise, phase_mains, phase_inverter })
+        Ok(SensorChain { model, state: None, noise, phase_mains, phase_inverter })
     }
 
     /// Whether the sensor has a first-order response (then it is worth following the
@@ -192,12 +189,6 @@ impl SensorChain {
         s
     }
 
-    /// [`SensorChain::follow`] one sample period after the previous point.
-    pub fn respond(&mut self, y: f64) -> f64 {
-        let t = self.state.map_or(0.0, |s| s.0 + self.dt);
-        self.follow(y, t)
-    }
-
     /// One raw sample (mA or V) for the true value `y` (SI) at time `t`.
     pub fn sample(&mut self, y: f64, t: f64, rng: &mut ChaCha8Rng) -> f64 {
         let s = self.follow(y, t);
@@ -229,7 +220,9 @@ pub struct SimBackend {
     applied: [bool; 11],
     faults: Vec<Fault>,
     failed: Option<String>,
-    pump_speed: f64,
+    /// Some sensor has a first-order response: the model is then advanced one solver
+    /// step at a time so those sensors follow it ([`SensorChain::follow`]).
+    lagged: bool,
 }
 
 impl SimBackend {
@@ -248,22 +241,25 @@ impl SimBackend {
         f_load: f64,
         opts: SolverOptions,
     ) -> Result<SimBackend, BackendError> {
-        let mut b = Self::build(vr, seed, Family::Deha, opts)?;
-        b.circuit = Circuit::Deha(Box::new(DehaBench::new(&b.rig, x0, f_load, opts)));
-        Ok(b)
+        Self::build(vr, seed, Configuration::Deha, x0, f_load, opts)
     }
 
     /// Backend for a virtual rig plumbed as `config` (an identification bench, MODEL.md
     /// §7, or the DEHA), rod at `x0` where the bench has one. The scan has the
     /// channels of the configuration's [`Family`] that the virtual rig fits.
     pub fn configured(vr: &VirtualRig, seed: u64, config: Configuration, x0: f64) -> Result<SimBackend, BackendError> {
-        let opts = SolverOptions::default();
-        let mut b = Self::build(vr, seed, config.family(), opts)?;
-        b.circuit = b.circuit_for(config, x0);
-        Ok(b)
+        Self::build(vr, seed, config, x0, 0.0, SolverOptions::default())
     }
 
-    fn build(vr: &VirtualRig, seed: u64, family: Family, opts: SolverOptions) -> Result<SimBackend, BackendError> {
+    fn build(
+        vr: &VirtualRig,
+        seed: u64,
+        config: Configuration,
+        x0: f64,
+        f_load: f64,
+        opts: SolverOptions,
+    ) -> Result<SimBackend, BackendError> {
+        let family = config.family();
         let rig = vr.truth.rig.clone();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut chains = Vec::with_capacity(vr.sensors.len());
@@ -278,16 +274,12 @@ impl SimBackend {
             let src = Source::of(&m.spec.name)
                 .ok_or_else(|| BackendError::UnsupportedChannel { backend: "sim", channel: m.spec.name.clone() })?;
             sources.push(src);
-            chains.push(SensorChain::new(m.clone(), PERIOD, &mut rng)?);
+            chains.push(SensorChain::new(m.clone(), &mut rng)?);
             channels.push(m.spec.name.clone());
         }
         let caps = Capabilities { channels, valves: [true; 11], period: PERIOD };
-        let pump_speed = rig.pump.speed;
-        // Placeholder circuit, replaced by the caller.
-        let circuit = Circuit::Timing(
-            Box::new(TimingBench::new(&rig, Valve::PA, Self::timing_setup(1e-6, 1e5), opts)),
-            Valve::PA,
-        );
+        let circuit = Self::circuit_for(&rig, opts, config, x0, f_load);
+        let lagged = chains.iter().any(SensorChain::lags);
         Ok(SimBackend {
             circuit,
             t0: 0.0,
@@ -303,7 +295,7 @@ impl SimBackend {
             applied: [false; 11],
             faults: Vec::new(),
             failed: None,
-            pump_speed,
+            lagged,
         })
     }
 
@@ -319,10 +311,9 @@ impl SimBackend {
         }
     }
 
-    fn circuit_for(&self, config: Configuration, x0: f64) -> Circuit {
-        let (rig, opts) = (&self.rig, self.opts);
+    fn circuit_for(rig: &model::Rig, opts: SolverOptions, config: Configuration, x0: f64, f_load: f64) -> Circuit {
         match config {
-            Configuration::Deha => Circuit::Deha(Box::new(DehaBench::new(rig, x0, 0.0, opts))),
+            Configuration::Deha => Circuit::Deha(Box::new(DehaBench::new(rig, x0, f_load, opts))),
             Configuration::FrictionMap { supply_k } => {
                 Circuit::Friction(Box::new(FrictionBench::new(rig, FrictionBenchSetup { supply_k }, x0, 0.0, opts)))
             }
@@ -416,7 +407,6 @@ impl SimBackend {
     /// transmitters following the true values at every step ([`SensorChain::follow`]).
     fn advance(&mut self, t: f64) -> Result<(), model::solver::SolverError> {
         let local = t - self.t0;
-        let lagged = self.chains.iter().any(SensorChain::lags);
         loop {
             let (integ, net) = match &mut self.circuit {
                 Circuit::Deha(b) => (&mut b.integ, &mut b.net),
@@ -425,7 +415,7 @@ impl SimBackend {
                 Circuit::Timing(b, _) => (&mut b.integ, &mut b.net),
                 Circuit::Leakage(b, _) => (&mut b.integ, &mut b.net),
             };
-            if !lagged {
+            if !self.lagged {
                 return integ.advance(net, local);
             }
             if integ.t >= local {
@@ -446,7 +436,7 @@ impl SimBackend {
     }
 
     fn truth(&self) -> Truth {
-        let mut s = Truth { pump_speed: self.pump_speed, ..Truth::default() };
+        let mut s = Truth { pump_speed: self.rig.pump.speed, ..Truth::default() };
         match &self.circuit {
             Circuit::Deha(b) => {
                 let d = b.state();
@@ -524,7 +514,7 @@ impl Plant for SimBackend {
         }
         let t = self.now();
         let x0 = self.truth().x;
-        self.circuit = self.circuit_for(c, x0);
+        self.circuit = Self::circuit_for(&self.rig, self.opts, c, x0, 0.0);
         self.t0 = t;
         self.apply_command();
         Ok(())
@@ -647,7 +637,7 @@ mod tests {
         let sigma = m.noise;
         let cal = Calibration::from_spec(&m.spec).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(7);
-        let mut ch = SensorChain::new(m, PERIOD, &mut rng).unwrap();
+        let mut ch = SensorChain::new(m, &mut rng).unwrap();
         let n = 20_000;
         let y = 50e5;
         let xs: Vec<f64> = (0..n).map(|k| cal.to_si(ch.sample(y, k as f64 * PERIOD, &mut rng)).unwrap()).collect();
@@ -663,12 +653,12 @@ mod tests {
         m.noise = 0.0;
         m.response_time = 0.005;
         let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let mut ch = SensorChain::new(m, PERIOD, &mut rng).unwrap();
-        ch.respond(0.0);
+        let mut ch = SensorChain::new(m, &mut rng).unwrap();
+        ch.follow(0.0, 0.0);
         // Sampled, the step is a ramp over the first period, then constant: the
         // continuous lag's answer is U·(1 − (τ/dt)(e^{dt/τ} − 1)·e^{−t/τ}) for t ≥ dt.
         let (u, tau) = (100e5, 0.005);
-        let ys: Vec<f64> = (0..5).map(|_| ch.respond(u)).collect();
+        let ys: Vec<f64> = (1..=5).map(|k| ch.follow(u, k as f64 * PERIOD)).collect();
         for (k, y) in ys.iter().enumerate() {
             let t = (k + 1) as f64 * PERIOD;
             let want = u * (1.0 - tau / PERIOD * ((PERIOD / tau).exp() - 1.0) * (-t / tau).exp());
@@ -690,8 +680,8 @@ mod tests {
         let (amp, w, tau) = (10e5, TAU * 100.0, 0.001);
         let u = |t: f64| amp * (w * t).sin();
         let want = |t: f64| amp / (1.0 + (w * tau).powi(2)).sqrt() * (w * t - (w * tau).atan()).sin();
-        let mut fine = SensorChain::new(m.clone(), PERIOD, &mut rng).unwrap();
-        let mut coarse = SensorChain::new(m, PERIOD, &mut rng).unwrap();
+        let mut fine = SensorChain::new(m.clone(), &mut rng).unwrap();
+        let mut coarse = SensorChain::new(m, &mut rng).unwrap();
         let (mut worst_fine, mut worst_coarse) = (0.0f64, 0.0f64);
         for k in 0..100 {
             let t = k as f64 * PERIOD;
@@ -717,11 +707,11 @@ mod tests {
         m.noise = 0.0;
         m.response_time = 0.001;
         let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let mut ch = SensorChain::new(m, PERIOD, &mut rng).unwrap();
+        let mut ch = SensorChain::new(m, &mut rng).unwrap();
         let r = 1e8; // Pa/s
         let mut last = 0.0;
         for k in 0..40 {
-            last = ch.respond(r * k as f64 * PERIOD);
+            last = ch.follow(r * k as f64 * PERIOD, k as f64 * PERIOD);
         }
         // Continuous first-order lag of a ramp, after the transient: r·(t − τ).
         let want = r * (39.0 * PERIOD - 0.001);
@@ -736,7 +726,7 @@ mod tests {
         let step = m.quantisation_step();
         assert!((step - 16.0 / 65536.0).abs() < 1e-15);
         let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let mut ch = SensorChain::new(m, PERIOD, &mut rng).unwrap();
+        let mut ch = SensorChain::new(m, &mut rng).unwrap();
         // A slow ramp over a few steps: outputs are on the grid, adjacent levels
         // differ by exactly one step.
         let per_pa = 16.0 / 250e5;
