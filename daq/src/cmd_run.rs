@@ -400,18 +400,12 @@ pub fn execute(
     let handle = std::thread::Builder::new()
         .name("daq-loop".into())
         .spawn(move || {
-            let notes: Vec<rec::Event> = if realtime {
-                daq::realtime::request_for_current_thread().iter().map(|o| o.event()).collect()
-            } else {
-                Vec::new()
-            };
-            let refused: Vec<String> = notes
+            let outcomes = if realtime { daq::realtime::request_for_current_thread() } else { Vec::new() };
+            let refused: Vec<String> = outcomes
                 .iter()
-                .filter(|e| e.kind == rec::EventKind::Warning)
-                .map(|e| {
-                    format!("{} refused ({})", e.name, e.data.get("reason").and_then(|r| r.as_str()).unwrap_or(""))
-                })
+                .filter_map(|o| o.result.as_ref().err().map(|why| format!("{} refused ({why})", o.what)))
                 .collect();
+            let notes: Vec<rec::Event> = outcomes.iter().map(|o| o.event()).collect();
             let report =
                 runner::run(backend.as_mut(), program.as_mut(), &channels, &options, &mut writer, &loop_control, notes);
             (report, writer, refused)

@@ -140,7 +140,7 @@ impl AnalogInput for ComediInput {
             match self.dev.read(&mut self.buf[self.filled..]) {
                 Ok(0) => return Err("the acquisition stopped (end of data)".into()),
                 Ok(n) => self.filled += n,
-                Err(e) if e.raw_os_error() == Some(libc_epipe()) => {
+                Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {
                     return Err("buffer overflow: the loop fell behind the scan clock and samples were lost".into())
                 }
                 Err(e) => return Err(format!("read: {e}")),
@@ -162,11 +162,6 @@ impl Drop for ComediInput {
             let _ = self.dev.cancel(self.subdevice);
         }
     }
-}
-
-/// `EPIPE`, what a Comedi read returns after a buffer overflow.
-const fn libc_epipe() -> i32 {
-    32
 }
 
 #[cfg(test)]
