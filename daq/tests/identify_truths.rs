@@ -15,12 +15,13 @@ use identify::input::Dataset;
 use model::circuits::timing_bench::TimingBench;
 use model::rig::{PumpLeakage, Rig, Valve};
 use model::solver::SolverOptions;
-use serde_json::Value;
-use std::path::{Path, PathBuf};
+mod common;
 
-fn root() -> &'static Path {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
-}
+use common::{daq, ufsc, workspace_root as root};
+use serde_json::Value;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, OnceLock};
 
 /// One truth: its virtual-rig file and the friction map suited to its breakaway force.
 struct Truth {
@@ -45,11 +46,12 @@ impl Truth {
     }
 }
 
-/// `daq run` of `experiment` on the truth's virtual rig with `seed`; the recording.
-fn record(truth: &Truth, experiment: &str, seed: u64, dir: &Path) -> PathBuf {
+/// `daq run` of `experiment` on the truth's virtual rig with `seed`, into `dir`.
+fn record_into(truth: &Truth, experiment: &str, seed: u64, dir: &Path) -> PathBuf {
     let stem = Path::new(experiment).file_stem().unwrap().to_string_lossy();
     let out = dir.join(format!("{}-{stem}-{seed}.mcap", truth.name));
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_daq"))
+    let _ = std::fs::remove_file(&out); // a recording is never overwritten
+    let o = daq()
         .current_dir(root())
         .args(["run", "--rig", "rigs/ufsc-deha.toml", "--virtual-rig", truth.virtual_rig, "--experiment", experiment])
         .arg("--out")
@@ -61,9 +63,26 @@ fn record(truth: &Truth, experiment: &str, seed: u64, dir: &Path) -> PathBuf {
     out
 }
 
+/// The recording of `experiment` on the truth with `seed`, made once per test run and
+/// shared by the tests that need it (in cargo's temporary directory for this test).
+fn recording(truth: &Truth, experiment: &str, seed: u64) -> PathBuf {
+    type Made = HashMap<(&'static str, String, u64), Arc<OnceLock<PathBuf>>>;
+    static MADE: OnceLock<Mutex<Made>> = OnceLock::new();
+    let slot = {
+        let mut made = MADE.get_or_init(Default::default).lock().unwrap();
+        Arc::clone(made.entry((truth.name, experiment.to_string(), seed)).or_default())
+    };
+    slot.get_or_init(|| {
+        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("identify_truths");
+        std::fs::create_dir_all(&dir).unwrap();
+        record_into(truth, experiment, seed, &dir)
+    })
+    .clone()
+}
+
 /// The tool's JSON report on `path` (the documented rig gives areas and geometry).
 fn dataset(path: &Path) -> Dataset {
-    Dataset::open(path, Some(&root().join("rigs/ufsc-deha.toml"))).unwrap()
+    Dataset::open(path, Some(&ufsc())).unwrap()
 }
 
 fn within(what: &str, got: &Value, want: f64, rel: f64) {
@@ -75,11 +94,10 @@ fn within(what: &str, got: &Value, want: f64, rel: f64) {
 
 #[test]
 fn friction_for_two_truths_and_two_seeds() {
-    let dir = tempfile::tempdir().unwrap();
     for truth in &TRUTHS {
         let t = truth.load().truth.rig;
         for seed in SEEDS {
-            let f = record(truth, truth.friction_map, seed, dir.path());
+            let f = recording(truth, truth.friction_map, seed);
             let r = identify::friction::identify(&dataset(&f), &Default::default()).unwrap();
             for w in &r.warnings {
                 eprintln!("{} seed {seed}: warning: {w}", truth.name);
@@ -99,11 +117,10 @@ fn friction_for_two_truths_and_two_seeds() {
 
 #[test]
 fn flow_coefficients_for_two_truths_and_two_seeds() {
-    let dir = tempfile::tempdir().unwrap();
     for truth in &TRUTHS {
         let t = truth.load().truth.rig;
         for seed in SEEDS {
-            let f = record(truth, "experiments/flow-coefficient.toml", seed, dir.path());
+            let f = recording(truth, "experiments/flow-coefficient.toml", seed);
             let j = identify::flow::identify(&dataset(&f)).unwrap().to_json();
             for v in Valve::ALL {
                 for (forward, key) in [(true, "k_v_12"), (false, "k_v_21")] {
@@ -118,11 +135,10 @@ fn flow_coefficients_for_two_truths_and_two_seeds() {
 
 #[test]
 fn pump_displacement_and_leakage_for_two_truths_and_two_seeds() {
-    let dir = tempfile::tempdir().unwrap();
     for truth in &TRUTHS {
         let t = truth.load().truth.rig;
         for seed in SEEDS {
-            let f = record(truth, "experiments/pump-leakage.toml", seed, dir.path());
+            let f = recording(truth, "experiments/pump-leakage.toml", seed);
             let j = identify::leakage::identify(&dataset(&f)).unwrap().to_json();
             for (i, pump) in t.pump.pumps.iter().enumerate() {
                 let p = &j["pumps"][(i + 1).to_string()];
@@ -186,14 +202,13 @@ fn valve_timings_for_two_truths_and_two_seeds_against_the_noise_free_crossings()
     let ExperimentKind::ValveTiming(exp) = bench::experiment::load(&root().join(experiment)).unwrap().kind else {
         panic!("{experiment} is a valve-timing experiment");
     };
-    let dir = tempfile::tempdir().unwrap();
     let mut worst: f64 = 0.0;
     for truth in &TRUTHS {
         let vr = truth.load();
         let tau = vr.sensor("p_v1").expect("the virtual rig has the p_v1 transmitter").response_time;
         let want: Vec<[f64; 4]> = exp.valves.iter().map(|&v| true_crossings(&vr.truth.rig, tau, &exp, v)).collect();
         for seed in SEEDS {
-            let f = record(truth, experiment, seed, dir.path());
+            let f = recording(truth, experiment, seed);
             let r = identify::timing::identify(&dataset(&f)).unwrap();
             for w in &r.warnings {
                 eprintln!("{} seed {seed}: warning: {w}", truth.name);
@@ -232,7 +247,7 @@ fn friction_standard_errors_are_honest_over_seeds_of_the_daemons_recordings() {
     let seeds: Vec<u64> = (10..22).collect();
     let (mut est, mut se): (Vec<[f64; 8]>, Vec<[f64; 8]>) = (Vec::new(), Vec::new());
     for &seed in &seeds {
-        let f = record(truth, truth.friction_map, seed, dir.path());
+        let f = record_into(truth, truth.friction_map, seed, dir.path());
         let r = identify::friction::identify(&dataset(&f), &Default::default()).unwrap();
         let (a, b) = (r.positive.unwrap(), r.negative.unwrap());
         est.push([a.f_s, a.f_c, a.v_s, a.sigma2, b.f_s, b.f_c, b.v_s, b.sigma2]);
@@ -278,9 +293,9 @@ fn valve_timing_write_back_recovers_each_truths_delays_and_omega() {
             .replace("bulk_modulus = \"1.3e9 Pa\"", &format!("bulk_modulus = {}", t.fluid.bulk_modulus));
         std::fs::write(&rig, text).unwrap();
         let open = |f: &Path| Dataset::open(f, Some(&rig)).unwrap();
-        let flow = record(truth, "experiments/flow-coefficient.toml", 1, dir.path());
+        let flow = recording(truth, "experiments/flow-coefficient.toml", 1);
         identify::flow::identify(&open(&flow)).unwrap().write_rig(&rig).unwrap();
-        let timing = record(truth, experiment, 1, dir.path());
+        let timing = recording(truth, experiment, 1);
         let mut r = identify::timing::identify(&open(&timing)).unwrap();
         r.bench = identify::timing_match::BenchKnown { volume: Some(volume), flow: Some(exp.flow) };
         r.write_rig(&rig).unwrap();
