@@ -27,10 +27,7 @@ fn python_reads_everything_the_writer_writes() {
             }
             m => m,
         };
-        while w.free_slots() == 0 {
-            std::thread::yield_now();
-        }
-        assert!(w.push(m));
+        assert!(w.push_waiting(m));
     }
     w.finish().unwrap();
     let rec = Recording::open(&path).unwrap();

@@ -187,11 +187,10 @@ fn percentiles(v: &mut [u32]) -> (f64, f64, f64) {
 /// Pushes a message; at `Speed::Max` waits for room instead of dropping.
 fn push(w: &mut RecordingWriter, speed: Speed, m: impl Into<rec::Message>) {
     if speed == Speed::Max {
-        while w.free_slots() == 0 && !w.failed() {
-            std::thread::sleep(Duration::from_micros(200));
-        }
+        w.push_waiting(m);
+    } else {
+        w.push(m);
     }
-    w.push(m);
 }
 
 /// The trip event of this tick's calibrated scan, if any: the first channel with a

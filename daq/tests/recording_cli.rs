@@ -20,10 +20,7 @@ fn write_run(path: &Path, seconds: f64) {
     let run = synthetic::run(seconds, 1_700_000_000_000_000_000, 9);
     let mut w = RecordingWriter::create(path, &run.metadata, &run.attachments, &run.channels).unwrap();
     for m in run.messages() {
-        while w.free_slots() == 0 {
-            std::thread::yield_now();
-        }
-        w.push(m);
+        w.push_waiting(m);
     }
     w.finish().unwrap();
 }

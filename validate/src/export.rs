@@ -16,15 +16,6 @@ use bench::recording::{
     self as rec, Attachment, Command, Controller, RecordingWriter, RunMetadata, Sensors, Setpoint, Software,
 };
 use std::path::Path;
-use std::time::Duration;
-
-/// Pushes a message, waiting for room (an export must not drop samples).
-fn push(w: &mut RecordingWriter, m: impl Into<rec::Message>) {
-    while w.free_slots() == 0 && !w.failed() {
-        std::thread::sleep(Duration::from_micros(200));
-    }
-    w.push(m);
-}
 
 /// What the export needs besides the signals.
 pub struct ExportContext<'a> {
@@ -66,28 +57,15 @@ pub fn write(out: &Path, data: &Aligned, sim: &Simulated, ctx: &ExportContext<'_
         }
         values[SIGNALS.len()] = sim.p_tank[k];
         values[SIGNALS.len() + 1] = sim.f_load[k];
-        push(&mut w, Sensors::new(seq, t, &values));
+        w.push_waiting(Sensors::new(seq, t, &values));
         let mode = if data.run[k] { rec::Mode::Run } else { rec::Mode::Safe };
-        push(&mut w, Command { seq, t, valves: sim.commands[k].map(u8::from), mode });
+        w.push_waiting(Command { seq, t, valves: sim.commands[k].map(u8::from), mode });
         if let Some(outs) = &sim.controller {
             let o = &outs[k];
-            push(
-                &mut w,
-                Controller {
-                    seq,
-                    t,
-                    x_ref: o.x_ref,
-                    e: o.e,
-                    u1: o.u1,
-                    index: o.index as u32,
-                    v_sel: o.v_sel,
-                    chamber_mode: o.chamber_mode.into(),
-                    pumps: rec::Pumps(o.pumps),
-                },
-            );
+            w.push_waiting(Controller { seq, t, ..o.into() });
         }
         let x_ref = data.x_ref.as_ref().map(|r| r[k]);
-        push(&mut w, Setpoint { seq, t, x_ref, f_l_set: Some(sim.f_load[k]), ..Default::default() });
+        w.push_waiting(Setpoint { seq, t, x_ref, f_l_set: Some(sim.f_load[k]), ..Default::default() });
     }
     w.finish().map_err(fail)?;
     Ok(())

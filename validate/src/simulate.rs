@@ -14,7 +14,6 @@ use bench::recording::{
 use bench::rigfile::RigFile;
 use model::circuits::deha::DehaState;
 use std::path::Path;
-use std::time::Duration;
 
 /// What to leave out or change in a generated recording (to make bad input on
 /// purpose in tests).
@@ -40,13 +39,6 @@ fn sensor_value(s: &DehaState, name: &str) -> f64 {
         "p_T" => s.p_tank,
         _ => s.f_load,
     }
-}
-
-fn push(w: &mut RecordingWriter, m: impl Into<rec::Message>) {
-    while w.free_slots() == 0 && !w.failed() {
-        std::thread::sleep(Duration::from_micros(200));
-    }
-    w.push(m);
 }
 
 /// Runs the position experiment `experiment_text` (an experiment file's text) on
@@ -109,26 +101,16 @@ pub fn model_recording(
         if let Some(i) = channels.iter().position(|c| c == "F_L") {
             values[i] = run.samples[k.saturating_sub(1)].state.f_load;
         }
-        push(&mut w, Sensors::new(seq, t, &values));
-        push(&mut w, Command { seq, t, valves: s.ctrl.commands.map(u8::from), mode: rec::Mode::Run });
-        push(
-            &mut w,
-            Controller {
-                seq,
-                t,
-                x_ref: s.ctrl.x_ref,
-                e: s.ctrl.e,
-                u1: s.ctrl.u1,
-                index: s.ctrl.index as u32,
-                v_sel: s.ctrl.v_sel,
-                chamber_mode: s.ctrl.chamber_mode.into(),
-                pumps: rec::Pumps(s.ctrl.pumps),
-            },
-        );
-        push(
-            &mut w,
-            Setpoint { seq, t, x_ref: Some(s.ctrl.x_ref), f_l_set: Some(s.state.f_load), ..Default::default() },
-        );
+        w.push_waiting(Sensors::new(seq, t, &values));
+        w.push_waiting(Command { seq, t, valves: s.ctrl.commands.map(u8::from), mode: rec::Mode::Run });
+        w.push_waiting(Controller { seq, t, ..(&s.ctrl).into() });
+        w.push_waiting(Setpoint {
+            seq,
+            t,
+            x_ref: Some(s.ctrl.x_ref),
+            f_l_set: Some(s.state.f_load),
+            ..Default::default()
+        });
     }
     w.finish().map_err(fail)?;
     Ok(())

@@ -116,6 +116,24 @@ pub enum ChamberMode {
     Stop,
 }
 
+/// The `deha.Controller` record of a controller output (`seq` and `t` 0: the writer's
+/// caller sets them).
+impl From<&model::controller::ControllerOutput> for Controller {
+    fn from(out: &model::controller::ControllerOutput) -> Controller {
+        Controller {
+            seq: 0,
+            t: 0.0,
+            x_ref: out.x_ref,
+            e: out.e,
+            u1: out.u1,
+            index: out.index as u32,
+            v_sel: out.v_sel,
+            chamber_mode: out.chamber_mode.into(),
+            pumps: Pumps(out.pumps),
+        }
+    }
+}
+
 /// The controller's chamber mode (model) as the recording spells it.
 impl From<model::velocity_set::ChamberMode> for ChamberMode {
     fn from(m: model::velocity_set::ChamberMode) -> ChamberMode {

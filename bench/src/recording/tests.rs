@@ -13,10 +13,7 @@ fn write_run(path: &Path, seconds: f64) -> synthetic::SyntheticRun {
     let run = synthetic::run(seconds, START, 42);
     let mut w = RecordingWriter::create(path, &run.metadata, &run.attachments, &run.channels).unwrap();
     for m in run.messages() {
-        while w.free_slots() == 0 {
-            std::thread::yield_now();
-        }
-        assert!(w.push(m));
+        assert!(w.push_waiting(m));
     }
     let s = w.finish().unwrap();
     assert_eq!(s.files, vec![path.to_path_buf()]);
@@ -508,10 +505,7 @@ fn rotation_splits_long_runs_into_parts() {
     let opts = WriterOptions { rotate_after_s: Some(2.0), ..Default::default() };
     let mut w = RecordingWriter::create_with(&path, &run.metadata, &run.attachments, &run.channels, opts).unwrap();
     for m in run.messages() {
-        while w.free_slots() == 0 {
-            std::thread::yield_now();
-        }
-        w.push(m);
+        w.push_waiting(m);
     }
     let s = w.finish().unwrap();
     assert_eq!(s.files, vec![path.clone(), part_path(&path, 2), part_path(&path, 3)]);

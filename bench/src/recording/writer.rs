@@ -297,6 +297,17 @@ impl RecordingWriter {
         }
     }
 
+    /// Queues a message, waiting (sleeping 0.2 ms at a time) for room instead of
+    /// dropping it: for producers that must not lose data and may be slowed (a run at
+    /// full speed, an export). Gives up, like [`push`](Self::push), once the writer
+    /// thread has failed.
+    pub fn push_waiting(&mut self, message: impl Into<Message>) -> bool {
+        while self.free_slots() == 0 && !self.failed() {
+            std::thread::sleep(std::time::Duration::from_micros(200));
+        }
+        self.push(message)
+    }
+
     /// Messages waiting in the queue (for `Health::queue_depth`).
     pub fn queue_depth(&self) -> usize {
         self.capacity - self.producer.slots()

@@ -26,21 +26,6 @@ impl PositionProgram {
     }
 }
 
-/// The `deha.Controller` record of a controller output.
-pub(crate) fn controller_record(out: &model::controller::ControllerOutput) -> rec::Controller {
-    rec::Controller {
-        seq: 0,
-        t: 0.0,
-        x_ref: out.x_ref,
-        e: out.e,
-        u1: out.u1,
-        index: out.index as u32,
-        v_sel: out.v_sel,
-        chamber_mode: out.chamber_mode.into(),
-        pumps: rec::Pumps(out.pumps),
-    }
-}
-
 impl Program for PositionProgram {
     fn configuration(&self) -> Configuration {
         Configuration::Deha
@@ -75,7 +60,7 @@ impl Program for PositionProgram {
         out.commands = c.commands;
         out.apparatus.load = f_load;
         out.setpoint = rec::Setpoint { x_ref: Some(x_ref), f_l_set: Some(f_load), ..Default::default() };
-        out.controller = Some(controller_record(&c));
+        out.controller = Some((&c).into());
     }
 
     fn final_error(&self) -> Option<f64> {

@@ -5,7 +5,6 @@
 //! one `phase_start`/`phase_end` window (`data`: experiment, index, nominal velocity,
 //! chamber mode, pumps); the setpoint's `index` is the entry held.
 
-use super::position::controller_record;
 use super::{channel, phase_end, phase_start, Clock, Output, Program};
 use crate::backend::Configuration;
 use crate::data;
@@ -142,7 +141,7 @@ impl Program for VelocityOpenLoopProgram {
                 let target = self.start_of(entry);
                 let c = self.controller.step(t, target, x);
                 out.commands = c.commands;
-                out.controller = Some(controller_record(&c));
+                out.controller = Some((&c).into());
                 out.setpoint = rec::Setpoint { x_ref: Some(target), f_l_set: Some(0.0), ..Default::default() };
                 let near = (x - target).abs() < AT_START;
                 let since = if near { Some(settled_since.unwrap_or(t)) } else { None };

@@ -148,9 +148,7 @@ impl Trace {
             [Attachment::toml("rig.toml", rig_text()), Attachment::toml("virtual-rig.toml", "this is not TOML = = [")];
         let mut w = RecordingWriter::create(path, &meta, &att, &self.channels).unwrap();
         let push = |w: &mut RecordingWriter, m: bench::recording::Message| {
-            while !w.push(m.clone()) {
-                std::thread::sleep(std::time::Duration::from_millis(1));
-            }
+            w.push_waiting(m);
         };
         let meas = self.measured(seed);
         let mut ev = 0;
