@@ -12,7 +12,7 @@
 //! geometry: `c_d = k_v / (A_v,max·√(2/ρ))` and `A_v = (k_v/c_d,rig)·√(ρ/2)`.
 
 use crate::error::{IdentifyError, Result};
-use crate::input::{label, window, Dataset};
+use crate::input::{label, phase_valve, window, Dataset};
 use crate::plot::{fit_plot, Labels, Series};
 use crate::rigwrite::{sig, Change, RigEdit};
 use crate::stats::{fit_line, steady_range, wls, Steady};
@@ -159,16 +159,10 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
     let file = ds.file().to_path_buf();
     let phases = ds.phases("flow-coefficient")?;
     let mut warnings = Vec::new();
-    let mut groups: BTreeMap<(String, bool), Vec<Point>> = BTreeMap::new();
+    // Keyed by name: the report lists valves in name order.
+    let mut groups: BTreeMap<(String, bool), (Valve, Vec<Point>)> = BTreeMap::new();
     for ph in &phases {
-        let vname = ph.str("valve").unwrap_or("");
-        if Valve::from_name(vname).is_none() {
-            return Err(IdentifyError::input(
-                &file,
-                format!("window {} data.valve", label(ph)),
-                format!("\"{vname}\" is not a valve name (V_PA..V_RD, 1V1..1V3)"),
-            ));
-        }
+        let valve = phase_valve(&file, ph)?;
         let forward = match ph.str("direction") {
             Some("12") => true,
             Some("21") => false,
@@ -200,7 +194,7 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
             ));
             continue;
         }
-        groups.entry((vname.to_string(), forward)).or_default().push(Point {
+        groups.entry((valve.name().to_string(), forward)).or_insert_with(|| (valve, Vec::new())).1.push(Point {
             window: label(ph),
             dp: fd.level,
             se_dp: fd.se_level.max(1e-9),
@@ -209,8 +203,7 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
         });
     }
     let mut valves: BTreeMap<String, ValveFit> = BTreeMap::new();
-    for ((name, forward), pts) in groups {
-        let valve = Valve::from_name(&name).unwrap_or(Valve::PA);
+    for ((name, forward), (valve, pts)) in groups {
         let f = fit_dir(pts, valve, forward, ds, &mut warnings);
         let e = valves.entry(name).or_default();
         if forward {

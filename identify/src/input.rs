@@ -128,3 +128,15 @@ pub fn window(table: &Table, phase: &Phase, channels: &[&str], min_samples: usiz
 pub fn label(phase: &Phase) -> String {
     format!("\"{}\" at t = {:.3} s", phase.name, phase.t_start)
 }
+
+/// The valve a window measures (its `data.valve`), or an error naming the window.
+pub fn phase_valve(file: &Path, phase: &Phase) -> Result<model::rig::Valve> {
+    let name = phase.str("valve").unwrap_or("");
+    model::rig::Valve::from_name(name).ok_or_else(|| {
+        IdentifyError::input(
+            file,
+            format!("window {} data.valve", label(phase)),
+            format!("\"{name}\" is not a valve name (V_PA..V_RD, 1V1..1V3)"),
+        )
+    })
+}

@@ -23,7 +23,6 @@ use crate::input::{label, Dataset};
 use crate::plot::{fit_plot, Labels, Series};
 use crate::rigwrite::Change;
 use crate::stats::{mad_sigma, mean_std, median};
-use model::rig::Valve;
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -55,6 +54,8 @@ pub struct Edge {
     /// sample at or after it [s]: how the edge was sampled, for a bench model that
     /// takes its crossing times the same way ([`crate::timing_match`]).
     pub sampling: (f64, f64),
+    /// The pressure around the edge, against time since the command (plot, write-back).
+    pub trace: EdgeTrace,
 }
 
 impl Edge {
@@ -110,9 +111,6 @@ pub const TIMINGS: [&str; 4] = ["t_SOD", "t_SOR", "t_SCD", "t_SCR"];
 /// Pressure against time since the command, `(s, Pa)`, around one edge.
 pub type EdgeTrace = Vec<(f64, f64)>;
 
-/// Per valve: (energise, trace) of every analysed edge.
-pub type Traces = BTreeMap<String, Vec<(bool, EdgeTrace)>>;
-
 /// The result of `identify valve-timing`.
 #[derive(Debug, Clone)]
 pub struct Report {
@@ -124,9 +122,6 @@ pub struct Report {
     pub bench: crate::timing_match::BenchKnown,
     /// Rig file constants used by the write-back (fluid, valve geometry, sensor).
     pub(crate) rig: bench::rigfile::RigFile,
-    /// Level traces around each edge for plotting and matching: per valve, per edge
-    /// (times relative to the command, pressure).
-    pub(crate) traces: Traces,
 }
 
 /// Sub-sample time where the sampled signal crosses `level` between samples `i` and
@@ -226,16 +221,8 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
     let phases = ds.phases("valve-timing")?;
     let mut warnings = Vec::new();
     let mut valves: BTreeMap<String, ValveTiming> = BTreeMap::new();
-    let mut traces: Traces = BTreeMap::new();
     for ph in &phases {
-        let vname = ph.str("valve").unwrap_or("");
-        if Valve::from_name(vname).is_none() {
-            return Err(IdentifyError::input(
-                &file,
-                format!("window {} data.valve", label(ph)),
-                format!("\"{vname}\" is not a valve name (V_PA..V_RD, 1V1..1V3)"),
-            ));
-        }
+        let vname = crate::input::phase_valve(&file, ph)?.name();
         let chan = ph.str("pressure").unwrap_or("p_v1").to_string();
         let w = crate::input::window(&ds.rec.sensors, ph, &[chan.as_str()], 20)?;
         let cmd_all = ds.rec.command.require(vname).map_err(|_| {
@@ -269,6 +256,11 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
             }
             match analyse(&t[lo..hi], &p[lo..hi], k - lo, te) {
                 Ok((pb, pa, noise, t10, t90, filtered)) => {
+                    let span = (t90 - te) * 3.0 + 0.01;
+                    let trace = (lo..hi)
+                        .filter(|&i| t[i] >= te - 0.005 && t[i] <= te + span)
+                        .map(|i| (t[i] - te, p[i]))
+                        .collect();
                     let e = Edge {
                         window: label(ph),
                         energise: en,
@@ -281,13 +273,8 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
                         t90,
                         filtered,
                         sampling: (median_period(&t[lo..hi]), t[k] - te),
+                        trace,
                     };
-                    let span = (t90 - te) * 3.0 + 0.01;
-                    let tr: Vec<(f64, f64)> = (lo..hi)
-                        .filter(|&i| t[i] >= te - 0.005 && t[i] <= te + span)
-                        .map(|i| (t[i] - te, p[i]))
-                        .collect();
-                    traces.entry(vname.to_string()).or_default().push((en, tr));
                     valves.entry(vname.to_string()).or_default().edges.push(e);
                 }
                 Err(why) => warnings.push(format!(
@@ -305,7 +292,7 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
             format!("no command edge could be timed: {}", warnings.join("; ")),
         ));
     }
-    Ok(Report { valves, warnings, bench: Default::default(), rig: ds.rig.clone(), traces })
+    Ok(Report { valves, warnings, bench: Default::default(), rig: ds.rig.clone() })
 }
 
 impl Report {
@@ -378,9 +365,9 @@ impl Report {
     /// direction; below, each edge's trace minus the mean trace of its group.
     pub fn plot(&self, path: &Path) -> Result<()> {
         let mut series = Vec::new();
-        for (name, tr) in &self.traces {
+        for (name, v) in &self.valves {
             for en in [true, false] {
-                let group: Vec<&Vec<(f64, f64)>> = tr.iter().filter(|(e, _)| *e == en).map(|(_, v)| v).collect();
+                let group: Vec<&EdgeTrace> = v.edges.iter().filter(|e| e.energise == en).map(|e| &e.trace).collect();
                 let Some(first) = group.first() else { continue };
                 let mean: Vec<(f64, f64)> = first
                     .iter()

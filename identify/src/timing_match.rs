@@ -248,7 +248,7 @@ pub fn estimate_setup(r: &Report, name: &str) -> Option<TimingBenchSetup> {
     // lag undone (u = y + τ·dy/dt), which otherwise flattens the rise.
     let tau = r.rig.sensor("p_v1").and_then(|s| s.response_time).unwrap_or(0.0);
     let mut slopes = Vec::new();
-    for (_, tr) in r.traces.get(name)? {
+    for tr in v.edges.iter().map(|e| &e.trace) {
         if tr.len() < 4 {
             continue;
         }
