@@ -381,56 +381,67 @@ pub fn run_closed_loop(rig: &Rig, cfg: &ClosedLoopConfig) -> Result<ClosedLoopRu
 }
 
 impl ClosedLoopRun {
-    /// Step-response metrics for each step of the reference.
+    /// Step-response metrics for each step of the reference ([`step_metrics`]).
     pub fn step_metrics(&self, reference: &Profile) -> Vec<StepMetrics> {
-        let steps = reference.steps();
-        let t_of = |s: &Sample| s.state.t;
-        steps
-            .iter()
-            .enumerate()
-            .map(|(i, &(ts, from, to))| {
-                let t_next = steps.get(i + 1).map_or(f64::INFINITY, |s| s.0);
-                // Window: from the step to the next reference change.
-                let changes = reference_change_after(reference, ts).min(t_next);
-                let win: Vec<&Sample> = self.samples.iter().filter(|s| t_of(s) >= ts && t_of(s) < changes).collect();
-                let dir = (to - from).signum();
-                let x0 = win.first().map_or(from, |s| s.state.x);
-                let start_delay = win.iter().find(|s| (s.state.x - x0) * dir >= 1e-3).map(|s| t_of(s) - ts);
-                let band = 0.02 * (to - from).abs();
-                let t_end = win.last().map_or(ts, |s| t_of(s));
-                let tail: Vec<f64> = win.iter().filter(|s| t_of(s) >= t_end - 1.0).map(|s| s.state.x).collect();
-                let final_value = if tail.is_empty() { to } else { tail.iter().sum::<f64>() / tail.len() as f64 };
-                let mut settled: Option<f64> = None;
-                for s in &win {
-                    if (s.state.x - final_value).abs() <= band {
-                        settled.get_or_insert(t_of(s) - ts);
-                    } else {
-                        settled = None;
-                    }
-                }
-                let overshoot = win.iter().map(|s| (s.state.x - to) * dir).fold(0.0, f64::max);
-                StepMetrics { t: ts, from, to, start_delay, settling_time: settled, final_value, overshoot }
-            })
-            .collect()
+        let (t, x): (Vec<f64>, Vec<f64>) = self.samples.iter().map(|s| (s.state.t, s.state.x)).unzip();
+        step_metrics(&t, &x, reference)
     }
 
-    /// Steady-state error in the last second of every hold of ≥ 2 s.
+    /// Steady-state error in the last second of every hold of ≥ 2 s ([`hold_metrics`]).
     pub fn hold_metrics(&self, reference: &Profile) -> Vec<HoldMetrics> {
-        reference
-            .holds(2.0)
-            .into_iter()
-            .map(|(a, b, r)| {
-                let w: Vec<f64> = self
-                    .samples
-                    .iter()
-                    .filter(|s| s.state.t >= b - 1.0 && s.state.t < b)
-                    .map(|s| s.ctrl.x_ref - s.state.x)
-                    .collect();
-                let e = if w.is_empty() { f64::NAN } else { w.iter().sum::<f64>() / w.len() as f64 };
-                HoldMetrics { start: a, end: b, reference: r, steady_state_error: e }
-            })
-            .collect()
+        let t: Vec<f64> = self.samples.iter().map(|s| s.state.t).collect();
+        let e: Vec<f64> = self.samples.iter().map(|s| s.ctrl.x_ref - s.state.x).collect();
+        hold_metrics(&t, &e, reference)
     }
+}
+
+/// Step-response metrics of a position trajectory `x(t)` (any source: this model, a
+/// recording) for each step of the reference.
+pub fn step_metrics(t: &[f64], x: &[f64], reference: &Profile) -> Vec<StepMetrics> {
+    let steps = reference.steps();
+    steps
+        .iter()
+        .enumerate()
+        .map(|(i, &(ts, from, to))| {
+            let t_next = steps.get(i + 1).map_or(f64::INFINITY, |s| s.0);
+            // Window: from the step to the next reference change.
+            let changes = reference_change_after(reference, ts).min(t_next);
+            let win: Vec<(f64, f64)> =
+                t.iter().zip(x).filter(|&(&tk, _)| tk >= ts && tk < changes).map(|(&tk, &xk)| (tk, xk)).collect();
+            let dir = (to - from).signum();
+            let x0 = win.first().map_or(from, |s| s.1);
+            let start_delay = win.iter().find(|s| (s.1 - x0) * dir >= 1e-3).map(|s| s.0 - ts);
+            let band = 0.02 * (to - from).abs();
+            let t_end = win.last().map_or(ts, |s| s.0);
+            let tail: Vec<f64> = win.iter().filter(|s| s.0 >= t_end - 1.0).map(|s| s.1).collect();
+            let final_value = if tail.is_empty() { to } else { tail.iter().sum::<f64>() / tail.len() as f64 };
+            let mut settled: Option<f64> = None;
+            for s in &win {
+                if (s.1 - final_value).abs() <= band {
+                    settled.get_or_insert(s.0 - ts);
+                } else {
+                    settled = None;
+                }
+            }
+            let overshoot = win.iter().map(|s| (s.1 - to) * dir).fold(0.0, f64::max);
+            StepMetrics { t: ts, from, to, start_delay, settling_time: settled, final_value, overshoot }
+        })
+        .collect()
+}
+
+/// Steady-state error (mean of the position error `error(t)` = reference − x) in the
+/// last second of every hold of ≥ 2 s of the reference.
+pub fn hold_metrics(t: &[f64], error: &[f64], reference: &Profile) -> Vec<HoldMetrics> {
+    reference
+        .holds(2.0)
+        .into_iter()
+        .map(|(a, b, r)| {
+            let w: Vec<f64> =
+                t.iter().zip(error).filter(|&(&tk, _)| tk >= b - 1.0 && tk < b).map(|(_, &ek)| ek).collect();
+            let e = if w.is_empty() { f64::NAN } else { w.iter().sum::<f64>() / w.len() as f64 };
+            HoldMetrics { start: a, end: b, reference: r, steady_state_error: e }
+        })
+        .collect()
 }
 
 /// End of the hold that follows a step at `ts` (the next time the reference moves).

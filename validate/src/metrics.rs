@@ -20,13 +20,9 @@ use crate::replay::{Setup, Simulated};
 use crate::tube::{self, Tube};
 use crate::{Mode, Options, ValidateError, SIGNALS};
 use bench::recording::VALVES;
-use model::circuits::deha::DehaState;
-use model::controller::ControllerOutput;
 use model::energy::Energy;
-use model::experiment::{ClosedLoopRun, Profile, Sample, Segment};
+use model::experiment::{Profile, Segment};
 use model::rig::PumpSuction;
-use model::solver::SolverStats;
-use model::velocity_set::ChamberMode;
 use model::Rig;
 use serde::ser::SerializeMap;
 use serde::{Serialize, Serializer};
@@ -303,46 +299,6 @@ pub fn profile_from_samples(x_ref: &[f64], dt: f64) -> Profile {
     Profile { initial, segments }
 }
 
-/// A position trajectory as the model's [`ClosedLoopRun`], so that its step and hold
-/// metrics score bench and model alike (samples with NaN position are left out).
-pub fn position_run(t: &[f64], x: &[f64], x_ref: &[f64]) -> ClosedLoopRun {
-    let samples = (0..t.len().min(x.len()).min(x_ref.len()))
-        .filter(|&k| x[k].is_finite())
-        .map(|k| Sample {
-            state: DehaState {
-                t: t[k],
-                x: x[k],
-                v: 0.0,
-                p_chambers: [0.0; 4],
-                p_pumps: [0.0; 3],
-                p_line: 0.0,
-                p_tank: 0.0,
-                f_h: 0.0,
-                f_load: 0.0,
-                at_stop: false,
-                cavitating: false,
-            },
-            ctrl: ControllerOutput {
-                x_ref: x_ref[k],
-                e: x_ref[k] - x[k],
-                u1: 0.0,
-                index: 0,
-                v_sel: 0.0,
-                chamber_mode: ChamberMode::Stop,
-                pumps: 0,
-                commands: [false; 11],
-            },
-        })
-        .collect();
-    ClosedLoopRun {
-        samples,
-        energy: Energy::default(),
-        stats: SolverStats::default(),
-        max_line_pressure: f64::NAN,
-        selection_changes: 0,
-    }
-}
-
 /// Step and hold results for model and bench position.
 pub fn step_results(
     t: &[f64],
@@ -352,9 +308,16 @@ pub fn step_results(
     dt: f64,
 ) -> (Vec<StepResult>, Vec<HoldResult>) {
     let profile = profile_from_samples(x_ref, dt);
-    let runs = [position_run(t, x_model, x_ref), position_run(t, x_bench, x_ref)];
-    let [m_steps, b_steps] = [&runs[0], &runs[1]].map(|r| r.step_metrics(&profile));
-    let [m_holds, b_holds] = [&runs[0], &runs[1]].map(|r| r.hold_metrics(&profile));
+    // Both trajectories scored alike, samples with NaN position left out.
+    let metrics = |x: &[f64]| {
+        let n = t.len().min(x.len()).min(x_ref.len());
+        let keep: Vec<usize> = (0..n).filter(|&k| x[k].is_finite()).collect();
+        let tk: Vec<f64> = keep.iter().map(|&k| t[k]).collect();
+        let xk: Vec<f64> = keep.iter().map(|&k| x[k]).collect();
+        let ek: Vec<f64> = keep.iter().map(|&k| x_ref[k] - x[k]).collect();
+        (model::experiment::step_metrics(&tk, &xk, &profile), model::experiment::hold_metrics(&tk, &ek, &profile))
+    };
+    let ((m_steps, m_holds), (b_steps, b_holds)) = (metrics(x_model), metrics(x_bench));
     let sse = |holds: &[model::experiment::HoldMetrics], ts: f64| {
         holds.iter().find(|h| (h.start - ts).abs() < 0.5 * dt).map(|h| h.steady_state_error).filter(|e| e.is_finite())
     };
