@@ -31,7 +31,6 @@ use model::experiment::{ClosedLoopConfig, Profile, Segment};
 use model::rig::{ControllerParams, Edge, UnitDelays, Valve};
 use model::solver::SolverOptions;
 use model::Rig;
-use std::fmt;
 use std::path::{Path, PathBuf};
 use toml_edit::{Item, TableLike, Value};
 
@@ -39,33 +38,8 @@ use toml_edit::{Item, TableLike, Value};
 pub const KINDS: [&str; 6] =
     ["position", "velocity-open-loop", "friction-map", "flow-coefficient", "valve-timing", "pump-leakage"];
 
-/// An error in an experiment file.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ExperimentError {
-    /// The file.
-    pub file: PathBuf,
-    /// 1-based line (0 = unknown / whole file).
-    pub line: usize,
-    /// The dotted key (empty = whole file).
-    pub key: String,
-    /// What is wrong and what was expected.
-    pub message: String,
-}
-
-impl fmt::Display for ExperimentError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}", self.file.display())?;
-        if self.line > 0 {
-            write!(f, ":{}", self.line)?;
-        }
-        if !self.key.is_empty() {
-            write!(f, ": key {}", self.key)?;
-        }
-        write!(f, ": {}", self.message)
-    }
-}
-
-impl std::error::Error for ExperimentError {}
+/// An error in an experiment file (`file:line: key k: message`).
+pub type ExperimentError = crate::file_error::KeyError;
 
 /// Controller overrides of an experiment (`[controller]`); `None` = the rig's.
 #[derive(Debug, Clone, Default, PartialEq)]

@@ -4,8 +4,10 @@
 //! - [`rigfile`]: rig files: parse, validate, convert into [`model::Rig`].
 //! - [`recording`]: the MCAP recording format of `shared/FORMAT.md`.
 //! - [`virtual_rig`]: virtual rigs (truth rig + sensor models) for the `sim` backend.
+//! - [`experiment`]: experiment files; [`file_error`]: their file:line:key errors.
 
 pub mod experiment;
+pub mod file_error;
 pub mod recording;
 pub mod rigfile;
 pub mod units;

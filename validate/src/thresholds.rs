@@ -42,37 +42,11 @@ use crate::metrics::{FileResult, Violation};
 use crate::tube::Tube;
 use crate::SIGNALS;
 use bench::units::{self, Kind};
-use std::fmt;
 use std::path::{Path, PathBuf};
 use toml_edit::{Item, TableLike, Value};
 
-/// An error in a thresholds file.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ThresholdError {
-    /// The file.
-    pub file: PathBuf,
-    /// 1-based line (0 = whole file).
-    pub line: usize,
-    /// Dotted key (empty = whole file).
-    pub key: String,
-    /// What is wrong and what was expected.
-    pub message: String,
-}
-
-impl fmt::Display for ThresholdError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}", self.file.display())?;
-        if self.line > 0 {
-            write!(f, ":{}", self.line)?;
-        }
-        if !self.key.is_empty() {
-            write!(f, ": key {}", self.key)?;
-        }
-        write!(f, ": {}", self.message)
-    }
-}
-
-impl std::error::Error for ThresholdError {}
+/// An error in a thresholds file (`file:line: key k: message`).
+pub type ThresholdError = bench::file_error::KeyError;
 
 /// Limits of one signal (SI; fit in %).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -187,12 +161,12 @@ fn signal_unit(name: &str) -> (Kind, Unit) {
 
 struct Src<'a> {
     path: &'a Path,
-    line_starts: Vec<usize>,
+    lines: bench::file_error::LineIndex,
 }
 
 impl Src<'_> {
     fn line(&self, offset: usize) -> usize {
-        self.line_starts.partition_point(|&s| s <= offset).max(1)
+        self.lines.line(offset)
     }
     fn err(&self, span: Option<std::ops::Range<usize>>, key: &str, message: impl Into<String>) -> ThresholdError {
         ThresholdError {
@@ -301,9 +275,7 @@ impl Thresholds {
 
     /// Parses a thresholds file's text (`path` for messages).
     pub fn parse(text: &str, path: &Path) -> Result<Thresholds, ThresholdError> {
-        let mut line_starts = vec![0];
-        line_starts.extend(text.match_indices('\n').map(|(i, _)| i + 1));
-        let src = Src { path, line_starts };
+        let src = Src { path, lines: bench::file_error::LineIndex::new(text) };
         let doc = toml_edit::Document::parse(text)
             .map_err(|e| src.err(e.span(), "", format!("not valid TOML: {}", e.message().trim())))?;
         let mut t = Thresholds { file: Some(path.to_path_buf()), ..Thresholds::default() };

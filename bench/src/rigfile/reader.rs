@@ -24,19 +24,17 @@ pub(crate) fn dotted(parent: &str, k: &str) -> String {
 pub(crate) struct Source<'t> {
     path: &'t Path,
     text: &'t str,
-    line_starts: Vec<usize>,
+    lines: crate::file_error::LineIndex,
 }
 
 impl<'t> Source<'t> {
     pub(crate) fn new(path: &'t Path, text: &'t str) -> Source<'t> {
-        let mut line_starts = vec![0];
-        line_starts.extend(text.match_indices('\n').map(|(i, _)| i + 1));
-        Source { path, text, line_starts }
+        Source { path, text, lines: crate::file_error::LineIndex::new(text) }
     }
 
     /// 1-based line of a byte offset.
     pub(crate) fn line(&self, offset: usize) -> usize {
-        self.line_starts.partition_point(|&s| s <= offset).max(1)
+        self.lines.line(offset)
     }
 
     fn line_of(&self, span: Option<Range<usize>>) -> Option<usize> {
