@@ -209,6 +209,83 @@ fn sim_backend(
     }
 }
 
+/// Checks that the backend scans every channel the program needs (`source`: the file
+/// that says which are fitted) and binds them.
+fn bind_channels(
+    program: &mut dyn Program,
+    channels: &[String],
+    source: &Path,
+    exp: &Experiment,
+    args: &RunArgs,
+) -> Result<(), Failure> {
+    for need in program.required_channels() {
+        if !channels.iter().any(|c| c == need) {
+            return Err(Failure::input(format!(
+                "{}: no sensor channel {need:?} fitted for the {} bench; experiment {} needs it",
+                source.display(),
+                exp.kind.name(),
+                args.experiment.display()
+            )));
+        }
+    }
+    program.bind(channels).map_err(|e| Failure::input(format!("{}: {e}", args.experiment.display())))
+}
+
+/// The trip limit of every pressure channel (`None` for the others): `--pressure-limit`
+/// if given, else the rig's `[safety]` limit of that channel. A channel the rig file
+/// does not list is looked up in `fallback` (the virtual rig's sensors).
+fn pressure_limits<'a>(
+    args: &RunArgs,
+    rf: &'a RigFile,
+    channels: &[String],
+    fallback: impl Fn(&str) -> Option<&'a bench::rigfile::SensorSpec>,
+) -> Result<Vec<Option<f64>>, Failure> {
+    let fixed = match &args.pressure_limit {
+        None => None,
+        Some(s) => {
+            Some(units::parse_as(s, Kind::Pressure).map_err(|e| Failure::input(format!("--pressure-limit: {e}")))?)
+        }
+    };
+    Ok(channels
+        .iter()
+        .map(|c| {
+            rf.sensor(c)
+                .or_else(|| fallback(c))
+                .filter(|s| s.quantity == Kind::Pressure)
+                .map(|_| fixed.unwrap_or_else(|| rf.safety.pressure_limit_of(c)))
+        })
+        .collect())
+}
+
+/// The recording of a run (`args.out`), with its metadata and attachments.
+fn create_recording(
+    args: &RunArgs,
+    exp: &Experiment,
+    rf: &RigFile,
+    backend: rec::Backend,
+    seed: Option<u64>,
+    attachments: &[Attachment],
+    channels: &[String],
+) -> Result<RecordingWriter, Failure> {
+    let metadata = RunMetadata {
+        operator: std::env::var("USER").unwrap_or_else(|_| "unknown".into()),
+        started_utc: rec::rfc3339_from_unix_ns(now_unix_ns()),
+        host: host(),
+        software: Software {
+            name: "daq".into(),
+            version: env!("CARGO_PKG_VERSION").into(),
+            git: option_env!("DAQ_GIT_REVISION").unwrap_or("unknown").into(),
+        },
+        backend,
+        seed,
+        experiment: exp.name.clone(),
+        rig: rf.rig.name.clone(),
+        extra: Default::default(),
+    };
+    RecordingWriter::create(&args.out, &metadata, attachments, channels)
+        .map_err(|e| Failure::input(format!("{}: {e}", args.out.display())))
+}
+
 /// Parses and checks everything, builds backend and program, creates the recording.
 pub fn prepare(args: &RunArgs) -> Result<Prepared, Failure> {
     let rf: RigFile = bench::rigfile::load(&args.rig).map_err(input)?;
@@ -234,17 +311,7 @@ pub fn prepare(args: &RunArgs) -> Result<Prepared, Failure> {
             .map_err(|e| Failure::input(format!("{}: {e}", vr_path.display())))?,
     );
     let channels = backend.capabilities().channels.clone();
-    for need in program.required_channels() {
-        if !channels.iter().any(|c| c == need) {
-            return Err(Failure::input(format!(
-                "{}: no sensor channel {need:?} fitted for the {} bench; experiment {} needs it",
-                vr_path.display(),
-                exp.kind.name(),
-                args.experiment.display()
-            )));
-        }
-    }
-    program.bind(&channels).map_err(|e| Failure::input(format!("{}: {e}", args.experiment.display())))?;
+    bind_channels(program.as_mut(), &channels, &vr_path, &exp, args)?;
 
     // Calibrate with the rig file's transmitter ranges; a channel the rig file leaves
     // without an output signal uses the virtual rig's (the transmitter actually fitted).
@@ -258,21 +325,7 @@ pub fn prepare(args: &RunArgs) -> Result<Prepared, Failure> {
     let calibration = ScanCalibration::new(&channels, &specs).map_err(|e| {
         Failure::input(format!("{}: {e} (channel of the virtual rig {})", args.rig.display(), vr_path.display()))
     })?;
-    let fixed_limit = match &args.pressure_limit {
-        None => None,
-        Some(s) => {
-            Some(units::parse_as(s, Kind::Pressure).map_err(|e| Failure::input(format!("--pressure-limit: {e}")))?)
-        }
-    };
-    let pressure_limits = channels
-        .iter()
-        .map(|c| {
-            rf.sensor(c)
-                .or_else(|| vr.truth.sensor(c))
-                .filter(|s| s.quantity == Kind::Pressure)
-                .map(|_| fixed_limit.unwrap_or_else(|| rf.safety.pressure_limit_of(c)))
-        })
-        .collect();
+    let pressure_limits = pressure_limits(args, &rf, &channels, |c| vr.truth.sensor(c))?;
     let position = channels.iter().position(|c| c == "x");
     let speed = match args.speed {
         SpeedArg::Realtime => Speed::Realtime,
@@ -280,29 +333,12 @@ pub fn prepare(args: &RunArgs) -> Result<Prepared, Failure> {
     };
     let options = RunOptions { speed, safety: Safety::from_rig(&rf.safety) };
 
-    let started = now_unix_ns();
-    let metadata = RunMetadata {
-        operator: std::env::var("USER").unwrap_or_else(|_| "unknown".into()),
-        started_utc: rec::rfc3339_from_unix_ns(started),
-        host: host(),
-        software: Software {
-            name: "daq".into(),
-            version: env!("CARGO_PKG_VERSION").into(),
-            git: option_env!("DAQ_GIT_REVISION").unwrap_or("unknown").into(),
-        },
-        backend: rec::Backend::Sim,
-        seed: Some(args.seed),
-        experiment: exp.name.clone(),
-        rig: rf.rig.name.clone(),
-        extra: Default::default(),
-    };
     let attachments = [
         Attachment::toml("rig.toml", rf.text.clone()),
         Attachment::toml("experiment.toml", exp.text.clone()),
         Attachment::toml("virtual-rig.toml", vr.truth.text.clone()),
     ];
-    let writer = RecordingWriter::create(&args.out, &metadata, &attachments, &channels)
-        .map_err(|e| Failure::input(format!("{}: {e}", args.out.display())))?;
+    let writer = create_recording(args, &exp, &rf, rec::Backend::Sim, Some(args.seed), &attachments, &channels)?;
     let title = format!(
         "{} ({}) on {} (sim backend, seed {}, speed {})",
         exp.name,
@@ -342,37 +378,18 @@ fn prepare_hardware(
     let hw = daq::backend::hardware::open(&rf)
         .map_err(|e| Failure::input(format!("--backend hardware ({}): {e}", args.rig.display())))?;
     let channels = hw.capabilities().channels.clone();
-    program.bind(&channels).map_err(|e| Failure::input(format!("{}: {e}", args.experiment.display())))?;
+    bind_channels(program.as_mut(), &channels, &args.rig, &exp, args)?;
     let map =
         rf.hardware.as_ref().ok_or_else(|| Failure::input(format!("{}: no [hardware] section", args.rig.display())))?;
     let calibration = daq::backend::hardware::scan_calibration(&rf, map)
         .map_err(|e| Failure::input(format!("{}: {e}", args.rig.display())))?;
-    let pressure_limits = channels
-        .iter()
-        .map(|c| rf.sensor(c).filter(|s| s.quantity == Kind::Pressure).map(|_| rf.safety.pressure_limit_of(c)))
-        .collect();
+    let pressure_limits = pressure_limits(args, &rf, &channels, |_| None)?;
     let position = channels.iter().position(|c| c == "x");
     // The card's scan clock paces the loop: no software deadline on top of it.
     let speed = Speed::Max;
-    let metadata = RunMetadata {
-        operator: std::env::var("USER").unwrap_or_else(|_| "unknown".into()),
-        started_utc: rec::rfc3339_from_unix_ns(now_unix_ns()),
-        host: host(),
-        software: Software {
-            name: "daq".into(),
-            version: env!("CARGO_PKG_VERSION").into(),
-            git: option_env!("DAQ_GIT_REVISION").unwrap_or("unknown").into(),
-        },
-        backend: rec::Backend::Hardware,
-        seed: None,
-        experiment: exp.name.clone(),
-        rig: rf.rig.name.clone(),
-        extra: Default::default(),
-    };
     let attachments =
         [Attachment::toml("rig.toml", rf.text.clone()), Attachment::toml("experiment.toml", exp.text.clone())];
-    let writer = RecordingWriter::create(&args.out, &metadata, &attachments, &channels)
-        .map_err(|e| Failure::input(format!("{}: {e}", args.out.display())))?;
+    let writer = create_recording(args, &exp, &rf, rec::Backend::Hardware, None, &attachments, &channels)?;
     let title = format!("{} ({}) on {} (hardware backend)", exp.name, exp.kind.name(), rf.rig.name);
     Ok(Prepared {
         backend: Box::new(hw),
