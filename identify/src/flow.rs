@@ -15,7 +15,7 @@ use crate::error::{IdentifyError, Result};
 use crate::input::{label, phase_valve, window, Dataset};
 use crate::plot::{fit_plot, Labels, Series};
 use crate::rigwrite::{sig, Change, RigEdit};
-use crate::stats::{fit_line, steady_range, wls, Steady};
+use crate::stats::{fit_line, steady_part, wls, Steady};
 use model::rig::Valve;
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
@@ -174,14 +174,16 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
                 ))
             }
         };
-        let w = window(&ds.rec.sensors, ph, &["p_v1", "p_v2", "q_m"], 20)?;
+        let w = window(&ds.rec.sensors, ph, &["p_v1", "p_v2", "q_m"])?;
         let dp: Vec<f64> = w.cols[0].iter().zip(&w.cols[1]).map(|(a, b)| if forward { a - b } else { b - a }).collect();
         let q = &w.cols[2];
-        let r = steady_range(&w.t, &[(&dp, Steady::Level), (q, Steady::Level)], 0.0);
-        if r.len() < 20.max(w.t.len() / 10) {
-            warnings.push(format!("window {}: no steady part ({} samples); skipped", label(ph), r.len()));
-            continue;
-        }
+        let r = match steady_part(&w.t, &[(&dp, Steady::Level), (q, Steady::Level)]) {
+            Ok(r) => r,
+            Err(n) => {
+                warnings.push(format!("window {}: no steady part ({n} samples); skipped", label(ph)));
+                continue;
+            }
+        };
         let fd = fit_line(&w.t[r.clone()], &dp[r.clone()], false);
         let fq = fit_line(&w.t[r.clone()], &q[r.clone()], false);
         if fd.level <= 5.0 * fd.se_level || fq.level <= 5.0 * fq.se_level {

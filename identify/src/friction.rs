@@ -16,7 +16,7 @@ use crate::fit::{fit, FitResult, Transform};
 use crate::input::{label, window, Dataset};
 use crate::plot::{fit_plot, Labels, Series};
 use crate::rigwrite::{quantity, Change, RigEdit};
-use crate::stats::{fit_line, steady_range, Steady};
+use crate::stats::{fit_line, steady_part, Steady};
 use serde_json::{json, Value};
 use std::path::Path;
 
@@ -159,7 +159,7 @@ pub fn points(ds: &Dataset, warnings: &mut Vec<String>) -> Result<Vec<Point>> {
                 continue;
             }
         };
-        let w = window(&ds.rec.sensors, ph, &["x", "p_A", "p_B", "p_C", "p_D"], 20)?;
+        let w = window(&ds.rec.sensors, ph, &["x", "p_A", "p_B", "p_C", "p_D"])?;
         if w.dropped > 0 {
             warnings.push(format!("window {}: {} samples with a missing value left out", label(ph), w.dropped));
         }
@@ -167,16 +167,17 @@ pub fn points(ds: &Dataset, warnings: &mut Vec<String>) -> Result<Vec<Point>> {
         let fh: Vec<f64> = (0..w.t.len())
             .map(|i| a[0] * w.cols[1][i] - a[1] * w.cols[2][i] + a[2] * w.cols[3][i] - a[3] * w.cols[4][i])
             .collect();
-        let r = steady_range(&w.t, &[(x, Steady::Line), (&fh, Steady::Level)], 0.0);
-        let n = r.len();
-        if n < 20.max(w.t.len() / 10) {
-            warnings.push(format!(
-                "window {}: steady for only {n} of {} samples (no steady velocity reached); window skipped",
-                label(ph),
-                w.t.len()
-            ));
-            continue;
-        }
+        let r = match steady_part(&w.t, &[(x, Steady::Line), (&fh, Steady::Level)]) {
+            Ok(r) => r,
+            Err(n) => {
+                warnings.push(format!(
+                    "window {}: steady for only {n} of {} samples (no steady velocity reached); window skipped",
+                    label(ph),
+                    w.t.len()
+                ));
+                continue;
+            }
+        };
         let (t, xs, fs) = (&w.t[r.clone()], &x[r.clone()], &fh[r.clone()]);
         let lx = fit_line(t, xs, true);
         let lf = fit_line(t, fs, false);

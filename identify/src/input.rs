@@ -91,10 +91,14 @@ pub struct Window {
     pub dropped: usize,
 }
 
+/// Fewest finite samples a window must have ([`window`]; [`crate::stats::steady_part`]
+/// asks as many of its steady part).
+pub const MIN_SAMPLES: usize = 20;
+
 /// Extracts `channels` of `table` inside `phase`. Errors name the file, the channel
-/// and the window; a window with too few finite samples is an error too (a fit on
-/// three samples is nonsense reported as success).
-pub fn window(table: &Table, phase: &Phase, channels: &[&str], min_samples: usize) -> Result<Window> {
+/// and the window; a window with fewer than [`MIN_SAMPLES`] finite samples is an
+/// error too (a fit on three samples is nonsense reported as success).
+pub fn window(table: &Table, phase: &Phase, channels: &[&str]) -> Result<Window> {
     let w = table.in_phase(phase);
     let mut cols = Vec::with_capacity(channels.len());
     for c in channels {
@@ -104,12 +108,12 @@ pub fn window(table: &Table, phase: &Phase, channels: &[&str], min_samples: usiz
     let n = w.len();
     let keep: Vec<usize> = (0..n).filter(|&i| w.t()[i].is_finite() && cols.iter().all(|c| c[i].is_finite())).collect();
     let dropped = n - keep.len();
-    if keep.len() < min_samples {
+    if keep.len() < MIN_SAMPLES {
         return Err(IdentifyError::input(
             table.file(),
             format!("window {}", label(phase)),
             format!(
-                "{} usable samples of {} in t = {:.3}..{} s (need at least {min_samples}; {dropped} rows lack one of {})",
+                "{} usable samples of {} in t = {:.3}..{} s (need at least {MIN_SAMPLES}; {dropped} rows lack one of {})",
                 keep.len(),
                 n,
                 phase.t_start,

@@ -14,7 +14,7 @@ use crate::error::{IdentifyError, Result};
 use crate::input::{label, window, Dataset};
 use crate::plot::{fit_plot, Labels, Series};
 use crate::rigwrite::{quantity, sig, Change, RigEdit};
-use crate::stats::{fit_line, steady_range, wls, Steady};
+use crate::stats::{fit_line, steady_part, wls, Steady};
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -108,18 +108,20 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
                 "no positive pump speed [rev/s] in the phase data and no n_p channel",
             ));
         }
-        let w = window(&ds.rec.sensors, ph, &chans, 20)?;
+        let w = window(&ds.rec.sensors, ph, &chans)?;
         let dp: Vec<f64> = (0..w.t.len()).map(|i| w.cols[0][i] - if has_pt { w.cols[2][i] } else { 0.0 }).collect();
         let q = &w.cols[1];
         let mut sig_list = vec![(dp.as_slice(), Steady::Level), (q.as_slice(), Steady::Level)];
         if has_np {
             sig_list.push((w.cols[chans.len() - 1].as_slice(), Steady::Level));
         }
-        let r = steady_range(&w.t, &sig_list, 0.0);
-        if r.len() < 20.max(w.t.len() / 10) {
-            warnings.push(format!("window {}: no steady part ({} samples); skipped", label(ph), r.len()));
-            continue;
-        }
+        let r = match steady_part(&w.t, &sig_list) {
+            Ok(r) => r,
+            Err(n) => {
+                warnings.push(format!("window {}: no steady part ({n} samples); skipped", label(ph)));
+                continue;
+            }
+        };
         let fd = fit_line(&w.t[r.clone()], &dp[r.clone()], false);
         let fq = fit_line(&w.t[r.clone()], &q[r.clone()], false);
         let n = if has_np {

@@ -195,6 +195,17 @@ pub fn steady_range(t: &[f64], signals: &[(&[f64], Steady)], rel_tol: f64) -> st
     start..end
 }
 
+/// The steady part of a window ([`steady_range`]) if it is long enough to measure on
+/// — [`crate::input::MIN_SAMPLES`] samples and a tenth of the window — else its length.
+pub fn steady_part(t: &[f64], signals: &[(&[f64], Steady)]) -> std::result::Result<std::ops::Range<usize>, usize> {
+    let r = steady_range(t, signals, 0.0);
+    if r.len() < crate::input::MIN_SAMPLES.max(t.len() / 10) {
+        Err(r.len())
+    } else {
+        Ok(r)
+    }
+}
+
 /// Huber weight of a standardised residual: 1 inside ±c, c/|u| outside, so an
 /// outlying window pulls the fit linearly rather than quadratically.
 pub fn huber(u: f64, c: f64) -> f64 {

@@ -224,7 +224,7 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
     for ph in &phases {
         let vname = crate::input::phase_valve(&file, ph)?.name();
         let chan = ph.str("pressure").unwrap_or("p_v1").to_string();
-        let w = crate::input::window(&ds.rec.sensors, ph, &[chan.as_str()], 20)?;
+        let w = crate::input::window(&ds.rec.sensors, ph, &[chan.as_str()])?;
         let cmd_all = ds.rec.command.require(vname).map_err(|_| {
             IdentifyError::input(&file, format!("/bench/command {vname}"), "the valve under test has no command column")
         })?;
