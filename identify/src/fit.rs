@@ -90,11 +90,15 @@ impl<F: Fn(&[f64], f64) -> f64> Problem<'_, F> {
     }
     /// Central-difference Jacobian of the whitened residuals with respect to `u`.
     fn jacobian(&self, u: &DVector<f64>) -> DMatrix<f64> {
+        self.jacobian_with(u, |v| 1e-6 * (1.0 + v.abs()))
+    }
+    /// The same with the difference step `step(u_k)` of each parameter.
+    fn jacobian_with(&self, u: &DVector<f64>, step: impl Fn(f64) -> f64) -> DMatrix<f64> {
         let n = self.x.len();
         let p = u.len();
         let mut j = DMatrix::zeros(n, p);
         for k in 0..p {
-            let h = 1e-6 * (1.0 + u[k].abs());
+            let h = step(u[k]);
             let mut up = u.clone();
             up[k] += h;
             let mut dn = u.clone();
@@ -219,18 +223,7 @@ pub fn fit<F: Fn(&[f64], f64) -> f64>(
     let free = vec![Transform::Free; p];
     let pr = Problem { model, x, y, w: weights.clone(), transforms: &free };
     let th = DVector::from_vec(theta.clone());
-    let mut j = DMatrix::zeros(n, p);
-    for k in 0..p {
-        let h = 1e-6 * theta[k].abs().max(1e-9);
-        let mut up = th.clone();
-        up[k] += h;
-        let mut dn = th.clone();
-        dn[k] -= h;
-        let (rp, rn) = (pr.residuals(&up), pr.residuals(&dn));
-        for i in 0..n {
-            j[(i, k)] = (rp[i] - rn[i]) / (2.0 * h);
-        }
-    }
+    let j = pr.jacobian_with(&th, |v| 1e-6 * v.abs().max(1e-9));
     let r = pr.residuals(&th);
     let chi2_red = r.norm_squared() / (n - p) as f64;
     let jtj = j.transpose() * &j;
