@@ -42,7 +42,7 @@ use std::path::{Path, PathBuf};
 pub const SIGNALS: [&str; 9] = ["x", "p_A", "p_B", "p_C", "p_D", "p_1", "p_2", "p_3", "p_S"];
 
 /// How the model is driven on replay.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum Mode {
     /// The model's own controller closes the loop on the recorded reference.

@@ -9,7 +9,7 @@
 //! message naming the file and the field.
 
 use bench::rigfile::RigFile;
-use clap::{Parser, ValueEnum};
+use clap::Parser;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -32,8 +32,8 @@ struct Args {
     rig: PathBuf,
     /// closed-loop: the model's controller on the recorded reference; valves: the
     /// recorded valve commands drive the plant.
-    #[arg(long, value_enum, default_value_t = ModeArg::ClosedLoop)]
-    mode: ModeArg,
+    #[arg(long, value_enum, default_value_t = Mode::ClosedLoop)]
+    mode: Mode,
     /// Limits per metric and signal (TOML).
     #[arg(long)]
     thresholds: Option<PathBuf>,
@@ -46,12 +46,6 @@ struct Args {
     /// One JSON object on stdout.
     #[arg(long)]
     json: bool,
-}
-
-#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-enum ModeArg {
-    ClosedLoop,
-    Valves,
 }
 
 /// The export path of input `i` of `n`.
@@ -191,10 +185,7 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     }
-    let mode = match args.mode {
-        ModeArg::ClosedLoop => Mode::ClosedLoop,
-        ModeArg::Valves => Mode::Valves,
-    };
+    let mode = args.mode;
     let opts = Options { mode, thresholds };
     let n = args.files.len();
 
