@@ -212,19 +212,12 @@ pub fn align(rec: &Recording, mode: Mode) -> Result<Aligned, ValidateError> {
     }
     let mut run = vec![true; n];
     if let Some(mode_col) = rec.command.text("mode") {
-        let mut last = true;
         let mut seen = vec![false; n];
         for (row, k) in grid_index(&rec.command, seq0, n) {
             run[k] = mode_col.get(row) == Some("run");
             seen[k] = true;
         }
-        for (r, s) in run.iter_mut().zip(&seen) {
-            if *s {
-                last = *r;
-            } else {
-                *r = last;
-            }
-        }
+        hold_over_gaps(&mut run, &seen, true);
         if let Some(k) = run.iter().position(|r| !r) {
             notes.push(format!(
                 "bench left mode \"run\" at t = {:.3} s (trip); the replay de-energises every valve from there, as the bench did",
@@ -255,15 +248,21 @@ fn command_grid(rec: &Recording, seq0: u64, n: usize) -> Result<Option<Vec<[bool
         }
         seen[k] = true;
     }
-    let mut last = [false; 11];
-    for (c, s) in out.iter_mut().zip(&seen) {
-        if *s {
-            last = *c;
+    hold_over_gaps(&mut out, &seen, [false; 11]);
+    Ok(Some(out))
+}
+
+/// Ticks the recording did not reach (`!seen`) take the previous tick's value, `first`
+/// before any was seen.
+fn hold_over_gaps<T: Copy>(values: &mut [T], seen: &[bool], first: T) {
+    let mut last = first;
+    for (v, &s) in values.iter_mut().zip(seen) {
+        if s {
+            last = *v;
         } else {
-            *c = last;
+            *v = last;
         }
     }
-    Ok(Some(out))
 }
 
 #[cfg(test)]
