@@ -23,7 +23,6 @@ use crate::{Mode, ValidateError, SIGNALS};
 use bench::experiment::PositionExperiment;
 use bench::recording::Recording;
 use bench::rigfile::RigFile;
-use model::circuits::deha::DehaState;
 use model::circuits::DehaBench;
 use model::controller::{Controller, ControllerOutput};
 use model::energy::Energy;
@@ -206,16 +205,6 @@ impl InputFilter {
     }
 }
 
-/// Value of simulated signal `i` (index in [`SIGNALS`]) in a state.
-fn signal_value(s: &DehaState, i: usize) -> f64 {
-    match i {
-        0 => s.x,
-        1..=4 => s.p_chambers[i - 1],
-        5..=7 => s.p_pumps[i - 5],
-        _ => s.p_line,
-    }
-}
-
 /// Replays a recording (see the module documentation for the tick order).
 /// `progress(done, total)` is called every 1000 ticks.
 pub fn replay(
@@ -285,7 +274,7 @@ pub fn replay(
         }
         let s = bench.state();
         for (i, (_, col)) in signals.iter_mut().enumerate() {
-            col.push(signal_value(&s, i));
+            col.push(s.channel(SIGNALS[i]).expect("SIGNALS are DEHA sensors"));
         }
         let mut cmd = match (&mut ctrl, x_ref, recorded) {
             (Some(c), Some(r), _) => {

@@ -12,7 +12,6 @@ use bench::recording::{
     self as rec, Attachment, Command, Controller, RecordingWriter, RunMetadata, Sensors, Setpoint, Software,
 };
 use bench::rigfile::RigFile;
-use model::circuits::deha::DehaState;
 use std::path::Path;
 
 /// What to leave out or change in a generated recording (to make bad input on
@@ -23,22 +22,6 @@ pub struct Variant {
     pub omit_channels: Vec<String>,
     /// Write no `experiment.toml` attachment.
     pub omit_experiment: bool,
-}
-
-fn sensor_value(s: &DehaState, name: &str) -> f64 {
-    match name {
-        "x" => s.x,
-        "p_A" => s.p_chambers[0],
-        "p_B" => s.p_chambers[1],
-        "p_C" => s.p_chambers[2],
-        "p_D" => s.p_chambers[3],
-        "p_1" => s.p_pumps[0],
-        "p_2" => s.p_pumps[1],
-        "p_3" => s.p_pumps[2],
-        "p_S" => s.p_line,
-        "p_T" => s.p_tank,
-        _ => s.f_load,
-    }
 }
 
 /// Runs the position experiment `experiment_text` (an experiment file's text) on
@@ -93,7 +76,7 @@ pub fn model_recording(
     for (k, s) in run.samples.iter().enumerate() {
         let (seq, t) = (k as u64, k as f64 * cfg.controller.period);
         for (v, c) in values.iter_mut().zip(&channels) {
-            *v = sensor_value(&s.state, c);
+            *v = s.state.channel(c).expect("every channel written is a DEHA sensor");
         }
         // The load cell's sample at t_k reads the force that acted up to t_k: in
         // `run_closed_loop` that is the previous tick's load (it sets load(t_k) for

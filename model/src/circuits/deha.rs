@@ -41,6 +41,27 @@ pub struct DehaState {
     pub cavitating: bool,
 }
 
+impl DehaState {
+    /// The value a sensor channel of the bench reads, by its FORMAT.md name (`x`,
+    /// `p_A`..`p_D`, `p_1`..`p_3`, `p_S`, `p_T`, `F_L`); `None` for any other name.
+    pub fn channel(&self, name: &str) -> Option<f64> {
+        Some(match name {
+            "x" => self.x,
+            "p_A" => self.p_chambers[0],
+            "p_B" => self.p_chambers[1],
+            "p_C" => self.p_chambers[2],
+            "p_D" => self.p_chambers[3],
+            "p_1" => self.p_pumps[0],
+            "p_2" => self.p_pumps[1],
+            "p_3" => self.p_pumps[2],
+            "p_S" => self.p_line,
+            "p_T" => self.p_tank,
+            "F_L" => self.f_load,
+            _ => return None,
+        })
+    }
+}
+
 /// The simulated DEHA bench: network plus integrator.
 #[derive(Debug, Clone)]
 pub struct DehaBench {
@@ -263,5 +284,32 @@ impl DehaBench {
     pub fn energy(&self) -> Energy {
         let q = &self.integ.integrals;
         Energy { e_in: q.pump_power.iter().sum(), e_out: q.rod_power }
+    }
+}
+
+#[cfg(test)]
+mod channel_tests {
+    use super::DehaState;
+
+    #[test]
+    fn every_sensor_channel_reads_its_own_field() {
+        let s = DehaState {
+            t: 0.0,
+            x: 1.0,
+            v: 0.0,
+            p_chambers: [2.0, 3.0, 4.0, 5.0],
+            p_pumps: [6.0, 7.0, 8.0],
+            p_line: 9.0,
+            p_tank: 10.0,
+            f_h: 0.0,
+            f_load: 11.0,
+            at_stop: false,
+            cavitating: false,
+        };
+        let names = ["x", "p_A", "p_B", "p_C", "p_D", "p_1", "p_2", "p_3", "p_S", "p_T", "F_L"];
+        for (k, n) in names.iter().enumerate() {
+            assert_eq!(s.channel(n), Some(k as f64 + 1.0), "{n}");
+        }
+        assert_eq!(s.channel("q_m"), None);
     }
 }
