@@ -53,8 +53,8 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Pacing: wall-clock 1 kHz or as fast as possible.
-    #[arg(long, value_enum, default_value_t = SpeedArg::Realtime)]
-    pub speed: SpeedArg,
+    #[arg(long, value_enum, default_value_t = Speed::Realtime)]
+    pub speed: Speed,
     /// Pressure trip limit for every pressure channel (unit string, e.g. "150 bar";
     /// default: the rig's [safety] limits).
     #[arg(long)]
@@ -68,15 +68,6 @@ pub enum BackendArg {
     Sim,
     /// comedi analog I/O + CAN boosters.
     Hardware,
-}
-
-/// `--speed`.
-#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum SpeedArg {
-    /// Paced at 1 kHz wall clock.
-    Realtime,
-    /// As fast as possible.
-    Max,
 }
 
 fn now_unix_ns() -> u64 {
@@ -96,19 +87,24 @@ fn host() -> String {
 pub fn run(args: RunArgs) -> Result<(), Failure> {
     let prepared = prepare(&args)?;
     let control = Arc::new(RunControl::default());
-    // SIGINT/SIGTERM: stop cleanly (the loop puts the bench in the safe state and the
-    // file is closed), never die half-way through a chunk.
-    let signalled = Arc::new(std::sync::atomic::AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&signalled))
-            .map_err(|e| Failure::failed(format!("cannot install the signal handler: {e}")))?;
-    }
+    let signalled = signal_flag()?;
     let summary = execute(prepared, &control, &signalled, true)?;
     eprintln!("{}", summary.text);
     match summary.report.trips.first() {
         Some(tr) if !tr.requested() => Err(Failure::failed(format!("tripped at t = {:.3} s: {}", tr.t, tr.detail))),
         _ => Ok(()),
     }
+}
+
+/// A flag SIGINT and SIGTERM raise: the loop then stops cleanly (safe state, file
+/// closed) instead of the process dying half-way through a chunk.
+pub fn signal_flag() -> Result<Arc<std::sync::atomic::AtomicBool>, Failure> {
+    let signalled = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&signalled))
+            .map_err(|e| Failure::failed(format!("cannot install the signal handler: {e}")))?;
+    }
+    Ok(signalled)
 }
 
 /// Everything a run needs, checked before the recording is created.
@@ -327,10 +323,7 @@ pub fn prepare(args: &RunArgs) -> Result<Prepared, Failure> {
     })?;
     let pressure_limits = pressure_limits(args, &rf, &channels, |c| vr.truth.sensor(c))?;
     let position = channels.iter().position(|c| c == "x");
-    let speed = match args.speed {
-        SpeedArg::Realtime => Speed::Realtime,
-        SpeedArg::Max => Speed::Max,
-    };
+    let speed = args.speed;
     let options = RunOptions { speed, safety: Safety::from_rig(&rf.safety) };
 
     let attachments = [

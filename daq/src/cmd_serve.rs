@@ -16,9 +16,11 @@
 //! SIGINT/SIGTERM stop a run in progress cleanly (safe state, file closed), then the
 //! daemon exits and removes its socket.
 
-use crate::cmd_run::{self, BackendArg, RunArgs, SpeedArg};
+use crate::cmd_run::{self, BackendArg, RunArgs};
 use crate::Failure;
 use clap::Args;
+use clap::ValueEnum;
+use daq::runner::Speed;
 use daq::runner::{Request, RunControl};
 use serde_json::{json, Value};
 use std::io::{BufRead, BufReader, Write};
@@ -61,8 +63,8 @@ pub struct StartArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Pacing.
-    #[arg(long, value_enum, default_value_t = SpeedArg::Realtime)]
-    pub speed: SpeedArg,
+    #[arg(long, value_enum, default_value_t = Speed::Realtime)]
+    pub speed: Speed,
     /// Virtual rig for the sim backend (default: the rig's `virtual_twin`).
     #[arg(long)]
     pub virtual_rig: Option<PathBuf>,
@@ -126,11 +128,7 @@ pub fn serve(args: ServeArgs) -> Result<(), Failure> {
         std::fs::remove_file(&args.socket)
             .map_err(|e| Failure::input(format!("{}: stale socket, cannot remove it: {e}", args.socket.display())))?;
     }
-    let signalled = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&signalled))
-            .map_err(|e| Failure::failed(format!("cannot install the signal handler: {e}")))?;
-    }
+    let signalled = cmd_run::signal_flag()?;
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_io()
         .enable_time()
@@ -241,10 +239,9 @@ fn start(req: &Value, state: &Arc<Mutex<State>>, rig: &Path, signalled: &Arc<Ato
     let (Some(experiment), Some(out)) = (text("experiment"), text("out")) else {
         return json!({"ok": false, "error": "start needs \"experiment\" and \"out\""});
     };
-    let speed = match req.get("speed").and_then(Value::as_str).unwrap_or("realtime") {
-        "realtime" => SpeedArg::Realtime,
-        "max" => SpeedArg::Max,
-        s => return json!({"ok": false, "error": format!("speed {s:?}: expected \"realtime\" or \"max\"")}),
+    let s = req.get("speed").and_then(Value::as_str).unwrap_or("realtime");
+    let Ok(speed) = Speed::from_str(s, false) else {
+        return json!({"ok": false, "error": format!("speed {s:?}: expected \"realtime\" or \"max\"")});
     };
     let args = RunArgs {
         rig: rig.to_path_buf(),
@@ -336,10 +333,7 @@ fn report(reply: Value, json_out: bool) -> Result<(), Failure> {
 
 /// Run `daq start`.
 pub fn start_client(args: StartArgs) -> Result<(), Failure> {
-    let speed = match args.speed {
-        SpeedArg::Realtime => "realtime",
-        SpeedArg::Max => "max",
-    };
+    let speed = args.speed.as_str();
     let mut req = json!({
         "cmd": "start",
         "experiment": absolute(&args.experiment).display().to_string(),

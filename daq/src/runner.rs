@@ -33,8 +33,8 @@ use model::rig::{Chamber, Valve};
 use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
 use std::time::{Duration, Instant};
 
-/// How fast the loop runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// How fast the loop runs (`--speed`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Speed {
     /// Paced at the backend's period, wall clock.
     Realtime,
