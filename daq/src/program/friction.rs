@@ -6,7 +6,7 @@
 //! its hold time or when the rod reaches the other end. Setpoints `p_AC_set`,
 //! `p_BD_set`; phase data as FORMAT.md says.
 
-use super::{channel, phase_end, phase_start, Clock, Output, Program};
+use super::{phase_end, phase_start, Clock, HeldChannel, Output, Program};
 use crate::backend::Configuration;
 use crate::data;
 use bench::experiment::FrictionMapExperiment;
@@ -28,8 +28,7 @@ pub struct FrictionMapProgram {
     area_bd: f64,
     step: Step,
     clock: Clock,
-    x: usize,
-    x_last: f64,
+    x: HeldChannel,
 }
 
 /// Longest return move before the sequence goes on anyway (with a warning) [s].
@@ -46,8 +45,7 @@ impl FrictionMapProgram {
             s,
             step,
             clock: Clock::default(),
-            x: 0,
-            x_last: f64::NAN,
+            x: HeldChannel::UNBOUND,
         }
     }
 
@@ -93,8 +91,7 @@ impl Program for FrictionMapProgram {
     }
 
     fn bind(&mut self, channels: &[String]) -> Result<(), String> {
-        self.x = channel(channels, "x")?;
-        Ok(())
+        self.x.bind(channels, "x")
     }
 
     fn planned_duration(&self) -> f64 {
@@ -106,11 +103,7 @@ impl Program for FrictionMapProgram {
     }
 
     fn tick(&mut self, t: f64, values: &[f64], out: &mut Output) {
-        let x = values[self.x];
-        if x.is_finite() {
-            self.x_last = x;
-        }
-        let x = self.x_last;
+        let x = self.x.read(values);
         out.commands = [false; 11];
         match self.step {
             Step::Return(w) => {

@@ -76,6 +76,34 @@ pub(crate) fn channel(channels: &[String], name: &str) -> Result<usize, String> 
     channels.iter().position(|c| c == name).ok_or_else(|| format!("no sensor channel {name:?} in this run"))
 }
 
+/// A channel a program reads every tick, its last finite value held over a missing
+/// sample (a sensor fault trips the bench anyway; the program must not see NaN).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct HeldChannel {
+    index: usize,
+    last: f64,
+}
+
+impl HeldChannel {
+    /// Not yet bound: reads NaN until [`HeldChannel::bind`].
+    pub(crate) const UNBOUND: HeldChannel = HeldChannel { index: 0, last: f64::NAN };
+
+    /// Binds to channel `name` of the scan.
+    pub(crate) fn bind(&mut self, channels: &[String], name: &str) -> Result<(), String> {
+        self.index = channel(channels, name)?;
+        Ok(())
+    }
+
+    /// This tick's value (the last finite one).
+    pub(crate) fn read(&mut self, values: &[f64]) -> f64 {
+        let v = values[self.index];
+        if v.is_finite() {
+            self.last = v;
+        }
+        self.last
+    }
+}
+
 /// A `phase_start` event with its `data`.
 pub(crate) fn phase_start(t: f64, name: &str, data: serde_json::Map<String, serde_json::Value>) -> rec::Event {
     let mut e = rec::Event::new(t, EventKind::PhaseStart, name);

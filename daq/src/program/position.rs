@@ -1,7 +1,7 @@
 //! Closed-loop position experiment: the model's controller on the reference profile,
 //! the virtual load on the load cylinder (MODEL.md §4, §7).
 
-use super::{channel, Output, Program};
+use super::{HeldChannel, Output, Program};
 use crate::backend::Configuration;
 use bench::recording as rec;
 use model::controller::Controller;
@@ -13,8 +13,7 @@ pub struct PositionProgram {
     load: Profile,
     duration: f64,
     controller: Controller,
-    x: usize,
-    x_last: f64,
+    x: HeldChannel,
     final_error: f64,
 }
 
@@ -22,7 +21,7 @@ impl PositionProgram {
     /// Program for a reference, a load profile and a duration, with the controller
     /// built from the documented rig and the experiment's gains.
     pub fn new(reference: Profile, load: Profile, duration: f64, controller: Controller) -> PositionProgram {
-        PositionProgram { reference, load, duration, controller, x: 0, x_last: f64::NAN, final_error: f64::NAN }
+        PositionProgram { reference, load, duration, controller, x: HeldChannel::UNBOUND, final_error: f64::NAN }
     }
 }
 
@@ -40,8 +39,7 @@ impl Program for PositionProgram {
     }
 
     fn bind(&mut self, channels: &[String]) -> Result<(), String> {
-        self.x = channel(channels, "x")?;
-        Ok(())
+        self.x.bind(channels, "x")
     }
 
     fn planned_duration(&self) -> f64 {
@@ -51,12 +49,9 @@ impl Program for PositionProgram {
     fn tick(&mut self, t: f64, values: &[f64], out: &mut Output) {
         let x_ref = self.reference.value(t);
         let f_load = self.load.value(t);
-        let x = values[self.x];
-        if x.is_finite() {
-            self.x_last = x;
-        }
-        let c = self.controller.step(t, x_ref, self.x_last);
-        self.final_error = x_ref - self.x_last;
+        let x = self.x.read(values);
+        let c = self.controller.step(t, x_ref, x);
+        self.final_error = x_ref - x;
         out.commands = c.commands;
         out.apparatus.load = f_load;
         out.setpoint = rec::Setpoint { x_ref: Some(x_ref), f_l_set: Some(f_load), ..Default::default() };

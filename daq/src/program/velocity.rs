@@ -5,7 +5,7 @@
 //! one `phase_start`/`phase_end` window (`data`: experiment, index, nominal velocity,
 //! chamber mode, pumps); the setpoint's `index` is the entry held.
 
-use super::{channel, phase_end, phase_start, Clock, Output, Program};
+use super::{phase_end, phase_start, Clock, HeldChannel, Output, Program};
 use crate::backend::Configuration;
 use crate::data;
 use bench::experiment::VelocityOpenLoopExperiment;
@@ -42,8 +42,7 @@ pub struct VelocityOpenLoopProgram {
     controller: Controller,
     step: Step,
     clock: Clock,
-    x: usize,
-    x_last: f64,
+    x: HeldChannel,
 }
 
 /// Longest return move before the test goes on anyway (with a warning) [s].
@@ -67,8 +66,7 @@ impl VelocityOpenLoopProgram {
             controller,
             step,
             clock: Clock::default(),
-            x: 0,
-            x_last: f64::NAN,
+            x: HeldChannel::UNBOUND,
         }
     }
 
@@ -110,8 +108,7 @@ impl Program for VelocityOpenLoopProgram {
     }
 
     fn bind(&mut self, channels: &[String]) -> Result<(), String> {
-        self.x = channel(channels, "x")?;
-        Ok(())
+        self.x.bind(channels, "x")
     }
 
     fn planned_duration(&self) -> f64 {
@@ -131,11 +128,7 @@ impl Program for VelocityOpenLoopProgram {
     }
 
     fn tick(&mut self, t: f64, values: &[f64], out: &mut Output) {
-        let x = values[self.x];
-        if x.is_finite() {
-            self.x_last = x;
-        }
-        let x = self.x_last;
+        let x = self.x.read(values);
         match self.step {
             Step::Return { entry, settled_since } => {
                 let target = self.start_of(entry);
