@@ -1,25 +1,14 @@
 //! PNG plots of a fit: the data points and the fitted curve of each series (direction,
 //! valve, pump) on top, the residuals below, axes labelled with units.
 //!
-//! Text is drawn with a font embedded in the binary (DejaVu Sans, registered with
-//! plotters' `ab_glyph` backend): plotters panics on text when no font backend is
-//! available, and the lab's machines and CI have no guaranteed system fonts.
+//! Text is drawn with the font embedded in the binary ([`bench::plot_font`]): plotters
+//! panics on text when no font backend is available, and the lab's machines and CI
+//! have no guaranteed system fonts.
 
 use crate::error::{IdentifyError, Result};
+use bench::plot_font::{self, FAMILY};
 use plotters::prelude::*;
-use plotters::style::FontStyle;
 use std::path::Path;
-use std::sync::Once;
-
-static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
-static REGISTER: Once = Once::new();
-
-fn register_font() {
-    REGISTER.call_once(|| {
-        // The font is compiled in and known to parse (tested), so failure is a bug.
-        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
-    });
-}
 
 /// One series of a plot: measured points, the fitted curve, the residuals.
 #[derive(Debug, Clone, Default)]
@@ -62,7 +51,7 @@ fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
 
 /// Writes the plot to `path` (PNG, 1000×750).
 pub fn fit_plot(path: &Path, labels: &Labels<'_>, series: &[Series]) -> Result<()> {
-    register_font();
+    plot_font::register();
     draw(path, labels, series).map_err(|e| IdentifyError::Output { file: path.to_path_buf(), detail: e })
 }
 
@@ -75,7 +64,7 @@ fn draw(path: &Path, labels: &Labels<'_>, series: &[Series]) -> std::result::Res
     let yr = range(series.iter().flat_map(|s| s.points.iter().chain(&s.curve).map(|p| p.1)));
     let rr = range(series.iter().flat_map(|s| s.residuals.iter().map(|p| p.1)).chain([0.0]));
     let mut c = ChartBuilder::on(&top)
-        .caption(labels.title, ("sans-serif", 22))
+        .caption(labels.title, (FAMILY, 22))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(80)

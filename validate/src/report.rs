@@ -2,29 +2,17 @@
 //! PNG per file and signal (`DIR/<file stem>-<signal>.png`): bench and model overlaid
 //! on top, the error model − bench below, with axis labels and units.
 //!
-//! Plots are drawn with plotters' bitmap backend. Text uses a font embedded in the
-//! binary (DejaVu Sans, `assets/`), registered with plotters' `ab_glyph` renderer, so
-//! labels render on machines without system fonts (CI containers). Units appear only
+//! Plots are drawn with plotters' bitmap backend. Text uses the font embedded in the
+//! binary ([`bench::plot_font`]), so labels render on machines without system fonts
+//! (CI containers). Units appear only
 //! here: mm, bar, s.
 
 use crate::metrics::FileResult;
 use crate::{FileValidation, ValidateError};
+use bench::plot_font::{self, FAMILY};
 use plotters::prelude::*;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::sync::Once;
-
-/// DejaVu Sans (Bitstream Vera licence, `assets/DejaVuSans-LICENSE.txt`).
-static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
-const FAMILY: &str = "sans-serif";
-
-fn register_font() {
-    static ONCE: Once = Once::new();
-    ONCE.call_once(|| {
-        // The embedded font is valid; a failure would show as missing text, not a crash.
-        let _ = plotters::style::register_font(FAMILY, FontStyle::Normal, FONT);
-    });
-}
 
 /// Display scale and unit of a signal.
 fn display(name: &str) -> (f64, &'static str) {
@@ -191,7 +179,7 @@ pub fn plot_signal(
     bench: &[f64],
     model: &[f64],
 ) -> Result<(), String> {
-    register_font();
+    plot_font::register();
     let (scale, unit) = display(name);
     let step = (t.len() / 6000).max(1);
     let b = points(t, bench, scale, step);
