@@ -47,7 +47,7 @@ fn as_value(m: &Message, channels: &[String]) -> serde_json::Value {
             serde_json::Value::Object(o)
         }
         Message::Controller(c) => json!({"seq": c.seq, "t": c.t, "x_ref": c.x_ref, "e": c.e, "u1": c.u1,
-            "index": c.index, "v_sel": c.v_sel, "chamber_mode": c.chamber_mode.as_str(), "pumps": c.pumps.to_string()}),
+            "index": c.index, "v_sel": c.v_sel, "chamber_mode": c.chamber_mode.name(), "pumps": c.pumps.to_string()}),
         Message::Setpoint(s) => json!({"seq": s.seq, "t": s.t, "x_ref": s.x_ref, "F_L_set": s.f_l_set,
             "p_AC_set": s.p_ac_set, "p_BD_set": s.p_bd_set, "valve_cmd": s.valve_cmd}),
         Message::Event(e) => json!({"t": e.t, "kind": e.kind.as_str(), "name": e.name, "data": e.data}),

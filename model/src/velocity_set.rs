@@ -28,6 +28,17 @@ impl ChamberMode {
     pub const MOVING: [ChamberMode; 6] =
         [ChamberMode::F0, ChamberMode::FB, ChamberMode::FD, ChamberMode::B0, ChamberMode::BA, ChamberMode::BC];
 
+    /// Every mode, the six moving ones then stop (FORMAT.md order).
+    pub const ALL: [ChamberMode; 7] = [
+        ChamberMode::F0,
+        ChamberMode::FB,
+        ChamberMode::FD,
+        ChamberMode::B0,
+        ChamberMode::BA,
+        ChamberMode::BC,
+        ChamberMode::Stop,
+    ];
+
     /// Name as in recordings (`"F0"` … `"stop"`).
     pub fn name(self) -> &'static str {
         match self {
@@ -43,7 +54,7 @@ impl ChamberMode {
 
     /// Parse a recording name.
     pub fn from_name(s: &str) -> Option<ChamberMode> {
-        ChamberMode::MOVING.into_iter().chain([ChamberMode::Stop]).find(|m| m.name() == s)
+        ChamberMode::ALL.into_iter().find(|m| m.name() == s)
     }
 
     /// +1 forward, −1 backward, 0 stop.

@@ -97,24 +97,9 @@ pub struct Command {
     pub mode: Mode,
 }
 
-/// Chamber connection mode chosen by the controller (`deha.Controller.chamber_mode`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum ChamberMode {
-    /// Forward, no chamber recirculation.
-    F0,
-    /// Forward via B.
-    FB,
-    /// Forward via D.
-    FD,
-    /// Backward, no recirculation.
-    B0,
-    /// Backward via A.
-    BA,
-    /// Backward via C.
-    BC,
-    /// Stopped.
-    Stop,
-}
+/// Chamber connection mode chosen by the controller (`deha.Controller.chamber_mode`):
+/// the model's own enum, whose names are the recording's strings.
+pub use model::velocity_set::ChamberMode;
 
 /// The `deha.Controller` record of a controller output (`seq` and `t` 0: the writer's
 /// caller sets them).
@@ -128,54 +113,9 @@ impl From<&model::controller::ControllerOutput> for Controller {
             u1: out.u1,
             index: out.index as u32,
             v_sel: out.v_sel,
-            chamber_mode: out.chamber_mode.into(),
+            chamber_mode: out.chamber_mode,
             pumps: Pumps(out.pumps),
         }
-    }
-}
-
-/// The controller's chamber mode (model) as the recording spells it.
-impl From<model::velocity_set::ChamberMode> for ChamberMode {
-    fn from(m: model::velocity_set::ChamberMode) -> ChamberMode {
-        use model::velocity_set::ChamberMode as M;
-        match m {
-            M::F0 => ChamberMode::F0,
-            M::FB => ChamberMode::FB,
-            M::FD => ChamberMode::FD,
-            M::B0 => ChamberMode::B0,
-            M::BA => ChamberMode::BA,
-            M::BC => ChamberMode::BC,
-            M::Stop => ChamberMode::Stop,
-        }
-    }
-}
-
-impl ChamberMode {
-    /// All modes, in FORMAT.md order.
-    pub const ALL: [ChamberMode; 7] = [
-        ChamberMode::F0,
-        ChamberMode::FB,
-        ChamberMode::FD,
-        ChamberMode::B0,
-        ChamberMode::BA,
-        ChamberMode::BC,
-        ChamberMode::Stop,
-    ];
-    /// The JSON string.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            ChamberMode::F0 => "F0",
-            ChamberMode::FB => "FB",
-            ChamberMode::FD => "FD",
-            ChamberMode::B0 => "B0",
-            ChamberMode::BA => "BA",
-            ChamberMode::BC => "BC",
-            ChamberMode::Stop => "stop",
-        }
-    }
-    /// Parses the JSON string.
-    pub fn parse(s: &str) -> Option<ChamberMode> {
-        ChamberMode::ALL.into_iter().find(|m| m.as_str() == s)
     }
 }
 
@@ -671,15 +611,6 @@ fn civil_from_days(z: i64) -> (i64, i64, i64) {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn every_controller_chamber_mode_keeps_its_name_in_the_recording() {
-        use model::velocity_set::ChamberMode as M;
-        let all = M::MOVING.iter().copied().chain([M::Stop]);
-        for m in all {
-            assert_eq!(ChamberMode::from(m).as_str(), m.name());
-        }
-    }
 
     #[test]
     fn rfc3339_round_trip() {

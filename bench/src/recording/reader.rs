@@ -196,7 +196,7 @@ impl Recording {
                     v_sel: v_sel[i],
                     chamber_mode: cm
                         .get(i)
-                        .and_then(ChamberMode::parse)
+                        .and_then(ChamberMode::from_name)
                         .ok_or_else(|| missing(tb, "chamber_mode", i))?,
                     pumps: pumps.get(i).and_then(Pumps::parse).ok_or_else(|| RecordingError::InvalidValue {
                         file: self.path.clone(),

@@ -228,7 +228,7 @@ pub(crate) fn schema_document(topic: Topic, channels: &[String]) -> String {
             props.insert("u1".into(), num("requested velocity, m/s"));
             props.insert("index".into(), int("selected entry of the velocity set, 0-based"));
             props.insert("v_sel".into(), num("velocity of the selected entry, m/s"));
-            let modes: Vec<&str> = ChamberMode::ALL.iter().map(|m| m.as_str()).collect();
+            let modes: Vec<&str> = ChamberMode::ALL.iter().map(|m| m.name()).collect();
             props.insert("chamber_mode".into(), json!({"type": "string", "enum": modes}));
             props.insert(
                 "pumps".into(),
@@ -299,6 +299,12 @@ pub(crate) fn schema_document(topic: Topic, channels: &[String]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_column_table_lists_every_chamber_mode_by_its_recording_name() {
+        let names: Vec<&str> = ChamberMode::ALL.iter().map(|m| m.name()).collect();
+        assert_eq!(CHAMBER_MODES, names.as_slice());
+    }
 
     #[test]
     fn schema_documents_are_json_and_ordered() {

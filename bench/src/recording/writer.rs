@@ -795,7 +795,7 @@ impl WriterState {
         self.num("u1", c.u1);
         self.int("index", c.index as u64);
         self.num("v_sel", c.v_sel);
-        self.text("chamber_mode", c.chamber_mode.as_str());
+        self.text("chamber_mode", c.chamber_mode.name());
         // Pumps as text without allocating: at most "P1+P2+...+P8".
         let mut p = [0u8; 24];
         let mut n = 0;

@@ -190,7 +190,7 @@ impl VelocityOpenLoopProgram {
             u1,
             index: i as u32,
             v_sel: e.velocity,
-            chamber_mode: e.chamber_mode.into(),
+            chamber_mode: e.chamber_mode,
             pumps: rec::Pumps(e.pumps),
         });
         out.setpoint = rec::Setpoint { index: Some(i as u32), f_l_set: Some(0.0), ..Default::default() };
