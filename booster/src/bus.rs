@@ -193,6 +193,11 @@ struct BusState {
 
 /// An in-process broadcast CAN bus: create endpoints with [`MemBus::endpoint`]; a frame
 /// sent by one endpoint is delivered to every other endpoint (not to itself), in order.
+///
+/// A frame sent while no other node has attached yet is lost, as on a cable with
+/// nobody else on it, and the send succeeds: a node may start (and the boards may
+/// report their power-up status) before its peer is there. Only once every other
+/// node that attached has gone is the bus [`BusError::Closed`] to the one left.
 #[derive(Debug, Clone, Default)]
 pub struct MemBus {
     inner: Arc<(Mutex<BusState>, Condvar)>,
@@ -232,15 +237,18 @@ impl Drop for MemEndpoint {
 impl CanBus for MemEndpoint {
     fn send(&self, frame: &Frame) -> Result<(), BusError> {
         let mut s = self.bus.inner.0.lock().unwrap_or_else(|p| p.into_inner());
-        let mut delivered = false;
+        let (mut delivered, mut others) = (false, false);
         for (i, q) in s.queues.iter_mut().enumerate() {
-            if let (true, Some(q)) = (i != self.index, q) {
-                q.push_back(*frame);
-                delivered = true;
+            if i != self.index {
+                others = true;
+                if let Some(q) = q {
+                    q.push_back(*frame);
+                    delivered = true;
+                }
             }
         }
         self.bus.inner.1.notify_all();
-        if delivered {
+        if delivered || !others {
             Ok(())
         } else {
             Err(BusError::Closed)
@@ -359,5 +367,39 @@ mod tests {
         drop(b);
         drop(c);
         assert!(matches!(a.send(&f), Err(BusError::Closed)));
+    }
+
+    #[test]
+    fn mem_bus_alone_loses_frames_until_a_peer_attaches() {
+        let bus = MemBus::new();
+        let a = bus.endpoint();
+        let f = Frame::new(0x10, &[9]).unwrap();
+        a.send(&f).expect("nobody listening yet is not a closed bus");
+        let b = bus.endpoint();
+        assert_eq!(b.recv_timeout(Duration::ZERO).unwrap(), None, "sent before b attached: lost");
+        a.send(&f).unwrap();
+        assert_eq!(b.recv_timeout(Duration::ZERO).unwrap(), Some(f));
+    }
+
+    #[test]
+    fn emulator_started_before_the_daemon_attaches_still_answers() {
+        use crate::emulator::{Emulator, EmulatorThread};
+        use crate::protocol::{decode, Message, BOARDS};
+        let bus = MemBus::new();
+        let emu = EmulatorThread::spawn(bus.endpoint(), Emulator::bench()).unwrap();
+        // Let the boards report their power-up status to an empty bus.
+        std::thread::sleep(Duration::from_millis(20));
+        let daemon = bus.endpoint();
+        let deadline = Instant::now() + Duration::from_secs(10);
+        let mut seen = [false; BOARDS];
+        while !seen.iter().all(|&s| s) {
+            assert!(Instant::now() < deadline, "no status from boards {seen:?} after the daemon attached");
+            if let Some(f) = daemon.recv_timeout(Duration::from_millis(10)).unwrap() {
+                if let Ok(Message::Status(st)) = decode(&f) {
+                    seen[usize::from(st.board)] = true;
+                }
+            }
+        }
+        emu.stop().unwrap();
     }
 }

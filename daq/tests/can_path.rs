@@ -140,10 +140,11 @@ const CHILD_FD: libc::c_int = 3;
 const CHILD_TAG: &str = "DAQ_CAN_CHILD";
 /// Commands the child sends before it reports ready.
 const CHILD_READY_AFTER: u32 = 50;
-/// The watchdog of the killed-daemon test: 50 ms (20 ms in the simulated-time test
-/// above): it runs in wall-clock time on a shared machine, and a descheduled daemon
-/// must not look like a dead one.
-const KILL_WATCHDOG: Duration = Duration::from_millis(50);
+/// The watchdog of the killed-daemon test: 200 ms (20 ms in the simulated-time test
+/// above): it runs in wall-clock time on a shared 2-core machine beside the other
+/// tests, and a descheduled daemon process (or test thread) must not look like a
+/// dead one. 255 ms is the longest the configuration frame can carry.
+const KILL_WATCHDOG: Duration = Duration::from_millis(200);
 
 /// `CLOCK_MONOTONIC` in nanoseconds: one clock for the test and its child process (what
 /// `Instant` reads on Linux, so it also orders with the emulator thread's clock).
@@ -180,7 +181,9 @@ fn killed_daemon_child() {
     let sock = CanSocket::from(unsafe { OwnedFd::from_raw_fd(fd) });
     let settings = BoosterSettings::from_rig(&rig().boosters.unwrap(), KILL_WATCHDOG).unwrap();
     let mut c = BoosterClient::new(sock, settings);
-    c.start(START_TIMEOUT).expect("handshake with the emulator");
+    // A loaded machine may be slow to schedule the emulator thread: be patient (only a
+    // failing handshake waits this long).
+    c.start(START_TIMEOUT * 20).expect("handshake with the emulator");
     let mut out = std::io::stdout().lock();
     let v = [true; VALVES];
     for n in 1u32.. {
@@ -338,7 +341,7 @@ fn killed_daemon_the_boards_drop_all_outputs_after_the_timeout() {
     let on_at_kill = emu.lock().valves();
     let mut reaped = None;
     let mut off = None;
-    while mono_ns() - killed < 500_000_000 {
+    while mono_ns() - killed < 1_000_000_000 {
         if reaped.is_none() {
             if let Some(status) = child.0.try_wait().unwrap() {
                 reaped = Some((mono_ns(), status));
@@ -375,7 +378,7 @@ fn killed_daemon_the_boards_drop_all_outputs_after_the_timeout() {
     assert_eq!(on_at_kill, [true; VALVES], "outputs were on when the daemon died");
     let Some(off) = off else {
         let outputs = emu.lock().valves();
-        panic!("outputs {outputs:?} still on 500 ms after the kill; the emulator thread: {:?}", emu.stop());
+        panic!("outputs {outputs:?} still on 1 s after the kill; the emulator thread: {:?}", emu.stop());
     };
     let (off_after_kill, off_after_last) = (off - killed, off - last_ns);
     eprintln!(
@@ -396,7 +399,7 @@ fn killed_daemon_the_boards_drop_all_outputs_after_the_timeout() {
         "not before the timeout: off {:.2} ms after the last command",
         ms(off_after_last)
     );
-    assert!(off_after_kill <= 400_000_000, "off {:.2} ms after the kill", ms(off_after_kill));
+    assert!(off_after_kill <= 600_000_000, "off {:.2} ms after the kill", ms(off_after_kill));
     // Latched: still off (tripped) later, though nothing re-armed the boards.
     std::thread::sleep(Duration::from_millis(60));
     {

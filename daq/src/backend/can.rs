@@ -516,8 +516,38 @@ impl super::Plant for CanSimBackend {
     }
 }
 
+/// For the tests that talk in wall-clock time to an emulator thread, on a machine
+/// whose two cores the other tests share.
+#[cfg(test)]
+pub(crate) mod wall_clock {
+    use super::*;
+    use booster::emulator::EmulatorThread;
+
+    /// The longest watchdog the configuration frame carries (255 ms), so a test
+    /// thread descheduled for a few tens of milliseconds is not taken for a dead
+    /// daemon (the watchdog itself is tested in simulated time and in `can_path`).
+    pub(crate) fn wall_clock_settings(spec: &BoosterSpec) -> BoosterSettings {
+        BoosterSettings::from_rig(spec, Duration::from_millis(255)).unwrap()
+    }
+
+    /// The handshake's patience in these tests: a loaded machine may take far longer
+    /// than the daemon's [`START_TIMEOUT`] to schedule the emulator thread (only a
+    /// failing handshake waits it out).
+    pub(crate) const START_PATIENCE: Duration = Duration::from_secs(10);
+
+    /// Waits (up to 1 s) until the emulator thread, which serves in its own time,
+    /// shows `done`; the caller then asserts on the state.
+    pub(crate) fn settle(emu: &EmulatorThread, done: impl Fn(&Emulator) -> bool) {
+        let deadline = Instant::now() + Duration::from_secs(1);
+        while !done(&emu.lock()) && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    use super::wall_clock::{settle, wall_clock_settings, START_PATIENCE};
     use super::*;
     use booster::bus::MemBus;
     use booster::emulator::{EmulatorThread, Fault};
@@ -543,8 +573,9 @@ mod tests {
     fn handshake_and_commands_over_an_in_process_bus() {
         let bus = MemBus::new();
         let emu = EmulatorThread::spawn(bus.endpoint(), Emulator::bench()).unwrap();
-        let mut c = BoosterClient::new(bus.endpoint(), settings());
-        c.start(START_TIMEOUT).unwrap();
+        let spec = BoosterSpec { v_peak: 24.0, t_peak: 9e-3, v_hold: 5.0, t_rev: 9e-3 };
+        let mut c = BoosterClient::new(bus.endpoint(), wall_clock_settings(&spec));
+        c.start(START_PATIENCE).unwrap();
         assert!(c.is_running());
         let mut v = [false; VALVES];
         v[0] = true;
@@ -554,9 +585,10 @@ mod tests {
             std::thread::sleep(Duration::from_millis(1));
             c.poll().unwrap();
         }
+        settle(&emu, |e| e.valves() == v);
         assert_eq!(emu.lock().valves(), v);
         c.shutdown().unwrap();
-        std::thread::sleep(Duration::from_millis(20));
+        settle(&emu, |e| e.boards().iter().all(|b| b.state() == BoardState::Disarmed));
         assert_eq!(emu.lock().valves(), [false; VALVES]);
         assert!(emu.lock().boards().iter().all(|b| b.state() == BoardState::Disarmed));
     }
@@ -578,7 +610,7 @@ mod tests {
         emu.board_mut(1).unwrap().inject(Fault::Supply(20.0));
         let _t = EmulatorThread::spawn(bus.endpoint(), emu).unwrap();
         let mut c = BoosterClient::new(bus.endpoint(), settings());
-        let e = c.start(START_TIMEOUT).unwrap_err();
+        let e = c.start(START_PATIENCE).unwrap_err();
         let CanError::ConfigMismatch { board, confirmed, .. } = &e else { panic!("{e}") };
         assert_eq!((*board, confirmed.v_peak), (1, 2000));
         assert!(e.to_string().contains("V_PEAK sent 24.00 V, confirmed 20.00 V"), "{e}");

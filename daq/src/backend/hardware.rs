@@ -303,6 +303,7 @@ pub fn open(rig: &RigFile) -> Result<HardwareBackend, HardwareError> {
 mod tests {
     use super::*;
     use crate::backend::calibration::Fault;
+    use crate::backend::can::wall_clock::{settle, wall_clock_settings, START_PATIENCE};
     use booster::bus::MemBus;
     use booster::emulator::{Emulator, EmulatorThread, Fault as BoardFault};
     use std::path::Path;
@@ -364,7 +365,7 @@ mod tests {
         let hw = rf.hardware.clone().unwrap();
         let bus = MemBus::new();
         let emu = EmulatorThread::spawn(bus.endpoint(), Emulator::bench()).unwrap();
-        let settings = BoosterSettings::from_rig(&rf.boosters.unwrap(), Duration::from_millis(20)).unwrap();
+        let settings = wall_clock_settings(&rf.boosters.unwrap());
         let ok = volts_of(&rf, |n| if n.starts_with("p_") { 3.0 } else { 5.0 });
         let broken = volts_of(&rf, |n| {
             if n == "p_B" {
@@ -376,7 +377,8 @@ mod tests {
             }
         });
         let adc = FakeAdc { rows: vec![ok.clone(), ok, broken], k: 0, backlog: 0 };
-        let mut b = HardwareBackend::new(&hw, adc, BoosterClient::new(bus.endpoint(), settings));
+        let mut b =
+            HardwareBackend::with_start_timeout(&hw, adc, BoosterClient::new(bus.endpoint(), settings), START_PATIENCE);
         assert_eq!(b.health(), Health::Ok);
         assert_eq!(b.capabilities().channels.len(), hw.channels.len());
         let cal = scan_calibration(&rf, &hw).unwrap();
@@ -394,9 +396,10 @@ mod tests {
         let ib = b.capabilities().channel("p_B").unwrap();
         assert!(matches!(si[ib], Err(Fault::WireBreak { .. })), "{:?}", si[ib]);
         assert_eq!(si.iter().filter(|r| r.is_err()).count(), 1);
+        settle(&emu, |e| e.valves() == cmd);
         assert_eq!(emu.lock().valves(), cmd, "the command reached the boards");
         drop(b);
-        std::thread::sleep(Duration::from_millis(10));
+        settle(&emu, |e| e.valves() == [false; VALVES]);
         assert_eq!(emu.lock().valves(), [false; VALVES], "shutdown switches everything off");
     }
 
@@ -406,9 +409,10 @@ mod tests {
         let hw = rf.hardware.clone().unwrap();
         let bus = MemBus::new();
         let emu = EmulatorThread::spawn(bus.endpoint(), Emulator::bench()).unwrap();
-        let settings = BoosterSettings::from_rig(&rf.boosters.unwrap(), Duration::from_millis(20)).unwrap();
+        let settings = wall_clock_settings(&rf.boosters.unwrap());
         let adc = FakeAdc { rows: vec![volts_of(&rf, |_| 3.0)], k: 0, backlog: 5 };
-        let mut b = HardwareBackend::new(&hw, adc, BoosterClient::new(bus.endpoint(), settings));
+        let mut b =
+            HardwareBackend::with_start_timeout(&hw, adc, BoosterClient::new(bus.endpoint(), settings), START_PATIENCE);
         let mut scan = Scan::default();
         b.read_scan(&mut scan).unwrap();
         assert!(scan.late, "a scan that waited behind 5 others is late");
@@ -417,7 +421,9 @@ mod tests {
         let mut cmd = [false; VALVES];
         cmd[1] = true;
         let mut err = None;
-        for _ in 0..50 {
+        // The emulator thread reports the fault in its own time: up to a second.
+        let deadline = std::time::Instant::now() + Duration::from_secs(1);
+        while std::time::Instant::now() < deadline {
             if let Err(e) = b.write_command(&cmd) {
                 err = Some(e);
                 break;
