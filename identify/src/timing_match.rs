@@ -19,6 +19,7 @@ use crate::rigwrite::{quantity, Change, RigEdit};
 use crate::stats::median;
 use crate::timing::Report;
 use model::circuits::timing_bench::{TimingBench, TimingBenchSetup};
+use model::components::transmitter::FirstOrderLag;
 use model::rig::{ReliefParams, Rig, Valve};
 use std::path::Path;
 
@@ -93,13 +94,8 @@ impl BenchModel {
         b.command(energise);
         let dt = 2e-5;
         // The transmitter's first-order lag, exact for an input linear over dt.
-        let (a, hold) = if self.tau > 0.0 {
-            let a = (-dt / self.tau).exp();
-            (a, self.tau / dt * (1.0 - a))
-        } else {
-            (0.0, 0.0)
-        };
-        let (mut u, mut y) = (p0, p0);
+        let mut lag = FirstOrderLag::new(self.tau);
+        lag.follow_after(p0, 0.0);
         let (mut prev_t, mut prev_y) = (0.0, p0);
         let mut t10 = None;
         let mut t90 = None;
@@ -116,9 +112,7 @@ impl BenchModel {
         while t < limit {
             t += dt;
             b.advance(t0 + t).map_err(|e| e.to_string())?;
-            let u1 = b.p_v1();
-            y = a * y + u1 - a * u - hold * (u1 - u);
-            u = u1;
+            let y = lag.follow_after(b.p_v1(), dt);
             if t10.is_none() && (y - l10) * d.signum() >= 0.0 {
                 t10 = Some(prev_t + (l10 - prev_y) / (y - prev_y) * (t - prev_t));
             }

@@ -21,6 +21,7 @@ use model::circuits::friction_bench::{FrictionBench, FrictionBenchSetup};
 use model::circuits::leakage_bench::{LeakageBench, LeakageBenchSetup};
 use model::circuits::timing_bench::{TimingBench, TimingBenchSetup};
 use model::circuits::DehaBench;
+use model::components::transmitter::FirstOrderLag;
 use model::rig::ReliefParams;
 use model::rig::Valve;
 use model::solver::SolverOptions;
@@ -139,8 +140,8 @@ const LEAKAGE_BENCH: LeakageBenchSetup = LeakageBenchSetup { volume: 2e-5, valve
 pub struct SensorChain {
     /// The sensor model.
     pub model: SensorModel,
-    /// Last (time, true input, output) of the lag.
-    state: Option<(f64, f64, f64)>,
+    /// The transmitter's response to the true value.
+    lag: FirstOrderLag,
     noise: Normal<f64>,
     phase_mains: f64,
     phase_inverter: f64,
@@ -154,18 +155,17 @@ impl SensorChain {
         let phase = Uniform::new(0.0, TAU).expect("valid range");
         let phase_mains = phase.sample(rng);
         let phase_inverter = phase.sample(rng);
-        Ok(SensorChain { model, state: None, noise, phase_mains, phase_inverter })
+        Ok(SensorChain { lag: FirstOrderLag::new(model.response_time), model, noise, phase_mains, phase_inverter })
     }
 
     /// Whether the sensor has a first-order response (then it is worth following the
     /// true value between samples, [`SensorChain::follow`]).
     pub fn lags(&self) -> bool {
-        self.model.response_time > 0.0
+        self.lag.lags()
     }
 
     /// The lag's output (SI) at time `t` for the true value `y` then, the input taken
-    /// as linear since the previous point (first-order hold, solved exactly):
-    /// `s₁ = a·s₀ + y₁ − a·y₀ − (τ/h)(1 − a)(y₁ − y₀)`, `a = exp(−h/τ)`. The first point
+    /// as linear since the previous point ([`FirstOrderLag::follow`]). The first point
     /// starts the lag at the input.
     ///
     /// The sim backend calls it at every step of the model's solver and at every
@@ -175,18 +175,7 @@ impl SensorChain {
     /// input constant would even make the transmitter lead a ramp by 0.42 ms
     /// (τ = dt = 1 ms), a bias the valve-timing identification would measure.
     pub fn follow(&mut self, y: f64, t: f64) -> f64 {
-        let tau = self.model.response_time;
-        let s = match self.state {
-            Some((t0, y0, s0)) if tau > 0.0 && t > t0 => {
-                let h = t - t0;
-                let a = (-h / tau).exp();
-                a * s0 + y - a * y0 - tau / h * (1.0 - a) * (y - y0)
-            }
-            Some((t0, _, s0)) if tau > 0.0 && t <= t0 => s0,
-            _ => y,
-        };
-        self.state = Some((t, y, s));
-        s
+        self.lag.follow(y, t)
     }
 
     /// One raw sample (mA or V) for the true value `y` (SI) at time `t`.
@@ -631,6 +620,14 @@ mod tests {
         m
     }
 
+    /// A transmitter with no noise or interference: only its lag `tau` (and quantisation).
+    fn lag_only(name: &str, tau: f64) -> SensorModel {
+        let mut m = quiet(name);
+        m.noise = 0.0;
+        m.response_time = tau;
+        m
+    }
+
     #[test]
     fn noise_std_matches_the_model() {
         let m = quiet("p_A");
@@ -649,9 +646,7 @@ mod tests {
 
     #[test]
     fn step_through_the_lag_reaches_63_percent_at_tau() {
-        let mut m = quiet("p_1");
-        m.noise = 0.0;
-        m.response_time = 0.005;
+        let m = lag_only("p_1", 0.005);
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let mut ch = SensorChain::new(m, &mut rng).unwrap();
         ch.follow(0.0, 0.0);
@@ -673,9 +668,7 @@ mod tests {
         // 100 Hz through τ = 1 ms: steady state A/√(1+(ωτ)²)·sin(ωt − atan ωτ). Followed
         // at 10 µs (as the solver's steps do on an edge) the 1 kHz samples match it;
         // followed only at the samples (input linear over 1 ms) they are off.
-        let mut m = quiet("p_1");
-        m.noise = 0.0;
-        m.response_time = 0.001;
+        let m = lag_only("p_1", 0.001);
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let (amp, w, tau) = (10e5, TAU * 100.0, 0.001);
         let u = |t: f64| amp * (w * t).sin();
@@ -703,9 +696,7 @@ mod tests {
 
     #[test]
     fn the_lag_follows_a_ramp_exactly_one_time_constant_late() {
-        let mut m = quiet("p_1");
-        m.noise = 0.0;
-        m.response_time = 0.001;
+        let m = lag_only("p_1", 0.001);
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let mut ch = SensorChain::new(m, &mut rng).unwrap();
         let r = 1e8; // Pa/s
@@ -720,9 +711,7 @@ mod tests {
 
     #[test]
     fn quantisation_step_is_range_over_2_16() {
-        let mut m = quiet("p_A");
-        m.noise = 0.0;
-        m.response_time = 0.0;
+        let m = lag_only("p_A", 0.0);
         let step = m.quantisation_step();
         assert!((step - 16.0 / 65536.0).abs() < 1e-15);
         let mut rng = ChaCha8Rng::seed_from_u64(1);

@@ -12,6 +12,7 @@ pub mod pump;
 pub mod relief;
 pub mod rod;
 pub mod seat_valve;
+pub mod transmitter;
 
 /// A flow from port a to port b with its partial derivatives.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
