@@ -451,14 +451,12 @@ fn serve(bus: &dyn CanBus, emulator: &Mutex<Emulator>, stop: &AtomicBool) -> Res
             e.tick(now, &mut out);
         }
         for f in out.drain(..) {
-            if tx_closed {
-                continue;
-            }
-            match bus.send(&f) {
-                Ok(()) => {}
-                Err(BusError::Closed) => tx_closed = true,
-                Err(BusError::Io(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => tx_closed = true,
-                Err(e) => return Err(e),
+            if !tx_closed {
+                match bus.send(&f) {
+                    Ok(()) => {}
+                    Err(BusError::Closed) => tx_closed = true,
+                    Err(e) => return Err(e),
+                }
             }
         }
     }

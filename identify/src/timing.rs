@@ -129,7 +129,7 @@ pub struct Report {
 /// the interval, falling back to the straight line at the ends of the data. A
 /// straight line between 1 kHz samples cuts the corner of a curved 3 ms transition
 /// and biases the 10 % time early and the 90 % time late by ≈ 0.1 ms.
-pub(crate) fn cross(t: &[f64], y: &[f64], i: usize, level: f64) -> f64 {
+fn cross(t: &[f64], y: &[f64], i: usize, level: f64) -> f64 {
     let lin = t[i] + (level - y[i]) / (y[i + 1] - y[i]) * (t[i + 1] - t[i]);
     if y[i + 1] == y[i] {
         return t[i];
