@@ -663,6 +663,17 @@ mod safety_tests {
         k as u64
     }
 
+    /// The position controller of the UFSC rig holding `x` for `duration`, no load.
+    fn holding(x: f64, duration: f64) -> PositionProgram {
+        let (rf, _) = rigs();
+        PositionProgram::new(
+            Profile::constant(x),
+            Profile::constant(0.0),
+            duration,
+            Controller::new(&rf.rig, &rf.rig.controller),
+        )
+    }
+
     fn forward_all_pumps() -> [bool; 11] {
         let (rf, _) = rigs();
         let vs = VelocitySet::from_rig(&rf.rig);
@@ -671,14 +682,9 @@ mod safety_tests {
 
     #[test]
     fn wire_break_trips_to_the_safe_state_and_the_run_continues() {
-        let (rf, vr) = rigs();
+        let (_, vr) = rigs();
         let p_a = SimBackend::new(vr, 1, 0.05, 0.0).unwrap().capabilities().channel("p_A").unwrap();
-        let mut program = PositionProgram::new(
-            Profile::constant(0.06),
-            Profile::constant(0.0),
-            0.2,
-            Controller::new(&rf.rig, &rf.rig.controller),
-        );
+        let mut program = holding(0.06, 0.2);
         let (report, rec) = run_with(&mut program, &[Fault::WireBreak(p_a)], 0, 0.05);
         assert_eq!(report.samples, 200);
         assert_eq!(report.trips.len(), 1, "{:?}", report.trips);
@@ -698,15 +704,10 @@ mod safety_tests {
 
     #[test]
     fn wire_break_trips_in_the_tick_it_appears() {
-        let (rf, vr) = rigs();
+        let (_, vr) = rigs();
         let b = SimBackend::new(vr, 1, 0.1, 0.0).unwrap();
         let ip = b.capabilities().channel("p_B").unwrap();
-        let mut p = PositionProgram::new(
-            Profile::constant(0.1),
-            Profile::constant(0.0),
-            1.0,
-            Controller::new(&rf.rig, &rf.rig.controller),
-        );
+        let mut p = holding(0.1, 1.0);
         let (report, rec) = run_with(&mut p, &[Fault::WireBreak(ip)], 200, 0.1);
         let k = assert_tripped_safely(&report, &rec, "sensor_fault");
         assert_eq!(k, 200, "detected in the first faulty sample");
@@ -718,12 +719,7 @@ mod safety_tests {
         // A hardware backend behind its scan clock marks the scans late; the loop runs
         // at Speed::Max there, and the rig's overrun limit (100) still trips it.
         let (rf, _) = rigs();
-        let mut p = PositionProgram::new(
-            Profile::constant(0.1),
-            Profile::constant(0.0),
-            1.0,
-            Controller::new(&rf.rig, &rf.rig.controller),
-        );
+        let mut p = holding(0.1, 1.0);
         let (report, rec) = run_injected(&mut p, &[], 100, 0.1, None, true);
         let k = assert_tripped_safely(&report, &rec, "overrun");
         // More than the limit in a row (ticks 100..=200 are late), tripped by the next tick

@@ -92,13 +92,23 @@ fn within(what: &str, got: &Value, want: f64, rel: f64) {
     assert!(e.abs() <= rel, "{what}: {got} against the truth {want}: {:+.2} % (limit ±{} %)", 100.0 * e, 100.0 * rel);
 }
 
-#[test]
-fn friction_for_two_truths_and_two_seeds() {
+/// `check(truth, its rig, seed, dataset)` on the recording of `experiment(truth)`, for
+/// every truth and seed.
+fn each_truth_and_seed(experiment: impl Fn(&Truth) -> &'static str, check: impl Fn(&Truth, &Rig, u64, &Dataset)) {
     for truth in &TRUTHS {
         let t = truth.load().truth.rig;
         for seed in SEEDS {
-            let f = recording(truth, truth.friction_map, seed);
-            let r = identify::friction::identify(&dataset(&f), &Default::default()).unwrap();
+            check(truth, &t, seed, &dataset(&recording(truth, experiment(truth), seed)));
+        }
+    }
+}
+
+#[test]
+fn friction_for_two_truths_and_two_seeds() {
+    each_truth_and_seed(
+        |truth| truth.friction_map,
+        |truth, t, seed, data| {
+            let r = identify::friction::identify(data, &Default::default()).unwrap();
             for w in &r.warnings {
                 eprintln!("{} seed {seed}: warning: {w}", truth.name);
             }
@@ -111,17 +121,16 @@ fn friction_for_two_truths_and_two_seeds() {
                 within(&name("sigma2"), &p["sigma2"], set.sigma2, 0.05);
                 within(&name("v_s"), &p["v_s"], set.v_s, 0.10);
             }
-        }
-    }
+        },
+    );
 }
 
 #[test]
 fn flow_coefficients_for_two_truths_and_two_seeds() {
-    for truth in &TRUTHS {
-        let t = truth.load().truth.rig;
-        for seed in SEEDS {
-            let f = recording(truth, "experiments/flow-coefficient.toml", seed);
-            let j = identify::flow::identify(&dataset(&f)).unwrap().to_json();
+    each_truth_and_seed(
+        |_| "experiments/flow-coefficient.toml",
+        |truth, t, seed, data| {
+            let j = identify::flow::identify(data).unwrap().to_json();
             for v in Valve::ALL {
                 for (forward, key) in [(true, "k_v_12"), (false, "k_v_21")] {
                     let want = t.valve(v).k_v(forward, t.fluid.density);
@@ -129,17 +138,16 @@ fn flow_coefficients_for_two_truths_and_two_seeds() {
                     within(&what, &j["valves"][v.name()][key], want, 0.02);
                 }
             }
-        }
-    }
+        },
+    );
 }
 
 #[test]
 fn pump_displacement_and_leakage_for_two_truths_and_two_seeds() {
-    for truth in &TRUTHS {
-        let t = truth.load().truth.rig;
-        for seed in SEEDS {
-            let f = recording(truth, "experiments/pump-leakage.toml", seed);
-            let j = identify::leakage::identify(&dataset(&f)).unwrap().to_json();
+    each_truth_and_seed(
+        |_| "experiments/pump-leakage.toml",
+        |truth, t, seed, data| {
+            let j = identify::leakage::identify(data).unwrap().to_json();
             for (i, pump) in t.pump.pumps.iter().enumerate() {
                 let p = &j["pumps"][(i + 1).to_string()];
                 let what = |k: &str| format!("{} seed {seed} P{} {k}", truth.name, i + 1);
@@ -147,8 +155,8 @@ fn pump_displacement_and_leakage_for_two_truths_and_two_seeds() {
                 let PumpLeakage::Laminar(k) = pump.leakage else { panic!("both truths' leakage is laminar") };
                 within(&what("k_leak"), &p["k_leak"], k, 0.05);
             }
-        }
-    }
+        },
+    );
 }
 
 /// Crossing times `[t_SOD, t_SOR, t_SCD, t_SCR]` of the noise-free transmitter signal
