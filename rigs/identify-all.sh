@@ -7,7 +7,7 @@ cd "$(dirname "$0")/.."
 ID=${1:-target/debug/identify}
 OUT=rigs/ufsc-deha-identified.toml
 cp rigs/ufsc-deha.toml "$OUT"
-"$ID" friction datasets/friction-map.mcap --rig "$OUT" --write-rig "$OUT"
+"$ID" friction datasets/friction.mcap --rig "$OUT" --write-rig "$OUT"
 "$ID" flow-coefficient datasets/flow-coefficient.mcap --rig "$OUT" --write-rig "$OUT"
 "$ID" pump-leakage datasets/pump-leakage.mcap --rig "$OUT" --write-rig "$OUT"
 # The valve-timing bench: 50 cm^3 at port 1, 14 L/min (experiments/valve-timing.toml).

@@ -59,7 +59,7 @@ fn failure(e: RecordingError, input: &Path) -> Failure {
 #[cfg(not(feature = "export"))]
 pub fn export(args: ExportArgs) -> Result<(), Failure> {
     Err(Failure::input(format!(
-        "{}: this daq was built without the `export` feature (csv/parquet through polars); rebuild with default features",
+        "{}: this daq was built without the `export` feature (csv/parquet through polars); rebuild with `cargo build -p daq --features export`",
         args.file.display()
     )))
 }
@@ -83,7 +83,7 @@ pub fn export(args: ExportArgs) -> Result<(), Failure> {
         .map(|t| t.topic.as_str())
         .collect();
     if !others.is_empty() {
-        eprintln!("not exported (not FORMAT.md topics): {}", others.join(", "));
+        eprintln!("not exported (not topics of docs/recording-format.md): {}", others.join(", "));
     }
     eprintln!("{}: exported {} topics to {}", args.file.display(), files.len(), args.out.display());
     Ok(())

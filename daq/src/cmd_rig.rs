@@ -121,7 +121,8 @@ fn summary(rf: &RigFile) -> String {
     let names: Vec<&str> = rf.sensors.iter().map(|s| s.name.as_str()).collect();
     out += &format!("  sensors:    {}: {}\n", rf.sensors.len(), names.join(" "));
     if let Some(t) = &rf.virtual_twin {
-        out += &format!("  virtual twin: {}\n", t.display());
+        let note = if t.is_file() { "" } else { " (not found: daq run --backend sim needs --virtual-rig)" };
+        out += &format!("  virtual twin: {}{note}\n", t.display());
     }
     out
 }

@@ -90,6 +90,9 @@ pub fn run(args: RunArgs) -> Result<(), Failure> {
     let signalled = signal_flag()?;
     let summary = execute(prepared, &control, &signalled, true)?;
     eprintln!("{}", summary.text);
+    if let Some(e) = &summary.recording_error {
+        return Err(Failure::failed(e.clone()));
+    }
     match summary.report.trips.first() {
         Some(tr) if !tr.requested() => Err(Failure::failed(format!("tripped at t = {:.3} s: {}", tr.t, tr.detail))),
         _ => Ok(()),
@@ -126,6 +129,9 @@ pub struct Summary {
     pub out: PathBuf,
     /// One line for the operator.
     pub text: String,
+    /// Why the recording could not be closed (a full disk, an I/O error), with what
+    /// to do about it; the `.active` file keeps what was written.
+    pub recording_error: Option<String>,
 }
 
 fn input(e: impl std::fmt::Display) -> Failure {
@@ -278,8 +284,14 @@ fn create_recording(
         rig: rf.rig.name.clone(),
         extra: Default::default(),
     };
-    RecordingWriter::create(&args.out, &metadata, attachments, channels)
-        .map_err(|e| Failure::input(format!("{}: {e}", args.out.display())))
+    RecordingWriter::create(&args.out, &metadata, attachments, channels).map_err(|e| {
+        if e.is_storage_full() {
+            Failure::failed(format!("{e}: the disk is full; make room or choose another --out"))
+        } else {
+            // The recording's errors name the file already.
+            Failure::input(e.to_string())
+        }
+    })
 }
 
 /// Parses and checks everything, builds backend and program, creates the recording.
@@ -291,15 +303,12 @@ pub fn prepare(args: &RunArgs) -> Result<Prepared, Failure> {
         return prepare_hardware(args, rf, exp, program);
     }
 
-    let vr_path = match (&args.virtual_rig, &rf.virtual_twin) {
-        (Some(p), _) => p.clone(),
-        (None, Some(p)) => p.clone(),
-        (None, None) => {
-            return Err(Failure::input(format!(
-                "{}: key rig.virtual_twin: missing; the sim backend needs a virtual rig (set it, or pass --virtual-rig V.toml)",
-                args.rig.display()
-            )))
-        }
+    let vr_path = match &args.virtual_rig {
+        Some(p) => p.clone(),
+        None => rf
+            .require_virtual_twin()
+            .map_err(|e| Failure::input(format!("{e} (the sim backend runs it)")))?
+            .to_path_buf(),
     };
     let mut vr = bench::virtual_rig::load(&vr_path).map_err(input)?;
     let backend: Box<dyn Plant + Send> = Box::new(
@@ -448,8 +457,25 @@ pub fn execute(
     }
     let (report, writer, refused) =
         handle.join().map_err(|_| Failure::failed("the loop thread panicked; the recording may be incomplete"))?;
-    let summary = writer.finish().map_err(|e| Failure::failed(format!("{}: {e}", out.display())))?;
-    let size = std::fs::metadata(&out).map(|m| m.len()).unwrap_or(0);
+    let active = PathBuf::from(format!("{}{}", out.display(), rec::ACTIVE_SUFFIX));
+    let (dropped, recording_error) = match writer.finish() {
+        Ok(s) => (s.dropped.iter().sum::<u64>(), None),
+        Err(e) => {
+            let what = if e.is_storage_full() { "the disk is full" } else { "the recording could not be written" };
+            let kept = if active.is_file() {
+                format!(
+                    "{} keeps every chunk written before; make room, then `daq recover {}`",
+                    active.display(),
+                    active.display()
+                )
+            } else {
+                "nothing was kept".to_string()
+            };
+            (0, Some(format!("{what} ({e}); {kept}")))
+        }
+    };
+    let written = if recording_error.is_some() { &active } else { &out };
+    let size = std::fs::metadata(written).map(|m| m.len()).unwrap_or(0);
     let mut text = format!(
         "daq run: {title}: {} samples, {} phase window(s), {} trip(s), period p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs, {} overrun(s), {} dropped; {} ({:.1} MB)",
         report.samples,
@@ -459,8 +485,8 @@ pub fn execute(
         report.period_p99_us,
         report.period_max_us,
         report.overruns,
-        summary.dropped.iter().sum::<u64>(),
-        out.display(),
+        dropped,
+        written.display(),
         size as f64 / 1e6,
     );
     if let Some(e) = report.final_error {
@@ -472,5 +498,8 @@ pub fn execute(
     if !refused.is_empty() {
         text.push_str(&format!("; real-time: {}", refused.join(", ")));
     }
-    Ok(Summary { report, out, text })
+    if let Some(e) = &recording_error {
+        text.push_str(&format!("; {e}"));
+    }
+    Ok(Summary { report, out, text, recording_error })
 }

@@ -42,7 +42,7 @@ pub struct ServeArgs {
     #[arg(long)]
     pub socket: PathBuf,
     /// Directory scanned at start-up for recordings cut short by a crash
-    /// (`*.mcap.active`); default: the current directory.
+    /// (`*.mcap.active`), created if missing; default: the current directory.
     #[arg(long, default_value = ".")]
     pub runs: PathBuf,
 }
@@ -106,6 +106,12 @@ fn absolute(p: &Path) -> PathBuf {
 pub fn serve(args: ServeArgs) -> Result<(), Failure> {
     // The rig is checked once, now: a bad rig file is an error at start-up.
     bench::rigfile::load(&args.rig).map_err(|e| Failure::input(e.to_string()))?;
+    if !args.runs.is_dir() {
+        std::fs::create_dir_all(&args.runs).map_err(|e| {
+            Failure::input(format!("--runs {}: cannot create the runs folder: {e}", args.runs.display()))
+        })?;
+        eprintln!("daq serve: created the runs folder {}", args.runs.display());
+    }
     match bench::recording::recover_leftovers(&args.runs) {
         Ok(results) => {
             for r in results {
@@ -284,6 +290,7 @@ fn start(req: &Value, state: &Arc<Mutex<State>>, rig: &Path, signalled: &Arc<Ato
                     "period_p99_us": summary.report.period_p99_us,
                     "period_max_us": summary.report.period_max_us,
                     "overruns": summary.report.overruns,
+                    "error": summary.recording_error,
                 })
             }
             Err(f) => json!({"experiment": experiment, "error": f.message}),

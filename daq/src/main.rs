@@ -64,6 +64,13 @@ impl Failure {
 }
 
 fn main() -> ExitCode {
+    // A file-size limit (RLIMIT_FSIZE) reached while recording must be a write error
+    // the loop trips on (`disk_full`, valves safe), not SIGXFSZ killing the daemon
+    // with the valves as they were.
+    // SAFETY: setting a signal's disposition to SIG_IGN before any other thread exists.
+    unsafe {
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+    }
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(args) => cmd_run::run(args),

@@ -5,7 +5,8 @@
 //! 3. safety ([`Safety`]): a calibration fault (wire break below 3.6 mA, above 21 mA,
 //!    not finite), a pressure channel above the limit, the rod outside the soft
 //!    limits, a stop/abort request or signal ([`RunControl`]), or too many
-//!    consecutive overruns trips the bench: every valve is de-energised (LCU valves
+//!    consecutive overruns, or a recording that can no longer be written (`disk_full`,
+//!    `recording_failed`: the run ends in that tick) trips the bench: every valve is de-energised (LCU valves
 //!    closed = cylinder locked, pump valves open = pumps to tank), a `trip` event names
 //!    the cause, and the run ends after at most [`AFTER_TRIP`] in mode `"safe"`,
 //! 4. the experiment [`Program`] (controller or sequence) decides commands, apparatus
@@ -381,6 +382,11 @@ pub fn run<B: Plant + ?Sized>(
                     lp.end_at = k + 1;
                 }
             }
+            if lp.writer.failed() {
+                let name = if lp.writer.storage_full() { "disk_full" } else { "recording_failed" };
+                let file = lp.writer.path().display().to_string();
+                lp.trip(k, rec::Event::new(t, EventKind::Trip, name).with("file", file));
+            }
             if consecutive_overruns > safety.overrun_limit {
                 lp.trip(
                     k,
@@ -389,6 +395,11 @@ pub fn run<B: Plant + ?Sized>(
                         .with("limit", safety.overrun_limit as u64),
                 );
             }
+        }
+        if lp.writer.failed() {
+            // Nothing of the rest of the run can be kept: end it in this tick, which
+            // still commands the safe state (the trip above, or an earlier one).
+            lp.end_at = lp.end_at.min(k + 1);
         }
         // 4. Program.
         out.events.clear();

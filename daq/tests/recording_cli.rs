@@ -25,6 +25,9 @@ fn write_run(path: &Path, seconds: f64) {
     w.finish().unwrap();
 }
 
+// Export needs the `export` feature (polars), which the workspace's test build turns
+// on; `cargo test -p daq` alone checks the message of a build without it.
+#[cfg(feature = "export")]
 #[test]
 fn export_writes_one_file_per_topic() {
     let dir = tempfile::tempdir().unwrap();
@@ -42,6 +45,16 @@ fn export_writes_one_file_per_topic() {
     assert!(csv.starts_with("seq,t,p_A,"));
 }
 
+#[cfg(not(feature = "export"))]
+#[test]
+fn export_without_the_feature_says_how_to_build_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("r.mcap");
+    write_run(&f, 1.0);
+    export(&f, "csv", &dir.path().join("o")).assert().code(2).stderr(predicate::str::contains("--features export"));
+}
+
+#[cfg(feature = "export")]
 #[test]
 fn export_of_bad_input_exits_2_naming_the_file() {
     let dir = tempfile::tempdir().unwrap();

@@ -5,6 +5,8 @@ use clap::{Args, Parser, Subcommand};
 use identify::error::IdentifyError;
 use identify::input::Dataset;
 use identify::rigwrite::Change;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -82,8 +84,13 @@ trait Outcome {
     fn json(&self) -> serde_json::Value;
     fn text(&self) -> String;
     fn plot(&self, path: &Path) -> identify::error::Result<()>;
-    fn write_rig(&self, path: &Path) -> identify::error::Result<Vec<Change>>;
+    /// Writes the results into `path`; `progress(done, total, what)` tells how far a
+    /// long write-back is.
+    fn write_rig(&self, path: &Path, progress: &mut Progress<'_>) -> identify::error::Result<Vec<Change>>;
 }
+
+/// A write-back's progress callback: (items done, items in all, item under way).
+type Progress<'a> = dyn FnMut(usize, usize, &str) + 'a;
 
 macro_rules! outcome {
     ($t:ty) => {
@@ -97,7 +104,7 @@ macro_rules! outcome {
             fn plot(&self, path: &Path) -> identify::error::Result<()> {
                 <$t>::plot(self, path)
             }
-            fn write_rig(&self, path: &Path) -> identify::error::Result<Vec<Change>> {
+            fn write_rig(&self, path: &Path, _: &mut Progress<'_>) -> identify::error::Result<Vec<Change>> {
                 <$t>::write_rig(self, path)
             }
         }
@@ -117,11 +124,25 @@ impl Outcome for Leak {
     fn plot(&self, path: &Path) -> identify::error::Result<()> {
         self.0.plot(path)
     }
-    fn write_rig(&self, path: &Path) -> identify::error::Result<Vec<Change>> {
+    fn write_rig(&self, path: &Path, _: &mut Progress<'_>) -> identify::error::Result<Vec<Change>> {
         self.0.write_rig(path, self.1)
     }
 }
-outcome!(identify::timing::Report);
+
+impl Outcome for identify::timing::Report {
+    fn json(&self) -> serde_json::Value {
+        self.to_json()
+    }
+    fn text(&self) -> String {
+        identify::timing::Report::text(self)
+    }
+    fn plot(&self, path: &Path) -> identify::error::Result<()> {
+        identify::timing::Report::plot(self, path)
+    }
+    fn write_rig(&self, path: &Path, progress: &mut Progress<'_>) -> identify::error::Result<Vec<Change>> {
+        identify::timing_match::write_rig_reporting(self, path, progress)
+    }
+}
 
 fn run(cli: Cli) -> Result<(), IdentifyError> {
     let (common, name) = match &cli.cmd {
@@ -132,8 +153,9 @@ fn run(cli: Cli) -> Result<(), IdentifyError> {
     };
     let started = std::time::Instant::now();
     let ds = Dataset::open(&common.recording, common.rig.as_deref())?;
+    let whose = if common.rig.is_none() { " (the recording's own rig file; --rig R.toml to use another)" } else { "" };
     eprintln!(
-        "identify {name}: {} ({} samples, {} phases; rig constants from {})",
+        "identify {name}: {} ({} samples, {} phases; rig constants from {}{whose})",
         common.recording.display(),
         ds.rec.sensors.len(),
         ds.rec.phases().len(),
@@ -164,7 +186,23 @@ fn run(cli: Cli) -> Result<(), IdentifyError> {
     }
     let mut changes = Vec::new();
     if let Some(r) = &common.write_rig {
-        changes = out.write_rig(r)?;
+        // A bar on a terminal only, and never under --json (stderr may be read then).
+        let bar = if std::io::stderr().is_terminal() && !common.json {
+            let b = ProgressBar::new(0);
+            b.set_style(
+                ProgressStyle::with_template("writing back [{bar:30}] {pos}/{len} {msg} {elapsed}")
+                    .unwrap_or_else(|_| ProgressStyle::default_bar()),
+            );
+            b
+        } else {
+            ProgressBar::hidden()
+        };
+        changes = out.write_rig(r, &mut |done, total, what| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+            bar.set_message(what.to_string());
+        })?;
+        bar.finish_and_clear();
         eprintln!("{}: {} value(s) updated", r.display(), changes.len());
         for c in &changes {
             eprintln!("  {c}");

@@ -280,10 +280,22 @@ pub fn estimate_setup(r: &Report, name: &str) -> Option<TimingBenchSetup> {
 /// crossing times are guaranteed (a smaller volume with a slower valve gives the
 /// same times).
 pub fn write_rig(r: &Report, path: &Path) -> Result<Vec<Change>> {
+    write_rig_reporting(r, path, &mut |_, _, _| {})
+}
+
+/// [`write_rig`], calling `progress(done, total, valve)` before each valve's bench
+/// model is matched (the slow part: a second or more for a whole bench), so a front
+/// end can show how far it is.
+pub fn write_rig_reporting(
+    r: &Report,
+    path: &Path,
+    progress: &mut dyn FnMut(usize, usize, &str),
+) -> Result<Vec<Change>> {
     let mut e = RigEdit::open(path)?;
     let tau = r.rig.sensor("p_v1").and_then(|s| s.response_time).unwrap_or(0.0);
     let mut skipped = Vec::new();
-    for (name, vt) in &r.valves {
+    for (i, (name, vt)) in r.valves.iter().enumerate() {
+        progress(i, r.valves.len(), name);
         let Some(valve) = Valve::from_name(name) else { continue };
         let setup0 = estimate_setup(r, name)
             .ok_or_else(|| IdentifyError::Fit(format!("{name}: cannot estimate the valve-timing bench set-up")))?;

@@ -37,7 +37,7 @@ fn within(name: &str, got: f64, want: f64, rel: f64) {
 
 #[test]
 fn friction_from_the_daemons_friction_map() {
-    let j = identify("friction", "friction-map.mcap");
+    let j = identify("friction", "friction.mcap");
     let t = truth();
     for (dir, set) in [("positive", t.friction.positive), ("negative", t.friction.negative)] {
         let p = &j[dir];

@@ -189,7 +189,8 @@ fn main() -> ExitCode {
     let opts = Options { mode, thresholds };
     let n = args.files.len();
 
-    let multi = MultiProgress::with_draw_target(if std::io::stderr().is_terminal() {
+    // Bars on a terminal only, and never under --json (a caller may be reading stderr).
+    let multi = MultiProgress::with_draw_target(if std::io::stderr().is_terminal() && !args.json {
         ProgressDrawTarget::stderr()
     } else {
         ProgressDrawTarget::hidden()

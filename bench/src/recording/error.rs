@@ -74,7 +74,7 @@ pub enum RecordingError {
     /// A field holds `NaN`, `Infinity` or `null` where FORMAT.md wants a finite number
     /// (a non-finite value is a sensor fault: omit the field and emit an event).
     #[error(
-        "{}: topic {topic}, message {index}: field `{field}` is {token}, but FORMAT.md allows only \
+        "{}: topic {topic}, message {index}: field `{field}` is {token}, but the recording format (docs/recording-format.md) allows only \
          finite numbers (a non-finite value must be omitted and reported as an event)",
         file.display()
     )]
@@ -185,6 +185,22 @@ pub enum RecordingError {
 }
 
 impl RecordingError {
+    /// Whether the file system refused because the disk (or the quota, or the
+    /// process's file-size limit) is full: the one write error an operator fixes by
+    /// making room, so the daemon names it (`disk_full`) instead of a generic failure.
+    pub fn is_storage_full(&self) -> bool {
+        let io = match self {
+            RecordingError::Io { source, .. } => source,
+            RecordingError::Mcap { source: mcap::McapError::Io(source), .. } => source,
+            _ => return false,
+        };
+        matches!(io.raw_os_error(), Some(libc::ENOSPC | libc::EFBIG | libc::EDQUOT))
+            || matches!(
+                io.kind(),
+                std::io::ErrorKind::StorageFull | std::io::ErrorKind::FileTooLarge | std::io::ErrorKind::QuotaExceeded
+            )
+    }
+
     pub(crate) fn io(file: impl Into<PathBuf>, source: std::io::Error) -> Self {
         RecordingError::Io { file: file.into(), source }
     }
@@ -198,5 +214,29 @@ pub(crate) fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
         s.clone()
     } else {
         "panic".into()
+    }
+}
+
+#[cfg(test)]
+mod storage_full_tests {
+    use super::RecordingError;
+    use std::io::Error;
+
+    #[test]
+    fn a_full_disk_a_quota_and_a_file_size_limit_are_storage_full_and_nothing_else_is() {
+        let io = |code| RecordingError::io("r.mcap.active", Error::from_raw_os_error(code));
+        let mcap = |code| RecordingError::Mcap {
+            file: "r.mcap.active".into(),
+            source: mcap::McapError::Io(Error::from_raw_os_error(code)),
+        };
+        for code in [libc::ENOSPC, libc::EFBIG, libc::EDQUOT] {
+            assert!(io(code).is_storage_full(), "os error {code}");
+            assert!(mcap(code).is_storage_full(), "os error {code} through mcap");
+        }
+        for code in [libc::EACCES, libc::EIO, libc::EROFS] {
+            assert!(!io(code).is_storage_full(), "os error {code}");
+            assert!(!mcap(code).is_storage_full(), "os error {code} through mcap");
+        }
+        assert!(!RecordingError::NotMcap { file: "x".into() }.is_storage_full());
     }
 }

@@ -277,7 +277,9 @@ pub(crate) fn decompress_chunk(
                 d.decompress_to_buffer(data, out).map_err(|e| format!("zstd data is corrupt: {e}"))?;
             }
         }
-        other => return Err(format!("chunk compression {other:?} is not supported (FORMAT.md: zstd)")),
+        other => return Err(format!(
+            "chunk compression {other:?} is not supported (the recording format, docs/recording-format.md, uses zstd)"
+        )),
     }
     if out.len() as u64 != usize_ {
         return Err(format!("chunk decompressed to {} bytes, header says {usize_}", out.len()));

@@ -522,21 +522,31 @@ impl Catalog {
                 |detail: String| RecordingError::WrongSchema { file: file.into(), topic: rec.topic.clone(), detail };
             if rec.message_encoding != "json" {
                 return Err(wrong(format!(
-                    "message encoding is {:?}, FORMAT.md requires \"json\"",
+                    "message encoding is {:?}, the recording format requires \"json\"",
                     rec.message_encoding
                 )));
             }
             if rec.schema_id == 0 {
-                return Err(wrong(format!("has no schema; FORMAT.md requires {} (jsonschema)", t.schema_name())));
+                return Err(wrong(format!(
+                    "has no schema; the recording format requires {} (jsonschema)",
+                    t.schema_name()
+                )));
             }
             let Some(s) = self.schemas.get(&rec.schema_id) else {
                 return Err(wrong(format!("refers to schema id {}, which no Schema record defines", rec.schema_id)));
             };
             if s.name != t.schema_name() {
-                return Err(wrong(format!("schema is {:?}, FORMAT.md requires {:?}", s.name, t.schema_name())));
+                return Err(wrong(format!(
+                    "schema is {:?}, the recording format requires {:?}",
+                    s.name,
+                    t.schema_name()
+                )));
             }
             if s.encoding != "jsonschema" {
-                return Err(wrong(format!("schema encoding is {:?}, FORMAT.md requires \"jsonschema\"", s.encoding)));
+                return Err(wrong(format!(
+                    "schema encoding is {:?}, the recording format requires \"jsonschema\"",
+                    s.encoding
+                )));
             }
             match parse_value(&s.data) {
                 Ok(serde_json::Value::Object(_)) => {}
@@ -1045,7 +1055,7 @@ fn read(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError>
     let run = metadata.iter().find(|(n, _)| n == METADATA_NAME).ok_or_else(|| RecordingError::Metadata {
         file: path.into(),
         detail: format!(
-            "no `run` metadata record (FORMAT.md: operator, started_utc, host, software, backend, experiment, rig){}",
+            "no `run` metadata record (docs/recording-format.md: operator, started_utc, host, software, backend, experiment, rig){}",
             if metadata.is_empty() {
                 String::new()
             } else {

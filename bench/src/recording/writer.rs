@@ -83,6 +83,8 @@ struct Shared {
     dropped: [AtomicU64; 6],
     closing: AtomicBool,
     failed: AtomicBool,
+    /// The failure was a full disk ([`RecordingError::is_storage_full`]).
+    storage_full: AtomicBool,
 }
 
 /// Writes one recording. Created on the loop's side; [`push`](Self::push) never
@@ -228,6 +230,7 @@ impl RecordingWriter {
             dropped: Default::default(),
             closing: AtomicBool::new(false),
             failed: AtomicBool::new(false),
+            storage_full: AtomicBool::new(false),
         });
         let mut state = WriterState {
             shared: shared.clone(),
@@ -259,7 +262,12 @@ impl RecordingWriter {
             final_path: path.clone(),
             error: None,
         };
-        state.open_part(None)?;
+        if let Err(e) = state.open_part(None) {
+            // Nothing of the run is in it yet: leave no `.active` file that would block
+            // the next attempt (on a full disk the header may not have fitted).
+            let _ = std::fs::remove_file(&active);
+            return Err(e);
+        }
         let (producer, consumer) = rtrb::RingBuffer::<Message>::new(options.queue_capacity);
         let thread = std::thread::Builder::new()
             .name("recording-writer".into())
@@ -325,7 +333,14 @@ impl RecordingWriter {
 
     /// Whether the writer thread stopped on an error ([`finish`](Self::finish) tells which).
     pub fn failed(&self) -> bool {
-        self.shared.failed.load(Ordering::Relaxed)
+        self.shared.failed.load(Ordering::Acquire)
+    }
+
+    /// Whether the writer thread stopped because the disk is full (a subset of
+    /// [`failed`](Self::failed)). The `.active` file then holds every chunk written
+    /// before, and `daq recover` rebuilds it once there is room.
+    pub fn storage_full(&self) -> bool {
+        self.shared.storage_full.load(Ordering::Relaxed)
     }
 
     /// Number of sensor channels this writer was created with.
@@ -514,7 +529,11 @@ impl WriterState {
     }
 
     fn fail(&mut self, e: RecordingError, shared: &Shared) {
-        shared.failed.store(true, Ordering::Relaxed);
+        if e.is_storage_full() {
+            shared.storage_full.store(true, Ordering::Relaxed);
+        }
+        // Release: whoever sees `failed` also sees `storage_full`.
+        shared.failed.store(true, Ordering::Release);
         if self.error.is_none() {
             self.error = Some(e);
         }

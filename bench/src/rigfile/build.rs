@@ -67,7 +67,7 @@ pub(crate) struct Parts {
     pub boosters: Option<BoosterSpec>,
     pub safety: SafetyLimits,
     pub hardware: Option<super::HardwareMap>,
-    /// The `virtual_twin` path as written, with its location (for `load`'s check).
+    /// The `virtual_twin` path as written, with its location (for the error when a simulated run needs it).
     pub virtual_twin: Option<(String, Box<Location>)>,
 }
 
@@ -488,7 +488,7 @@ fn controller(s: &Section<'_>) -> Result<ControllerParams, RigError> {
     })
 }
 
-/// The error for a `virtual_twin` that names no file (checked by `load`, not `parse`).
+/// The error for a `virtual_twin` that names no file (checked only when a simulated run needs the twin).
 pub(crate) fn missing_twin(at: Box<Location>, twin: &Path) -> RigError {
     RigError::Invalid {
         at,

@@ -48,8 +48,12 @@ pub struct RigFile {
     /// device, CAN interface, channel map); the `hardware` backend needs it.
     pub hardware: Option<HardwareMap>,
     /// The virtual rig ("truth") simulated for this rig by the `sim` backend, resolved
-    /// against the rig file's directory (`[rig] virtual_twin`, optional).
+    /// against the rig file's directory (`[rig] virtual_twin`, optional). Not checked
+    /// on loading: only a simulated run needs it ([`RigFile::require_virtual_twin`]),
+    /// so a rig file copied elsewhere still works for everything else.
     pub virtual_twin: Option<PathBuf>,
+    /// Where `virtual_twin` was written, for the error when the twin is needed.
+    virtual_twin_at: Option<Box<Location>>,
     /// The file this was read from, as given by the caller.
     pub path: PathBuf,
     /// The file's text, verbatim (attached to recordings as `rig.toml`).
@@ -60,6 +64,31 @@ impl RigFile {
     /// The sensor with a reserved name (`"p_A"`, `"x"`, …), if the rig has it.
     pub fn sensor(&self, name: &str) -> Option<&SensorSpec> {
         self.sensors.iter().find(|s| s.name == name)
+    }
+
+    /// The line of the `[rig]` header (1 if there is none).
+    fn rig_section_line(&self) -> usize {
+        self.text.lines().position(|l| l.trim_start().starts_with("[rig]")).map_or(1, |i| i + 1)
+    }
+
+    /// The virtual twin, for a simulated run that was given no other virtual rig: an
+    /// error naming the key and the path tried if the file does not name one or the
+    /// one it names does not exist.
+    pub fn require_virtual_twin(&self) -> Result<&Path, RigError> {
+        match (&self.virtual_twin, &self.virtual_twin_at) {
+            (Some(twin), Some(at)) if !twin.is_file() => Err(build::missing_twin(at.clone(), twin)),
+            (Some(twin), _) => Ok(twin),
+            (None, _) => Err(RigError::Missing {
+                at: Box::new(Location {
+                    file: self.path.clone(),
+                    line: self.rig_section_line(),
+                    key: "rig.virtual_twin".into(),
+                }),
+                expected: "the path of the virtual-rig file the sim backend runs, relative to this rig file \
+                           (or pass --virtual-rig V.toml)"
+                    .into(),
+            }),
+        }
     }
 }
 
@@ -103,34 +132,23 @@ impl SafetyLimits {
     }
 }
 
-/// Read, parse and validate a rig file. Also checks that the virtual twin, if named,
-/// exists.
+/// Read, parse and validate a rig file. The virtual twin is not looked for (see
+/// [`RigFile::require_virtual_twin`]).
 pub fn load(path: &Path) -> Result<RigFile, RigError> {
     let text = std::fs::read_to_string(path).map_err(|source| RigError::Io { path: path.to_path_buf(), source })?;
-    let (rf, twin_at) = parse_located(&text, path)?;
-    if let (Some(twin), Some(at)) = (&rf.virtual_twin, twin_at) {
-        if !twin.is_file() {
-            return Err(build::missing_twin(at, twin));
-        }
-    }
-    Ok(rf)
+    parse(&text, path)
 }
 
 /// Parse and validate rig-file text; `path` names the file in errors and anchors
 /// the relative `virtual_twin` path. Touches no file.
 pub fn parse(text: &str, path: &Path) -> Result<RigFile, RigError> {
-    parse_located(text, path).map(|(rf, _)| rf)
-}
-
-/// [`parse`], also returning where `virtual_twin` was written.
-fn parse_located(text: &str, path: &Path) -> Result<(RigFile, Option<Box<Location>>), RigError> {
     let src = reader::Source::new(path, text);
     let doc = toml_edit::Document::parse(text).map_err(|e| {
         let line = e.span().map(|s| src.line(s.start)).unwrap_or(1);
         RigError::Syntax { at: src.at(line, ""), message: e.message().trim().to_string() }
     })?;
     let parts = build::rig_file(&src, doc.as_table())?;
-    let (virtual_twin, twin_at) = match parts.virtual_twin {
+    let (virtual_twin, virtual_twin_at) = match parts.virtual_twin {
         Some((v, at)) => (Some(path.parent().unwrap_or(Path::new("")).join(v)), Some(at)),
         None => (None, None),
     };
@@ -141,8 +159,9 @@ fn parse_located(text: &str, path: &Path) -> Result<(RigFile, Option<Box<Locatio
         safety: parts.safety,
         hardware: parts.hardware,
         virtual_twin,
+        virtual_twin_at,
         path: path.to_path_buf(),
         text: text.to_string(),
     };
-    Ok((rf, twin_at))
+    Ok(rf)
 }

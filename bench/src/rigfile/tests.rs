@@ -414,12 +414,26 @@ fn virtual_twin_is_relative_to_the_rig_file() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("r.toml");
     std::fs::write(&path, &t).unwrap();
-    let e = load(&path).expect_err("twin does not exist");
+    // A rig file copied away from its twin still loads: only a simulated run needs it.
+    let rf = load(&path).expect("a missing twin is no error on loading");
+    let e = rf.require_virtual_twin().expect_err("twin does not exist");
     let loc = e.location().unwrap();
     assert_eq!((loc.line, loc.key.as_str()), (line_of(&t, "virtual_twin ="), "rig.virtual_twin"));
+    assert!(e.to_string().contains("twins/v.toml"), "names the path tried: {e}");
     std::fs::create_dir(dir.path().join("twins")).unwrap();
     std::fs::write(dir.path().join("twins/v.toml"), "").unwrap();
-    assert_eq!(load(&path).unwrap().virtual_twin, Some(dir.path().join("twins/v.toml")));
+    let rf = load(&path).unwrap();
+    assert_eq!(rf.require_virtual_twin().unwrap(), dir.path().join("twins/v.toml"));
+}
+
+#[test]
+fn a_rig_without_a_twin_says_which_key_a_simulated_run_needs() {
+    let t = edited("virtual_twin = \"virtual/ufsc-deha.toml\"", "");
+    let rf = parse(&t, Path::new("/lab/rigs/r.toml")).unwrap();
+    let e = rf.require_virtual_twin().expect_err("no twin");
+    let loc = e.location().unwrap();
+    assert_eq!((loc.line, loc.key.as_str()), (line_of(&t, "[rig]"), "rig.virtual_twin"));
+    assert!(e.to_string().contains("--virtual-rig"), "{e}");
 }
 
 #[test]

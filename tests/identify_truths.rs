@@ -11,13 +11,11 @@
 
 use bench::experiment::{ExperimentKind, ValveTimingExperiment};
 use daq::backend::sim::SimBackend;
+use end_to_end::{daq, ufsc, workspace_root as root};
 use identify::input::Dataset;
 use model::circuits::timing_bench::TimingBench;
 use model::rig::{PumpLeakage, Rig, Valve};
 use model::solver::SolverOptions;
-mod common;
-
-use common::{daq, ufsc, workspace_root as root};
 use serde_json::Value;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
