@@ -13,7 +13,7 @@
 
 use crate::error::{IdentifyError, Result};
 use crate::input::{label, phase_valve, window, Dataset};
-use crate::plot::{fit_plot, Labels, Series};
+use crate::plot::{fit_grid, Labels, Panel, Series};
 use crate::rigwrite::{sig, Change, RigEdit};
 use crate::stats::{fit_line, steady_part, wls, Steady};
 use model::rig::Valve;
@@ -279,15 +279,18 @@ impl Report {
         s
     }
 
-    /// Plot q against Δp per valve and direction.
+    /// Plot q against Δp: one panel per valve (small multiples), each with both
+    /// directions' measured points and fitted curves, residuals below.
     pub fn plot(&self, path: &Path) -> Result<()> {
-        let mut series = Vec::new();
+        let mut panels = Vec::new();
         for (name, v) in &self.valves {
+            let mut series = Vec::new();
             for (lab, d) in [("1→2", &v.d12), ("2→1", &v.d21)] {
                 let Some(d) = d else { continue };
                 let dmax = d.points.iter().map(|p| p.dp).fold(0.0, f64::max);
                 series.push(Series {
-                    label: format!("{name} {lab}"),
+                    label: lab.into(),
+                    note: format!("k_v = {:.4e} m³/(s·√Pa), c_d = {:.3}", d.k_v, d.c_d),
                     points: d.points.iter().map(|p| (p.dp / 1e5, p.q * 6e4)).collect(),
                     curve: (0..=100)
                         .map(|k| dmax * k as f64 / 100.0)
@@ -296,14 +299,15 @@ impl Report {
                     residuals: d.points.iter().map(|p| (p.dp / 1e5, (p.q - d.k_v * p.dp.sqrt()) * 6e4)).collect(),
                 });
             }
+            panels.push(Panel { title: name.clone(), series });
         }
         let l = Labels {
-            title: "Valve flow coefficient: q = k_v·√Δp",
+            title: "Valve flow coefficient: q = k_v·√Δp per valve and flow direction",
             x: "pressure drop Δp [bar]",
             y: "flow q [L/min]",
-            residual: "residual [L/min]",
+            residual: "resid. [L/min]",
         };
-        fit_plot(path, &l, &series)
+        fit_grid(path, &l, &panels)
     }
 
     /// Writes c_d12 / c_d21 per valve (a per-valve override `[valves.V_PA]`), so

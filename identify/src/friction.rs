@@ -458,7 +458,8 @@ impl Report {
         s
     }
 
-    /// Plot: |F| against signed v per direction, fitted curves, residuals.
+    /// Plot: F against signed v per direction, fitted curves (parameters in the
+    /// legend), residuals below.
     pub fn plot(&self, path: &Path) -> Result<()> {
         let mut series = Vec::new();
         for f in self.fits() {
@@ -467,13 +468,20 @@ impl Report {
             let vmax = pts.iter().map(|p| p.v.abs()).fold(0.0, f64::max);
             series.push(Series {
                 label: f.direction.name().into(),
+                note: format!(
+                    "F_S = {:.0} N, F_C = {:.0} N, v_s = {:.1} mm/s, σ2 = {:.0} N·s/m",
+                    f.f_s,
+                    f.f_c,
+                    f.v_s * 1e3,
+                    f.sigma2
+                ),
                 points: pts.iter().map(|p| (p.v * 1e3, p.f)).collect(),
                 curve: (0..=200).map(|k| vmax * k as f64 / 200.0).map(|v| (sg * v * 1e3, sg * f.force(v))).collect(),
                 residuals: pts.iter().map(|p| (p.v * 1e3, p.f - sg * f.force(p.v.abs()))).collect(),
             });
         }
         let l = Labels {
-            title: "Friction map: F_h at steady velocity, LuGre steady-state fit",
+            title: "Friction map: friction force at steady velocity, LuGre steady-state fit",
             x: "velocity v [mm/s]",
             y: "friction force F [N]",
             residual: "residual [N]",

@@ -268,6 +268,12 @@ impl Report {
             let dmax = p.points.iter().map(|q| q.dp).fold(0.0, f64::max);
             series.push(Series {
                 label: format!("pump {n}"),
+                note: format!(
+                    "D = {:.4} cm³/rev, k = {:.4} L/min per 100 bar, at {:.0} rpm",
+                    p.d * 1e6,
+                    p.k * 1e7 * 6e4,
+                    speed * 60.0
+                ),
                 points: p.points.iter().map(|q| (q.dp / 1e5, q.q * 6e4)).collect(),
                 curve: (0..=50)
                     .map(|k| dmax * k as f64 / 50.0)

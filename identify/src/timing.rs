@@ -20,7 +20,7 @@
 
 use crate::error::{IdentifyError, Result};
 use crate::input::{label, Dataset};
-use crate::plot::{fit_plot, Labels, Series};
+use crate::plot::{edge_grid, EdgeGrid, EdgeGroup, EdgePanel, Mark};
 use crate::rigwrite::Change;
 use crate::stats::{mad_sigma, mean_std, median};
 use serde_json::{json, Value};
@@ -361,45 +361,27 @@ impl Report {
         s
     }
 
-    /// Plot: pressure against time since the command, every edge, per valve and
-    /// direction; below, each edge's trace minus the mean trace of its group.
+    /// Plot: small multiples, one panel per valve: pressure against time since the
+    /// command of every energising and de-energising edge (samples as dots, the mean
+    /// trace as a line), with vertical marks at the identified mean 10 % crossing
+    /// (t_SOD, t_SCD after the command) and 90 % crossing (t_SOR, t_SCR after that),
+    /// the 10–90 % span shaded.
     pub fn plot(&self, path: &Path) -> Result<()> {
-        let mut series = Vec::new();
-        for (name, v) in &self.valves {
-            for en in [true, false] {
-                let group: Vec<&EdgeTrace> = v.edges.iter().filter(|e| e.energise == en).map(|e| &e.trace).collect();
-                let Some(first) = group.first() else { continue };
-                let mean: Vec<(f64, f64)> = first
-                    .iter()
-                    .enumerate()
-                    .map(|(i, &(t, _))| {
-                        let vals: Vec<f64> = group.iter().filter_map(|g| g.get(i).map(|p| p.1)).collect();
-                        (t * 1e3, vals.iter().sum::<f64>() / vals.len() as f64 / 1e5)
-                    })
-                    .collect();
-                let points: Vec<(f64, f64)> =
-                    group.iter().flat_map(|g| g.iter().map(|&(t, p)| (t * 1e3, p / 1e5))).collect();
-                let residuals = group
-                    .iter()
-                    .flat_map(|g| {
-                        g.iter().enumerate().filter_map(|(i, &(t, p))| mean.get(i).map(|m| (t * 1e3, p / 1e5 - m.1)))
-                    })
-                    .collect();
-                series.push(Series {
-                    label: format!("{name} {}", if en { "energise" } else { "de-energise" }),
-                    points,
-                    curve: mean,
-                    residuals,
-                });
-            }
-        }
-        let l = Labels {
-            title: "Valve timing: pressure after each command edge (mean trace as line)",
+        let panels: Vec<EdgePanel> = self.valves.iter().map(|(name, v)| edge_panel(name, v)).collect();
+        let title = format!(
+            "Valve timing: pressure after each command edge, {} valve{}",
+            panels.len(),
+            if panels.len() == 1 { "" } else { "s" }
+        );
+        let g = EdgeGrid {
+            title: &title,
             x: "time since command [ms]",
             y: "pressure [bar]",
-            residual: "edge − mean [bar]",
+            kinds: &["energise (0 → 1): samples of every edge, mean trace", "de-energise (1 → 0): samples, mean trace"],
+            marks: ("t_SOD, t_SCD: command → 10 % of the change", "t_SOR, t_SCR: 10 % → 90 % (shaded)"),
+            panels: &panels,
         };
-        fit_plot(path, &l, &series)
+        edge_grid(path, &g)
     }
 
     /// Writes the model parameters (solenoid delays t_SOD/t_SCD and ω_on/ω_off) per
@@ -407,5 +389,131 @@ impl Report {
     /// crossing times ([`crate::timing_match`]).
     pub fn write_rig(&self, path: &Path) -> Result<Vec<Change>> {
         crate::timing_match::write_rig(self, path)
+    }
+}
+
+/// The mean of the traces, sample by sample (the traces of a group are sampled alike).
+fn mean_trace(group: &[&EdgeTrace]) -> EdgeTrace {
+    let Some(first) = group.iter().max_by_key(|g| g.len()) else { return Vec::new() };
+    first
+        .iter()
+        .enumerate()
+        .map(|(i, &(t, _))| {
+            let vals: Vec<f64> = group.iter().filter_map(|g| g.get(i).map(|p| p.1)).collect();
+            (t, vals.iter().sum::<f64>() / vals.len() as f64)
+        })
+        .collect()
+}
+
+/// The plot panel of one valve (ms, bar).
+fn edge_panel(name: &str, v: &ValveTiming) -> EdgePanel {
+    let st = v.stats();
+    let ms = |s: &Stat| {
+        if s.n > 1 {
+            format!("{:.3} ± {:.3} ms", s.mean * 1e3, s.std * 1e3)
+        } else {
+            format!("{:.3} ms", s.mean * 1e3)
+        }
+    };
+    let mut notes = Vec::new();
+    let mut groups = Vec::new();
+    for (en, (kd, kr), (sd, sr)) in
+        [(true, ("t_SOD", "t_SOR"), (st[0], st[1])), (false, ("t_SCD", "t_SCR"), (st[2], st[3]))]
+    {
+        let edges: Vec<&Edge> = v.edges.iter().filter(|e| e.energise == en).collect();
+        let (Some(sd), Some(sr)) = (sd, sr) else {
+            notes.push(format!("{}: no edge timed", if en { "energise" } else { "de-energise" }));
+            groups.push(None);
+            continue;
+        };
+        notes.push(format!("{kd} = {}, {kr} = {} (n = {})", ms(&sd), ms(&sr), sd.n));
+        let traces: Vec<&EdgeTrace> = edges.iter().map(|e| &e.trace).collect();
+        let bar = |tr: &[(f64, f64)]| -> Vec<(f64, f64)> { tr.iter().map(|&(t, p)| (t * 1e3, p / 1e5)).collect() };
+        let n = edges.len() as f64;
+        let l10 = edges.iter().map(|e| e.thresholds.0).sum::<f64>() / n / 1e5;
+        let l90 = edges.iter().map(|e| e.thresholds.1).sum::<f64>() / n / 1e5;
+        groups.push(Some(EdgeGroup {
+            traces: traces.iter().map(|t| bar(t)).collect(),
+            mean: bar(&mean_trace(&traces)),
+            marks: vec![
+                Mark { label: kd.into(), x: sd.mean * 1e3, level: Some(l10), dashed: true },
+                Mark { label: kr.into(), x: (sd.mean + sr.mean) * 1e3, level: Some(l90), dashed: false },
+            ],
+        }));
+    }
+    EdgePanel { title: name.to_string(), notes, groups }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A synthetic edge: a ramp from `p0` to `p1` starting `delay` after the command.
+    fn edge(energise: bool, delay: f64, motion: f64) -> Edge {
+        let (p0, p1) = if energise { (2e5, 40e5) } else { (40e5, 2e5) };
+        let trace: EdgeTrace = (-5..120)
+            .map(|k| {
+                let t = k as f64 * 1e-3;
+                let x = ((t - delay) / (motion / 0.8)).clamp(0.0, 1.0);
+                (t, p0 + (p1 - p0) * x)
+            })
+            .collect();
+        Edge {
+            window: "w".into(),
+            energise,
+            t_cmd: 1.0,
+            p_before: p0,
+            p_after: p1,
+            thresholds: (p0 + 0.1 * (p1 - p0), p0 + 0.9 * (p1 - p0)),
+            noise: 1e3,
+            t10: 1.0 + delay,
+            t90: 1.0 + delay + motion,
+            filtered: false,
+            sampling: (1e-3, 0.0),
+            trace,
+        }
+    }
+
+    #[test]
+    fn small_multiples_for_one_and_for_many_valves_with_missing_edges() {
+        let dir = tempfile::tempdir().unwrap();
+        let draw = |valves: &BTreeMap<String, ValveTiming>, file: &str| {
+            let panels: Vec<EdgePanel> = valves.iter().map(|(n, v)| edge_panel(n, v)).collect();
+            let g = EdgeGrid {
+                title: "t",
+                x: "t [ms]",
+                y: "p [bar]",
+                kinds: &["energise", "de-energise"],
+                marks: ("10 %", "90 %"),
+                panels: &panels,
+            };
+            let p = dir.path().join(file);
+            edge_grid(&p, &g).unwrap();
+            assert_eq!(&std::fs::read(&p).unwrap()[1..4], b"PNG");
+            panels
+        };
+        let one: BTreeMap<String, ValveTiming> = [(
+            "V_PA".to_string(),
+            ValveTiming { edges: vec![edge(true, 0.01, 0.003), edge(false, 0.008, 0.002), edge(true, 0.0101, 0.003)] },
+        )]
+        .into();
+        let p = draw(&one, "one.png");
+        assert_eq!(p[0].groups.iter().filter(|g| g.is_some()).count(), 2);
+        // Eleven valves (names the repository does not know): some with only one
+        // direction, one with marks 0.5 ms apart, one without any edge.
+        let many: BTreeMap<String, ValveTiming> = (0..11)
+            .map(|k| {
+                let edges = match k % 4 {
+                    0 => vec![edge(true, 0.02, 0.005)],
+                    1 => vec![edge(false, 0.03, 0.0005), edge(false, 0.0301, 0.0005)],
+                    2 => vec![],
+                    _ => vec![edge(true, 0.07, 0.008), edge(false, 0.03, 0.003)],
+                };
+                (format!("valve-{k}"), ValveTiming { edges })
+            })
+            .collect();
+        let p = draw(&many, "many.png");
+        assert_eq!(p.len(), 11);
+        assert!(p[0].groups[1].is_none() && p[1].groups[0].is_none() && p[2].groups.iter().all(|g| g.is_none()));
     }
 }
