@@ -654,6 +654,65 @@ mod safety_tests {
         (report, rec)
     }
 
+    /// The sim backend, keeping every command the loop sent it.
+    struct Commanded<'a> {
+        b: &'a mut SimBackend,
+        sent: Vec<[bool; 11]>,
+    }
+    impl Backend for Commanded<'_> {
+        fn capabilities(&self) -> &crate::backend::Capabilities {
+            self.b.capabilities()
+        }
+        fn read_scan(&mut self, scan: &mut Scan) -> Result<(), BackendError> {
+            self.b.read_scan(scan)
+        }
+        fn write_command(&mut self, cmd: &[bool; 11]) -> Result<(), BackendError> {
+            self.sent.push(*cmd);
+            self.b.write_command(cmd)
+        }
+        fn health(&self) -> crate::backend::Health {
+            self.b.health()
+        }
+    }
+    impl Plant for Commanded<'_> {
+        fn set_apparatus(&mut self, a: &crate::backend::Apparatus) {
+            self.b.set_apparatus(a)
+        }
+    }
+
+    #[test]
+    fn a_recording_that_can_no_longer_be_written_trips_and_the_valves_go_safe() {
+        let (rf, vr) = rigs();
+        let mut b = SimBackend::new(vr, 1, 0.05, 0.0).unwrap();
+        let channels = b.capabilities().channels.clone();
+        let mut program = holding(0.12, 5.0);
+        program.bind(&channels).unwrap();
+        let ch = Channels {
+            calibration: ScanCalibration::new(&channels, &vr.truth.sensors).unwrap(),
+            pressure_limits: vec![None; channels.len()],
+            position: channels.iter().position(|c| c == "x"),
+        };
+        // The writer starts a new part after 1 s of samples; a file already where that
+        // part goes makes it fail then, as a full disk would.
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("s.mcap");
+        std::fs::write(dir.path().join("s.part002.mcap.active"), b"").unwrap();
+        let wo = rec::WriterOptions { rotate_after_s: Some(1.0), ..Default::default() };
+        let mut w = RecordingWriter::create_with(&out, &metadata(), &[], &channels, wo).unwrap();
+        let opts = RunOptions { speed: Speed::Max, safety: Safety::from_rig(&rf.safety) };
+        let mut plant = Commanded { b: &mut b, sent: Vec::new() };
+        let report = run(&mut plant, &mut program, &ch, &opts, &mut w, &RunControl::default(), Vec::new());
+        assert!(w.finish().is_err(), "the writer failed");
+        assert_eq!(report.trips.len(), 1, "{:?}", report.trips);
+        assert_eq!(report.trips[0].name, "recording_failed", "not a full disk: {:?}", report.trips);
+        let k = (report.trips[0].t * 1000.0).round() as u64;
+        assert!(k >= 1000, "tripped at tick {k}, before the writer could fail");
+        assert_eq!(report.samples, k + 1, "the run ends in the tick that saw the failure");
+        assert_eq!(plant.sent.len() as u64, report.samples);
+        assert!(plant.sent[..k as usize].iter().any(|c| c.contains(&true)), "the valves were moving the rod");
+        assert_eq!(plant.sent.last(), Some(&[false; 11]), "the last command the plant got is the safe state");
+    }
+
     /// The one trip: its name, and the tick that detected it commanded the safe state
     /// (all de-energised) while every tick before it was in mode run.
     fn assert_tripped_safely(report: &RunReport, rec: &Recording, name: &str) -> u64 {
