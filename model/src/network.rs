@@ -13,7 +13,7 @@
 //! displacement, energy).
 
 use crate::components::check_valve;
-use crate::components::node::{effective_bulk_modulus, Volume};
+use crate::components::node::{self, effective_bulk_modulus, Volume};
 use crate::components::rod::{Rod, StopState};
 use crate::components::seat_valve::SeatValve;
 use crate::components::{laminar, orifice, pump, relief, Flow};
@@ -435,17 +435,16 @@ impl Network {
         let rod_free = self.rod.is_some() && self.stop == StopState::Free;
         let v_eff = if rod_free { v } else { 0.0 };
 
-        // Node pressures.
+        // Node pressures (components::node::pressure_rate).
         for i in 0..n {
             let (vol, dvol_dx) = self.nodes[i].volume.at(x);
             let (beta, dbeta) = effective_bulk_modulus(self.fluid.bulk_modulus, self.fluid.vapour_pressure, y[i]);
-            let disp = dvol_dx * v_eff;
-            let net = s.q_net[i] - disp;
-            let c = beta / vol;
-            f[i] = c * net;
+            let r = node::pressure_rate(beta, dbeta, vol, dvol_dx, s.q_net[i], v_eff);
+            let c = r.per_inflow;
+            f[i] = r.dp_dt;
             if let Some(q) = quad.as_deref_mut() {
                 q.node_compression[i] = vol / beta * f[i];
-                q.node_displacement[i] = disp;
+                q.node_displacement[i] = r.displacement;
             }
             if let Some(ft) = ft.as_deref_mut() {
                 ft[i] = c * s.dq_dt[i];
@@ -454,11 +453,11 @@ impl Network {
                 for k in 0..n {
                     j[(i, k)] = c * s.dq[i * n + k];
                 }
-                j[(i, i)] += dbeta / vol * net;
+                j[(i, i)] += r.d_dp;
                 if let Some(ri) = self.rod_index() {
                     if rod_free && dvol_dx != 0.0 {
-                        j[(i, ri)] = -beta * dvol_dx / (vol * vol) * net;
-                        j[(i, ri + 1)] = -c * dvol_dx;
+                        j[(i, ri)] = r.d_dx;
+                        j[(i, ri + 1)] = r.d_dv;
                     }
                 }
             }
@@ -503,14 +502,14 @@ impl Network {
             }
         }
 
-        // Dynamic check-valve poppets: s̈ = ω²(s_static − s) − 2ζω·ṡ.
+        // Dynamic check-valve poppets (components::check_valve::poppet_rate).
         for e in &self.elements {
             if let ElementKind::Check { params, state: Some(si) } = &e.kind {
                 let (w, zeta) = params.dynamic.expect("dynamic check valve");
                 let dp = self.pressure(y, e.a) - self.pressure(y, e.b);
-                let (s_st, ds_st) = check_valve::static_opening(params, dp);
-                f[*si] = y[si + 1];
-                f[si + 1] = w * w * (s_st - y[*si]) - 2.0 * zeta * w * y[si + 1];
+                let r = check_valve::poppet_rate(params, w, zeta, dp, y[*si], y[si + 1]);
+                f[*si] = r.ds_dt;
+                f[si + 1] = r.dsdot_dt;
                 if let Some(ft) = ft.as_deref_mut() {
                     ft[*si] = 0.0;
                     ft[si + 1] = 0.0;
@@ -518,13 +517,13 @@ impl Network {
                 if let Some(j) = jac.as_deref_mut() {
                     j[(*si, si + 1)] = 1.0;
                     if let Port::Node(a) = e.a {
-                        j[(si + 1, a)] += w * w * ds_st;
+                        j[(si + 1, a)] += r.d_ddp;
                     }
                     if let Port::Node(b) = e.b {
-                        j[(si + 1, b)] -= w * w * ds_st;
+                        j[(si + 1, b)] -= r.d_ddp;
                     }
-                    j[(si + 1, *si)] = -w * w;
-                    j[(si + 1, si + 1)] = -2.0 * zeta * w;
+                    j[(si + 1, *si)] = r.d_ds;
+                    j[(si + 1, si + 1)] = r.d_dsdot;
                 }
             }
         }

@@ -6,7 +6,9 @@
 //! Static valve: `s = s_static`. Dynamic valve: the *poppet opening* follows
 //! `s_static` through a second-order lag `s̈ = ω²(s_static − s) − 2ζω·ṡ`, clamped to
 //! [0, 1] (the lag is on the opening, not on the flow: a lagged flow would keep
-//! draining a closed upstream volume, see MODEL.md §2).
+//! draining a closed upstream volume, see MODEL.md §2). As a first-order system in
+//! `(s, ṡ)` ([`poppet_rate`]): `d/dt s = ṡ`, `d/dt ṡ = ω²(s_static(Δp) − s) − 2ζω·ṡ`,
+//! with `∂s̈/∂Δp = ω²·ds_static/dΔp`, `∂s̈/∂s = −ω²`, `∂s̈/∂ṡ = −2ζω`.
 
 use super::orifice::signed_sqrt;
 use crate::rig::CheckValveParams;
@@ -21,6 +23,36 @@ pub fn static_opening(c: &CheckValveParams, dp: f64) -> (f64, f64) {
         (1.0, 0.0)
     } else {
         (u * u * (3.0 - 2.0 * u), 6.0 * u * (1.0 - u) / c.p_span)
+    }
+}
+
+/// The rates of a dynamic poppet's state `(s, ṡ)` and the partial derivatives of s̈.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoppetRate {
+    /// ds/dt = ṡ [1/s].
+    pub ds_dt: f64,
+    /// dṡ/dt = s̈ [1/s²].
+    pub dsdot_dt: f64,
+    /// ∂s̈/∂Δp [1/(s²·Pa)] (+ for p_a, − for p_b).
+    pub d_ddp: f64,
+    /// ∂s̈/∂s [1/s²].
+    pub d_ds: f64,
+    /// ∂s̈/∂ṡ [1/s].
+    pub d_dsdot: f64,
+}
+
+/// The poppet's second-order lag toward the static opening at Δp = p_a − p_b, with
+/// natural frequency `omega` [rad/s] and damping ratio `zeta` (the rig's `dynamic`).
+#[inline]
+pub fn poppet_rate(c: &CheckValveParams, omega: f64, zeta: f64, dp: f64, s: f64, s_dot: f64) -> PoppetRate {
+    let (s_st, ds_st) = static_opening(c, dp);
+    let w = omega;
+    PoppetRate {
+        ds_dt: s_dot,
+        dsdot_dt: w * w * (s_st - s) - 2.0 * zeta * w * s_dot,
+        d_ddp: w * w * ds_st,
+        d_ds: -w * w,
+        d_dsdot: -2.0 * zeta * w,
     }
 }
 
@@ -64,5 +96,42 @@ mod tests {
         assert!((q - 7.5e-7 * 7e5f64.sqrt()).abs() < 1e-12 && (q - 6.3e-4).abs() < 0.05e-4);
         // Reverse flow is zero even with the poppet held open.
         assert_eq!(flow_at_opening(&c, -1e5, 1.0, 1000.0).0, 0.0);
+    }
+
+    #[test]
+    fn the_poppet_step_response_is_the_second_order_formula() {
+        // Δp well above cracking + span: s_static = 1. From rest at s = 0 the
+        // underdamped lag gives s(t) = 1 − e^(−ζωt)·(cos ω_d t + ζω/ω_d·sin ω_d t).
+        let c = valve();
+        let (w, zeta) = (600.0, 0.4);
+        let (mut s, mut sd) = (0.0f64, 0.0f64);
+        let h = 1e-6;
+        let wd = w * (1.0f64 - zeta * zeta).sqrt();
+        for k in 1..=5000 {
+            // Classic RK4 on (s, ṡ).
+            let f = |s: f64, sd: f64| {
+                let r = poppet_rate(&c, w, zeta, 1e6, s, sd);
+                (r.ds_dt, r.dsdot_dt)
+            };
+            let k1 = f(s, sd);
+            let k2 = f(s + h / 2.0 * k1.0, sd + h / 2.0 * k1.1);
+            let k3 = f(s + h / 2.0 * k2.0, sd + h / 2.0 * k2.1);
+            let k4 = f(s + h * k3.0, sd + h * k3.1);
+            s += h / 6.0 * (k1.0 + 2.0 * k2.0 + 2.0 * k3.0 + k4.0);
+            sd += h / 6.0 * (k1.1 + 2.0 * k2.1 + 2.0 * k3.1 + k4.1);
+            if k % 500 == 0 {
+                let t = k as f64 * h;
+                let exact = 1.0 - (-zeta * w * t).exp() * ((wd * t).cos() + zeta * w / wd * (wd * t).sin());
+                assert!((s - exact).abs() < 1e-9, "t = {t}: {s} vs {exact}");
+            }
+        }
+        // Partials against finite differences, inside the smoothstep.
+        let (dp, s0, sd0) = (2.4e5, 0.3, 50.0);
+        let r = poppet_rate(&c, w, zeta, dp, s0, sd0);
+        let acc = |dp: f64, s: f64, sd: f64| poppet_rate(&c, w, zeta, dp, s, sd).dsdot_dt;
+        let fd_dp = (acc(dp + 1.0, s0, sd0) - acc(dp - 1.0, s0, sd0)) / 2.0;
+        assert!((r.d_ddp - fd_dp).abs() <= 1e-6 * fd_dp.abs());
+        assert!((r.d_ds - (acc(dp, s0 + 1e-6, sd0) - acc(dp, s0 - 1e-6, sd0)) / 2e-6).abs() <= 1e-3 * w * w);
+        assert!((r.d_dsdot - (acc(dp, s0, sd0 + 1e-3) - acc(dp, s0, sd0 - 1e-3)) / 2e-3).abs() <= 1e-6 * w);
     }
 }
