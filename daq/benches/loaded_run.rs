@@ -1,9 +1,12 @@
 //! Benchmark: generating the 70 s loaded position experiment with `daq run --speed max`
 //! (the whole daemon: virtual rig, sensor models, calibration, safety, controller,
-//! MCAP writer), against the baseline of the model alone simulating the same
-//! experiment in this process (`model::experiment::run_closed_loop`). Prints wall
-//! times, real-time factors and the ratio; the acceptance target is < 2 s for the
-//! daemon.
+//! MCAP writer), against two baselines of the model alone simulating the experiment in
+//! this process (`model::experiment::run_closed_loop`): on the documented rig, and on
+//! the rig the daemon's sim backend actually simulates (the virtual twin: valve
+//! scatter, dynamic check-valve poppets, entrained air — a stiffer, slower plant).
+//! The second is the daemon's own simulation without sensors, loop and logger, so the
+//! ratio to it is what the daemon adds. Prints wall times, real-time factors and both
+//! ratios; the acceptance target is < 2 s for the daemon.
 //!
 //! `cargo bench -p daq --bench loaded_run`
 
@@ -24,6 +27,15 @@ fn main() {
     let t0 = Instant::now();
     let result = model::experiment::run_closed_loop(&rig, &cfg).expect("model run");
     let model_s = t0.elapsed().as_secs_f64();
+    std::hint::black_box(&result);
+
+    let twin_path = rf.require_virtual_twin().expect("the documented rig names its virtual twin");
+    let twin = bench::virtual_rig::load(twin_path).expect("virtual twin");
+    let twin_rig = pos.rig(&twin.truth.rig);
+    let twin_cfg = pos.config(&twin_rig);
+    let t0 = Instant::now();
+    let result = model::experiment::run_closed_loop(&twin_rig, &twin_cfg).expect("model run on the twin");
+    let twin_s = t0.elapsed().as_secs_f64();
     std::hint::black_box(&result);
 
     let dir = std::env::temp_dir().join(format!("daq-bench-{}", std::process::id()));
@@ -52,18 +64,25 @@ fn main() {
     let daq_s = runs[runs.len() / 2];
     let duration = cfg.duration;
     println!(
-        "model alone (baseline): {model_s:.3} s for {duration} s simulated ({:.0}x real time)",
+        "model alone, documented rig (baseline): {model_s:.3} s for {duration} s simulated ({:.0}x real time)",
         duration / model_s
     );
     println!(
-        "daq run --speed max (median of {}): {daq_s:.3} s ({:.0}x real time), {:.2}x the baseline; target < 2 s: {}",
+        "model alone, the virtual twin the daemon simulates (baseline): {twin_s:.3} s ({:.0}x real time)",
+        duration / twin_s
+    );
+    println!(
+        "daq run --speed max (median of {}): {daq_s:.3} s ({:.0}x real time), {:.2}x the documented-rig model, \
+         {:.2}x the twin's model; target < 2 s: {}",
         runs.len(),
         duration / daq_s,
         daq_s / model_s,
+        daq_s / twin_s,
         if daq_s < 2.0 { "met" } else { "NOT met" }
     );
     println!(
-        "{{\"model_s\":{model_s:.4},\"daq_s\":{daq_s:.4},\"ratio\":{:.3},\"simulated_s\":{duration}}}",
-        daq_s / model_s
+        "{{\"model_s\":{model_s:.4},\"twin_model_s\":{twin_s:.4},\"daq_s\":{daq_s:.4},\"ratio\":{:.3},\"twin_ratio\":{:.3},\"simulated_s\":{duration}}}",
+        daq_s / model_s,
+        daq_s / twin_s
     );
 }
