@@ -277,9 +277,7 @@ pub(crate) fn decompress_chunk(
                 d.decompress_to_buffer(data, out).map_err(|e| format!("zstd data is corrupt: {e}"))?;
             }
         }
-        other => return Err(format!(
-            "chunk compression {other:?} is not supported (the recording format, docs/recording-format.md, uses zstd)"
-        )),
+        other => return Err(format!("chunk compression {other:?} is not supported (recordings use zstd)")),
     }
     if out.len() as u64 != usize_ {
         return Err(format!("chunk decompressed to {} bytes, header says {usize_}", out.len()));
