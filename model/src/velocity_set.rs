@@ -114,21 +114,42 @@ impl ChamberMode {
 
     /// Equivalent (signed-free) area A_e of the mode [m²]; 0 for stop.
     pub fn equivalent_area(self, rig: &Rig) -> f64 {
-        let a = |c: Chamber| rig.cylinder.area(c);
+        self.equivalent_area_of(&rig.cylinder.areas)
+    }
+
+    /// Equivalent area of the mode for chamber areas `[A_A, A_B, A_C, A_D]` [m²]; 0
+    /// for stop. The rig-free form, so a design study can evaluate candidate
+    /// cylinders with the same arithmetic the bench's velocity set uses.
+    pub fn equivalent_area_of(self, areas: &[f64; 4]) -> f64 {
+        let a = |c: Chamber| areas[c as usize];
+        let forward = a(Chamber::A) + a(Chamber::C);
+        let backward = a(Chamber::B) + a(Chamber::D);
         match self {
-            ChamberMode::F0 => rig.area_forward(),
-            ChamberMode::FB => rig.area_forward() - a(Chamber::B),
-            ChamberMode::FD => rig.area_forward() - a(Chamber::D),
-            ChamberMode::B0 => rig.area_backward(),
-            ChamberMode::BA => rig.area_backward() - a(Chamber::A),
-            ChamberMode::BC => rig.area_backward() - a(Chamber::C),
+            ChamberMode::F0 => forward,
+            ChamberMode::FB => forward - a(Chamber::B),
+            ChamberMode::FD => forward - a(Chamber::D),
+            ChamberMode::B0 => backward,
+            ChamberMode::BA => backward - a(Chamber::A),
+            ChamberMode::BC => backward - a(Chamber::C),
             ChamberMode::Stop => 0.0,
         }
     }
 
     /// Regenerating area A_g [m²] (0 if none).
     pub fn regenerating_area(self, rig: &Rig) -> f64 {
-        self.regenerating().map_or(0.0, |c| rig.cylinder.area(c))
+        self.regenerating_area_of(&rig.cylinder.areas)
+    }
+
+    /// Regenerating area A_g [m²] for chamber areas `[A_A, A_B, A_C, A_D]` (0 if none).
+    pub fn regenerating_area_of(self, areas: &[f64; 4]) -> f64 {
+        self.regenerating().map_or(0.0, |c| areas[c as usize])
+    }
+
+    /// Area of the chambers this mode connects to the reservoir [m²] (0 for stop),
+    /// for chamber areas `[A_A, A_B, A_C, A_D]`: the area the tank pressure pushes
+    /// against in the working-pressure balance of MODEL.md §3.
+    pub fn tank_area_of(self, areas: &[f64; 4]) -> f64 {
+        self.tank_chambers().iter().map(|&c| areas[c as usize]).sum()
     }
 }
 
@@ -199,38 +220,8 @@ impl VelocitySet {
 
     /// Velocity set from given pump flows (e.g. measured, for dT_v recomputation).
     pub fn with_pump_flows(rig: &Rig, flows: &[f64]) -> VelocitySet {
-        let n_p = flows.len();
-        let mut entries = Vec::new();
-        for mode in ChamberMode::MOVING {
-            let area = mode.equivalent_area(rig);
-            for mask in 1u8..(1 << n_p) {
-                let q: f64 = (0..n_p).filter(|i| mask & (1 << i) != 0).map(|i| flows[i]).sum();
-                entries.push(VelocityEntry {
-                    index: 0,
-                    chamber_mode: mode,
-                    pumps: mask,
-                    area,
-                    flow: q,
-                    velocity: mode.direction() * q / area,
-                });
-            }
-        }
-        entries.push(VelocityEntry {
-            index: 0,
-            chamber_mode: ChamberMode::Stop,
-            pumps: 0,
-            area: 0.0,
-            flow: 0.0,
-            velocity: 0.0,
-        });
-        entries.sort_by(|a, b| {
-            a.velocity
-                .total_cmp(&b.velocity)
-                .then(a.chamber_mode.regenerating_area(rig).total_cmp(&b.chamber_mode.regenerating_area(rig)))
-        });
-        for (i, e) in entries.iter_mut().enumerate() {
-            e.index = i;
-        }
+        let mut entries = Vec::with_capacity(velocity_count(4, flows.len() as u32) as usize);
+        fill_sorted_entries(&rig.cylinder.areas, flows, &mut entries);
         VelocitySet { entries }
     }
 
@@ -247,6 +238,52 @@ impl VelocitySet {
     /// Index of the stop entry.
     pub fn stop_index(&self) -> usize {
         self.entries.iter().position(|e| e.is_stop()).expect("stop entry exists")
+    }
+}
+
+/// The velocity set of chamber areas `[A_A, A_B, A_C, A_D]` and pump flows q_i
+/// [m³/s], sorted by velocity (ties: smaller regenerating area first, then generation
+/// order: mode, then pump mask), written into `out`.
+///
+/// This is the one implementation of the velocity set: [`VelocitySet::from_rig`] and
+/// [`VelocitySet::with_pump_flows`] call it, and so does a design study evaluating
+/// thousands of candidate actuators. `out` is cleared and refilled; once it has the
+/// capacity of one set, no call allocates (the sort is in place).
+pub fn fill_sorted_entries(areas: &[f64; 4], flows: &[f64], out: &mut Vec<VelocityEntry>) {
+    let n_p = flows.len();
+    out.clear();
+    for mode in ChamberMode::MOVING {
+        let area = mode.equivalent_area_of(areas);
+        for mask in 1u8..(1 << n_p) {
+            let q: f64 = (0..n_p).filter(|i| mask & (1 << i) != 0).map(|i| flows[i]).sum();
+            out.push(VelocityEntry {
+                // Generation order until sorted: the last tie-breaker, so the in-place
+                // unstable sort gives the order a stable sort would.
+                index: out.len(),
+                chamber_mode: mode,
+                pumps: mask,
+                area,
+                flow: q,
+                velocity: mode.direction() * q / area,
+            });
+        }
+    }
+    out.push(VelocityEntry {
+        index: out.len(),
+        chamber_mode: ChamberMode::Stop,
+        pumps: 0,
+        area: 0.0,
+        flow: 0.0,
+        velocity: 0.0,
+    });
+    out.sort_unstable_by(|a, b| {
+        a.velocity
+            .total_cmp(&b.velocity)
+            .then(a.chamber_mode.regenerating_area_of(areas).total_cmp(&b.chamber_mode.regenerating_area_of(areas)))
+            .then(a.index.cmp(&b.index))
+    });
+    for (i, e) in out.iter_mut().enumerate() {
+        e.index = i;
     }
 }
 
@@ -305,6 +342,64 @@ mod tests {
         assert!(set.entries[set.stop_index()].velocity == 0.0);
         // 21 backward, stop, 21 forward.
         assert_eq!(set.stop_index(), 21);
+    }
+
+    /// The former implementation (stable sort over freshly built entries), kept in the
+    /// test to pin the shared one to it bit for bit.
+    fn reference_set(rig: &Rig, flows: &[f64]) -> Vec<VelocityEntry> {
+        let n_p = flows.len();
+        let mut entries = Vec::new();
+        for mode in ChamberMode::MOVING {
+            let area = mode.equivalent_area(rig);
+            for mask in 1u8..(1 << n_p) {
+                let q: f64 = (0..n_p).filter(|i| mask & (1 << i) != 0).map(|i| flows[i]).sum();
+                let velocity = mode.direction() * q / area;
+                entries.push(VelocityEntry { index: 0, chamber_mode: mode, pumps: mask, area, flow: q, velocity });
+            }
+        }
+        entries.push(VelocityEntry {
+            index: 0,
+            chamber_mode: ChamberMode::Stop,
+            pumps: 0,
+            area: 0.0,
+            flow: 0.0,
+            velocity: 0.0,
+        });
+        entries.sort_by(|a, b| {
+            a.velocity
+                .total_cmp(&b.velocity)
+                .then(a.chamber_mode.regenerating_area(rig).total_cmp(&b.chamber_mode.regenerating_area(rig)))
+        });
+        for (i, e) in entries.iter_mut().enumerate() {
+            e.index = i;
+        }
+        entries
+    }
+
+    #[test]
+    fn shared_implementation_matches_the_former_one_bit_for_bit() {
+        let mut rig = ufsc();
+        let flows: Vec<f64> = (0..3).map(|i| rig.pump_flow(i)).collect();
+        assert_eq!(VelocitySet::from_rig(&rig).entries, reference_set(&rig, &flows));
+        // Ties everywhere: equal pumps and A_B = A_D (FB and FD coincide).
+        rig.cylinder.areas = [15e-4, 11e-4, 7e-4, 11e-4];
+        let flows = [1e-5, 1e-5, 2e-5];
+        assert_eq!(VelocitySet::with_pump_flows(&rig, &flows).entries, reference_set(&rig, &flows));
+        let mut out = Vec::new();
+        fill_sorted_entries(&rig.cylinder.areas, &flows, &mut out);
+        let cap = out.capacity();
+        fill_sorted_entries(&rig.cylinder.areas, &flows, &mut out);
+        assert_eq!(out.capacity(), cap, "refilling reuses the buffer");
+        assert_eq!(out, reference_set(&rig, &flows));
+    }
+
+    #[test]
+    fn tank_area_is_the_return_chambers() {
+        let a = [15.44e-4, 11.02e-4, 7.07e-4, 13.44e-4];
+        assert_eq!(ChamberMode::F0.tank_area_of(&a), a[1] + a[3]);
+        assert_eq!(ChamberMode::FB.tank_area_of(&a), a[3]);
+        assert_eq!(ChamberMode::BC.tank_area_of(&a), a[0]);
+        assert_eq!(ChamberMode::Stop.tank_area_of(&a), 0.0);
     }
 
     #[test]

@@ -21,7 +21,7 @@
 mod build;
 mod error;
 mod hardware;
-pub(crate) mod reader;
+pub mod reader;
 mod sensors;
 #[cfg(test)]
 mod tests;

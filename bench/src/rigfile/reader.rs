@@ -4,6 +4,10 @@
 //! section is opened with the list of keys it allows, so a typo is reported as an
 //! unknown key before anything else; every read converts units, checks finiteness and
 //! a [`Rule`], and turns any failure into a [`RigError`] that names file, line and key.
+//!
+//! Public so that other files following the rig-file rules (unit strings, unknown keys
+//! are errors, `file:line: key` messages) — the `design` tool's requirements files —
+//! are read by this same code rather than by a second TOML reader.
 
 use super::error::{Location, RigError};
 use crate::units::{self, Kind, UnitError};
@@ -12,7 +16,7 @@ use std::path::Path;
 use toml_edit::{Array, Item, TableLike, Value};
 
 /// Dotted key of `k` in the table at `parent` (`""` for the root).
-pub(crate) fn dotted(parent: &str, k: &str) -> String {
+pub fn dotted(parent: &str, k: &str) -> String {
     if parent.is_empty() {
         k.to_string()
     } else {
@@ -21,19 +25,19 @@ pub(crate) fn dotted(parent: &str, k: &str) -> String {
 }
 
 /// The text of the rig file with a line index.
-pub(crate) struct Source<'t> {
+pub struct Source<'t> {
     path: &'t Path,
     text: &'t str,
     lines: crate::file_error::LineIndex,
 }
 
 impl<'t> Source<'t> {
-    pub(crate) fn new(path: &'t Path, text: &'t str) -> Source<'t> {
+    pub fn new(path: &'t Path, text: &'t str) -> Source<'t> {
         Source { path, text, lines: crate::file_error::LineIndex::new(text) }
     }
 
     /// 1-based line of a byte offset.
-    pub(crate) fn line(&self, offset: usize) -> usize {
+    pub fn line(&self, offset: usize) -> usize {
         self.lines.line(offset)
     }
 
@@ -42,14 +46,14 @@ impl<'t> Source<'t> {
     }
 
     /// A location in this file.
-    pub(crate) fn at(&self, line: usize, key: impl Into<String>) -> Box<Location> {
+    pub fn at(&self, line: usize, key: impl Into<String>) -> Box<Location> {
         Box::new(Location { file: self.path.to_path_buf(), line, key: key.into() })
     }
 
     /// The value as written in the file (`"210 bar"` with its quotes), for messages.
     /// Multi-line values are joined into one line and long ones shortened, so a
     /// message stays one paragraph.
-    pub(crate) fn raw(&self, v: &Value) -> String {
+    pub fn raw(&self, v: &Value) -> String {
         let text = v.span().and_then(|s| self.text.get(s)).map(|s| s.to_string()).unwrap_or_else(|| v.to_string());
         let one_line = if text.contains('\n') {
             text.split_whitespace().collect::<Vec<_>>().join(" ")
@@ -91,7 +95,7 @@ impl<'t> Source<'t> {
 
 /// Condition a number must meet beyond its unit.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Rule {
+pub enum Rule {
     /// Any finite value.
     Any,
     /// Strictly positive.
@@ -137,13 +141,7 @@ fn unit_note(e: &UnitError) -> String {
 }
 
 /// Convert one TOML value to SI: a bare number is SI, a string carries a unit.
-pub(crate) fn quantity_value(
-    src: &Source<'_>,
-    at: Box<Location>,
-    v: &Value,
-    kind: Kind,
-    rule: Rule,
-) -> Result<f64, RigError> {
+pub fn quantity_value(src: &Source<'_>, at: Box<Location>, v: &Value, kind: Kind, rule: Rule) -> Result<f64, RigError> {
     let raw = src.raw(v);
     let x = match v {
         Value::Integer(i) => *i.value() as f64,
@@ -185,7 +183,7 @@ pub(crate) fn quantity_value(
 }
 
 /// One table of the rig file, with its dotted key and line.
-pub(crate) struct Section<'t> {
+pub struct Section<'t> {
     src: &'t Source<'t>,
     table: &'t dyn TableLike,
     path: String,
@@ -194,23 +192,19 @@ pub(crate) struct Section<'t> {
 
 impl<'t> Section<'t> {
     /// The root table of the document.
-    pub(crate) fn root(
-        src: &'t Source<'t>,
-        table: &'t dyn TableLike,
-        allowed: &[&str],
-    ) -> Result<Section<'t>, RigError> {
+    pub fn root(src: &'t Source<'t>, table: &'t dyn TableLike, allowed: &[&str]) -> Result<Section<'t>, RigError> {
         let s = Section { src, table, path: String::new(), line: 1 };
         s.check_keys(allowed)?;
         Ok(s)
     }
 
     /// Dotted key of a child.
-    pub(crate) fn key(&self, k: &str) -> String {
+    pub fn key(&self, k: &str) -> String {
         dotted(&self.path, k)
     }
 
     /// Line of a key of this section (the section's line if absent).
-    pub(crate) fn key_line(&self, k: &str) -> usize {
+    pub fn key_line(&self, k: &str) -> usize {
         match self.table.get_key_value(k) {
             Some((key, item)) => self.src.line_of(key.span()).or_else(|| self.src.item_line(item)).unwrap_or(self.line),
             None => self.line,
@@ -218,12 +212,12 @@ impl<'t> Section<'t> {
     }
 
     /// Location of a key of this section.
-    pub(crate) fn at(&self, k: &str) -> Box<Location> {
+    pub fn at(&self, k: &str) -> Box<Location> {
         self.src.at(self.key_line(k), self.key(k))
     }
 
     /// The source, for building errors.
-    pub(crate) fn src(&self) -> &'t Source<'t> {
+    pub fn src(&self) -> &'t Source<'t> {
         self.src
     }
 
@@ -237,23 +231,23 @@ impl<'t> Section<'t> {
     }
 
     /// True if the key is present.
-    pub(crate) fn has(&self, k: &str) -> bool {
+    pub fn has(&self, k: &str) -> bool {
         self.table.contains_key(k)
     }
 
     /// Error for a missing key.
-    pub(crate) fn missing(&self, k: &str, expected: impl Into<String>) -> RigError {
+    pub fn missing(&self, k: &str, expected: impl Into<String>) -> RigError {
         RigError::Missing { at: self.src.at(self.line, self.key(k)), expected: expected.into() }
     }
 
     /// Error for a value that breaks a cross-field condition.
-    pub(crate) fn non_physical(&self, k: &str, requirement: impl Into<String>) -> RigError {
+    pub fn non_physical(&self, k: &str, requirement: impl Into<String>) -> RigError {
         let got = self.raw(k);
         RigError::NonPhysical { at: self.at(k), requirement: requirement.into(), got }
     }
 
     /// The value of a key as written (for messages).
-    pub(crate) fn raw(&self, k: &str) -> String {
+    pub fn raw(&self, k: &str) -> String {
         self.table.get(k).map(|i| self.src.raw_item(i)).unwrap_or_default()
     }
 
@@ -271,12 +265,12 @@ impl<'t> Section<'t> {
     }
 
     /// A required quantity in SI.
-    pub(crate) fn quantity(&self, k: &str, kind: Kind, rule: Rule) -> Result<f64, RigError> {
+    pub fn quantity(&self, k: &str, kind: Kind, rule: Rule) -> Result<f64, RigError> {
         self.quantity_opt(k, kind, rule)?.ok_or_else(|| self.missing(k, kind.expectation()))
     }
 
     /// An optional quantity in SI.
-    pub(crate) fn quantity_opt(&self, k: &str, kind: Kind, rule: Rule) -> Result<Option<f64>, RigError> {
+    pub fn quantity_opt(&self, k: &str, kind: Kind, rule: Rule) -> Result<Option<f64>, RigError> {
         match self.value(k, &|| kind.expectation())? {
             None => Ok(None),
             Some(v) => quantity_value(self.src, self.at(k), v, kind, rule).map(Some),
@@ -284,13 +278,7 @@ impl<'t> Section<'t> {
     }
 
     /// A required key that is either the word `word` (→ `None`) or a quantity.
-    pub(crate) fn word_or_quantity(
-        &self,
-        k: &str,
-        word: &str,
-        kind: Kind,
-        rule: Rule,
-    ) -> Result<Option<f64>, RigError> {
+    pub fn word_or_quantity(&self, k: &str, word: &str, kind: Kind, rule: Rule) -> Result<Option<f64>, RigError> {
         let expected = || {
             format!("\"{word}\" or {}{}", kind.description(), rule.phrase()) + &format!(" (e.g. {})", kind.example())
         };
@@ -305,7 +293,7 @@ impl<'t> Section<'t> {
     }
 
     /// An optional string.
-    pub(crate) fn string_opt(&self, k: &str, expected: &str) -> Result<Option<String>, RigError> {
+    pub fn string_opt(&self, k: &str, expected: &str) -> Result<Option<String>, RigError> {
         match self.value(k, &|| expected.to_string())? {
             None => Ok(None),
             Some(Value::String(s)) => Ok(Some(s.value().clone())),
@@ -319,7 +307,7 @@ impl<'t> Section<'t> {
     }
 
     /// A required non-empty string.
-    pub(crate) fn string(&self, k: &str, expected: &str) -> Result<String, RigError> {
+    pub fn string(&self, k: &str, expected: &str) -> Result<String, RigError> {
         let s = self.string_opt(k, expected)?.ok_or_else(|| self.missing(k, expected))?;
         if s.trim().is_empty() {
             return Err(RigError::Invalid {
@@ -333,7 +321,7 @@ impl<'t> Section<'t> {
     }
 
     /// An optional string from a fixed set of choices.
-    pub(crate) fn choice_opt<T: Copy>(&self, k: &str, choices: &[(&str, T)]) -> Result<Option<T>, RigError> {
+    pub fn choice_opt<T: Copy>(&self, k: &str, choices: &[(&str, T)]) -> Result<Option<T>, RigError> {
         let expected =
             format!("one of {}", choices.iter().map(|(n, _)| format!("\"{n}\"")).collect::<Vec<_>>().join(", "));
         match self.string_opt(k, &expected)? {
@@ -346,7 +334,7 @@ impl<'t> Section<'t> {
     }
 
     /// A required string from a fixed set of choices.
-    pub(crate) fn choice<T: Copy>(&self, k: &str, choices: &[(&str, T)]) -> Result<T, RigError> {
+    pub fn choice<T: Copy>(&self, k: &str, choices: &[(&str, T)]) -> Result<T, RigError> {
         self.choice_opt(k, choices)?.ok_or_else(|| {
             let names: Vec<String> = choices.iter().map(|(n, _)| format!("\"{n}\"")).collect();
             self.missing(k, format!("one of {}", names.join(", ")))
@@ -354,7 +342,7 @@ impl<'t> Section<'t> {
     }
 
     /// A required boolean.
-    pub(crate) fn boolean(&self, k: &str) -> Result<bool, RigError> {
+    pub fn boolean(&self, k: &str) -> Result<bool, RigError> {
         match self.value(k, &|| "true or false".to_string())? {
             None => Err(self.missing(k, "true or false")),
             Some(Value::Boolean(b)) => Ok(*b.value()),
@@ -368,7 +356,7 @@ impl<'t> Section<'t> {
     }
 
     /// An optional array value (e.g. a leakage table).
-    pub(crate) fn array_opt(&self, k: &str, expected: &str) -> Result<Option<&'t Array>, RigError> {
+    pub fn array_opt(&self, k: &str, expected: &str) -> Result<Option<&'t Array>, RigError> {
         match self.value(k, &|| expected.to_string())? {
             None => Ok(None),
             Some(Value::Array(a)) => Ok(Some(a)),
@@ -394,7 +382,7 @@ impl<'t> Section<'t> {
     }
 
     /// An optional sub-table `[path.k]` allowing `allowed` keys.
-    pub(crate) fn section_opt(&self, k: &str, allowed: &[&str]) -> Result<Option<Section<'t>>, RigError> {
+    pub fn section_opt(&self, k: &str, allowed: &[&str]) -> Result<Option<Section<'t>>, RigError> {
         match self.table.get(k) {
             None => Ok(None),
             Some(item) => match item.as_table_like() {
@@ -413,14 +401,14 @@ impl<'t> Section<'t> {
     }
 
     /// A required sub-table `[path.k]`.
-    pub(crate) fn section(&self, k: &str, allowed: &[&str]) -> Result<Section<'t>, RigError> {
+    pub fn section(&self, k: &str, allowed: &[&str]) -> Result<Section<'t>, RigError> {
         self.section_opt(k, allowed)?
             .ok_or_else(|| self.missing(k, format!("a table [{}] with keys {}", self.key(k), allowed.join(", "))))
     }
 
     /// Entries of `[[path.k]]` (or `k = [{…}, …]`); absent = none. Entry keys are
     /// `path.k[i]`, counted from 0.
-    pub(crate) fn entries(&self, k: &str, allowed: &[&str]) -> Result<Vec<Section<'t>>, RigError> {
+    pub fn entries(&self, k: &str, allowed: &[&str]) -> Result<Vec<Section<'t>>, RigError> {
         let expected = || format!("a list of tables [[{}]]", self.key(k));
         let mut out = Vec::new();
         match self.table.get(k) {
@@ -460,7 +448,7 @@ impl<'t> Section<'t> {
     }
 
     /// Location of an element of an array value of key `k`.
-    pub(crate) fn element_at(&self, k: &str, i: usize, v: &Value) -> Box<Location> {
+    pub fn element_at(&self, k: &str, i: usize, v: &Value) -> Box<Location> {
         let line = self.src.line_of(v.span()).unwrap_or_else(|| self.key_line(k));
         self.src.at(line, format!("{}[{i}]", self.key(k)))
     }
