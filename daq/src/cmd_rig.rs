@@ -40,16 +40,16 @@ pub fn run(args: RigArgs) -> Result<(), Failure> {
     match args.command {
         RigCommand::Check { rig } => {
             let rf = load(&rig)?;
-            print!("{}", summary(&rf));
+            crate::stdout(&summary(&rf));
             Ok(())
         }
         RigCommand::Velocities { rig, json } => {
             let rf = load(&rig)?;
             let set = VelocitySet::from_rig(&rf.rig);
             if json {
-                println!("{}", velocities_json(&set));
+                crate::stdout(&format!("{}\n", velocities_json(&set)));
             } else {
-                print!("{}", velocities_table(&set));
+                crate::stdout(&velocities_table(&set));
             }
             Ok(())
         }

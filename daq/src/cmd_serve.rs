@@ -324,7 +324,7 @@ fn request(socket: &Path, req: &Value) -> Result<Value, Failure> {
 
 fn report(reply: Value, json_out: bool) -> Result<(), Failure> {
     if json_out {
-        println!("{reply}");
+        crate::stdout(&format!("{reply}\n"));
     }
     if reply.get("ok").and_then(Value::as_bool) == Some(true) {
         if !json_out {

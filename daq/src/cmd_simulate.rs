@@ -100,7 +100,7 @@ pub fn run(args: SimulateArgs) -> Result<(), Failure> {
     };
     eprint!("{}", report.human());
     if args.json {
-        println!("{}", report.json());
+        crate::stdout(&format!("{}\n", report.json()));
     }
     Ok(())
 }

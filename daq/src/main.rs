@@ -63,6 +63,15 @@ impl Failure {
     }
 }
 
+/// Writes `text` to stdout. A reader that stopped reading (`daq rig velocities | head`)
+/// is not an error: its broken pipe ends the output quietly instead of panicking as
+/// `print!` does.
+pub fn stdout(text: &str) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    let _ = out.write_all(text.as_bytes()).and_then(|_| out.flush());
+}
+
 fn main() -> ExitCode {
     // A file-size limit (RLIMIT_FSIZE) reached while recording must be a write error
     // the loop trips on (`disk_full`, valves safe), not SIGXFSZ killing the daemon
