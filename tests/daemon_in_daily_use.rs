@@ -190,8 +190,9 @@ fn a_disk_that_fills_during_a_recording_trips_the_run_and_keeps_what_was_written
         kept as f64 / 1e3,
         written as f64 / 1e3
     );
-    // At most the chunk being written (one second of samples) and the queue are lost.
-    assert!(kept > 0 && kept <= written && written - kept <= 2_000, "kept {kept} of {written}");
+    // Lost at most: the chunk being written (a second of samples) and what the loop
+    // had queued for the writer (32768 messages, four a tick, at --speed max).
+    assert!(kept > 0 && kept <= written && written - kept <= 1_000 + 32_768 / 4, "kept {kept} of {written}");
 
     // The daemon goes on serving; with the disk still full the next run says so too.
     let again = runs.join("again.mcap");
