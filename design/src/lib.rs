@@ -15,6 +15,7 @@
 //! - [`rigwrite`]: the design as a rig file; [`verify`]: the 70 s position profile
 //!   run on the designed actuator.
 
+pub mod compare;
 pub mod error;
 pub mod plot;
 pub mod problem;

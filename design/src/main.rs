@@ -79,6 +79,27 @@ enum Cmd {
         #[command(flatten)]
         search: SearchArgs,
     },
+    /// The DEHA, the EHA and the SHA on one position experiment (MODEL.md §8).
+    Compare {
+        /// Position experiment file.
+        #[arg(long, default_value = "experiments/position-load.toml")]
+        experiment: PathBuf,
+        /// Which actuators, comma-separated (deha, eha, sha).
+        #[arg(long, default_value = "deha,eha,sha")]
+        actuators: String,
+        /// DEHA rig file.
+        #[arg(long, default_value = "rigs/ufsc-deha.toml")]
+        deha_rig: PathBuf,
+        /// EHA rig file.
+        #[arg(long, default_value = "rigs/eha.toml")]
+        eha_rig: PathBuf,
+        /// SHA rig file.
+        #[arg(long, default_value = "rigs/sha.toml")]
+        sha_rig: PathBuf,
+        /// Print one JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
     /// Sizes against load.
     Sweep {
         /// Requirements file.
@@ -226,6 +247,17 @@ fn sweep(
     Ok(())
 }
 
+fn compare(experiment: &Path, actuators: &str, deha: &Path, eha: &Path, sha: &Path, json: bool) -> Result<()> {
+    let which = design::compare::parse_actuators(actuators)?;
+    eprintln!("comparing {} on {}…", which.join(", "), experiment.display());
+    let (name, c) = design::compare::compare(experiment, &which, deha, eha, sha)?;
+    eprint!("{}", design::compare::text(&name, &c));
+    if json {
+        print_json(&design::compare::json(&name, &c));
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let res = match &cli.cmd {
@@ -233,6 +265,9 @@ fn main() -> ExitCode {
             size(requirements, target, *json, plot, write_rig, template, *verify, *search)
         }
         Cmd::Pumps { rig, speed, target, json, plot, search } => pumps(rig, speed, target, *json, plot, *search),
+        Cmd::Compare { experiment, actuators, deha_rig, eha_rig, sha_rig, json } => {
+            compare(experiment, actuators, deha_rig, eha_rig, sha_rig, *json)
+        }
         Cmd::Sweep { requirements, load, target, json, plot, search } => {
             sweep(requirements, load, target, *json, plot, *search)
         }

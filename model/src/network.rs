@@ -16,8 +16,10 @@ use crate::components::check_valve;
 use crate::components::node::{self, effective_bulk_modulus, Volume};
 use crate::components::rod::{Rod, StopState};
 use crate::components::seat_valve::SeatValve;
-use crate::components::{laminar, orifice, pump, relief, Flow};
-use crate::rig::{CheckValveParams, Fluid, PumpLeakage, ReliefParams};
+use crate::components::{lag, laminar, motor_pump, orifice, pump, relief, servo_valve, variable_pump, Flow};
+use crate::rig::{
+    CheckValveParams, Fluid, MotorPumpParams, PumpLeakage, ReliefParams, ServoValveParams, VariablePumpParams,
+};
 use nalgebra::DMatrix;
 
 /// One end of an element.
@@ -71,6 +73,56 @@ pub enum ElementKind {
         /// Input index.
         input: usize,
     },
+    /// One metering edge of a servo valve ([`servo_valve::edge_flow`]), opening for
+    /// `sign·x_s > 0` with the spool position of lag `lag`.
+    ServoEdge {
+        /// Lag (spool) index into [`Network::lags`].
+        lag: usize,
+        /// Full-open coefficient k_e [m³/(s·Pa^0.5)].
+        k: f64,
+        /// +1 (P→A, B→T) or −1 (P→B, A→T).
+        sign: f64,
+    },
+    /// Internal leakage supply a → return b of a servo valve ([`servo_valve::leakage`]).
+    ServoLeak {
+        /// Lag (spool) index.
+        lag: usize,
+        /// Valve parameters.
+        params: ServoValveParams,
+    },
+    /// Variable-displacement pump, a = outlet, b = suction ([`variable_pump::flow`]);
+    /// relative displacement from lag `lag`.
+    VariablePump {
+        /// Lag (displacement) index.
+        lag: usize,
+        /// Parameters.
+        params: Box<VariablePumpParams>,
+    },
+    /// Fixed-displacement pump on a variable-speed motor, a = port 1, b = port 2
+    /// ([`motor_pump::flow`]); shaft speed [rev/s] from lag `lag`.
+    MotorPump {
+        /// Lag (speed) index.
+        lag: usize,
+        /// Parameters.
+        params: MotorPumpParams,
+    },
+}
+
+/// A commanded quantity with second-order dynamics ([`lag`]): a servo spool, a pump
+/// displacement, a motor speed. Its state `(s, ṡ)` follows the node, rod and poppet
+/// states.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Lag {
+    /// Name (for reports).
+    pub name: String,
+    /// Natural frequency ω [rad/s].
+    pub omega: f64,
+    /// Damping ratio ζ [-].
+    pub zeta: f64,
+    /// Command (set by the circuit's controller; piecewise constant between ticks).
+    pub command: f64,
+    /// Typical magnitude of the state, for the solver's absolute tolerance.
+    pub scale: f64,
 }
 
 /// An element between two ports; positive flow is from `a` to `b`.
@@ -117,6 +169,15 @@ pub struct Quadrature {
     pub pump_power: Vec<f64>,
     /// Mechanical output power `F_h·v` [W].
     pub rod_power: f64,
+    /// Power each element dissipates [W]: `q·(p_a − p_b)` for passive elements, the
+    /// internal leakage's `q_leak·Δp` for pumps, 0 for ideal flow sources. (These and
+    /// the two below are integrated trapezoidally: with `track_volumes` off.)
+    pub element_loss: Vec<f64>,
+    /// Displacement power of each pump element, `q_th·Δp` [W] (0 for others).
+    pub input_power: Vec<f64>,
+    /// Rate of compression energy of each node, `(p − p_ref)·V/β_eff·dp/dt` [W], with
+    /// `p_ref` = [`Network::energy_reference`].
+    pub node_energy: Vec<f64>,
 }
 
 impl Quadrature {
@@ -127,6 +188,9 @@ impl Quadrature {
             node_displacement: vec![0.0; n_nodes],
             pump_power: vec![0.0; n_elem],
             rod_power: 0.0,
+            element_loss: vec![0.0; n_elem],
+            input_power: vec![0.0; n_elem],
+            node_energy: vec![0.0; n_nodes],
         }
     }
 
@@ -138,6 +202,9 @@ impl Quadrature {
         axpy(&mut self.node_displacement, &other.node_displacement);
         axpy(&mut self.pump_power, &other.pump_power);
         self.rod_power += a * other.rod_power;
+        axpy(&mut self.element_loss, &other.element_loss);
+        axpy(&mut self.input_power, &other.input_power);
+        axpy(&mut self.node_energy, &other.node_energy);
     }
 }
 
@@ -201,6 +268,10 @@ pub struct Network {
     pub stop: StopState,
     /// Direction of the last non-zero velocity (`true` = positive).
     pub last_positive: bool,
+    /// Commanded second-order lags (servo spools, pump displacements, motor speeds).
+    pub lags: Vec<Lag>,
+    /// Reference pressure of the compression energy [Pa] (the circuit's reservoir).
+    pub energy_reference: f64,
     n_dyn_checks: usize,
 }
 
@@ -220,6 +291,8 @@ impl Network {
             load_force: 0.0,
             stop: StopState::Free,
             last_positive: true,
+            lags: Vec::new(),
+            energy_reference: 0.0,
             n_dyn_checks: 0,
         }
     }
@@ -266,6 +339,19 @@ impl Network {
         self.rod = Some(coupling);
     }
 
+    /// Add a commanded lag at rest at `initial`; returns its index.
+    pub fn add_lag(&mut self, lag: Lag) -> usize {
+        self.lags.push(lag);
+        self.lags.len() - 1
+    }
+
+    /// Index of lag `k`'s value in the state (its rate is the next one): after the
+    /// nodes, the rod and every dynamic check valve's poppet.
+    #[inline]
+    pub fn lag_state(&self, k: usize) -> usize {
+        self.nodes.len() + self.n_rod_states() + 2 * self.n_dyn_checks + 2 * k
+    }
+
     fn n_rod_states(&self) -> usize {
         if self.rod.is_some() {
             3
@@ -276,7 +362,7 @@ impl Network {
 
     /// Length of the state vector.
     pub fn state_len(&self) -> usize {
-        self.nodes.len() + self.n_rod_states() + 2 * self.n_dyn_checks
+        self.nodes.len() + self.n_rod_states() + 2 * self.n_dyn_checks + 2 * self.lags.len()
     }
 
     /// Index of the rod position x in the state (velocity +1, bristle state +2).
@@ -291,7 +377,9 @@ impl Network {
             q_net: vec![0.0; n],
             dq: vec![0.0; n * n],
             dq_dt: vec![0.0; n],
-            dq_ds: Vec::with_capacity(4 * self.n_dyn_checks + 1),
+            dq_ds: Vec::with_capacity(
+                4 * self.n_dyn_checks + 1 + if self.lags.is_empty() { 0 } else { 2 * self.elements.len() },
+            ),
             flows: vec![Flow::default(); self.elements.len()],
             flow_dt: vec![0.0; self.elements.len()],
             flow_ds: vec![0.0; self.elements.len()],
@@ -311,6 +399,9 @@ impl Network {
         }
         for _ in 0..self.n_dyn_checks {
             s.extend([1.0, 1e3]);
+        }
+        for l in &self.lags {
+            s.extend([l.scale, l.scale * l.omega]);
         }
         s
     }
@@ -407,6 +498,30 @@ impl Network {
                 ElementKind::FlowSource { input } => {
                     (Flow { q: self.flow_inputs[*input], dq_dpa: 0.0, dq_dpb: 0.0 }, 0.0)
                 }
+                ElementKind::ServoEdge { lag, k, sign } => {
+                    let si = self.lag_state(*lag);
+                    let (fl, dq_dx) = servo_valve::edge_flow(*k, *sign, y[si], pa, pb, p_tr);
+                    self.push_state_partial(e, si, dq_dx, want_jac, s, ei);
+                    (fl, 0.0)
+                }
+                ElementKind::ServoLeak { lag, params } => {
+                    let si = self.lag_state(*lag);
+                    let (fl, dq_dx) = servo_valve::leakage(params, y[si], pa, pb, p_tr);
+                    self.push_state_partial(e, si, dq_dx, want_jac, s, ei);
+                    (fl, 0.0)
+                }
+                ElementKind::VariablePump { lag, params } => {
+                    let si = self.lag_state(*lag);
+                    let (fl, dq_du) = variable_pump::flow(params, y[si], pa, pb);
+                    self.push_state_partial(e, si, dq_du, want_jac, s, ei);
+                    (fl, 0.0)
+                }
+                ElementKind::MotorPump { lag, params } => {
+                    let si = self.lag_state(*lag);
+                    let (fl, dq_dn) = motor_pump::flow(params, y[si], pa, pb);
+                    self.push_state_partial(e, si, dq_dn, want_jac, s, ei);
+                    (fl, 0.0)
+                }
             };
             s.flows[ei] = fl;
             s.flow_dt[ei] = dqdt;
@@ -445,6 +560,7 @@ impl Network {
             if let Some(q) = quad.as_deref_mut() {
                 q.node_compression[i] = vol / beta * f[i];
                 q.node_displacement[i] = r.displacement;
+                q.node_energy[i] = (y[i] - self.energy_reference) * q.node_compression[i];
             }
             if let Some(ft) = ft.as_deref_mut() {
                 ft[i] = c * s.dq_dt[i];
@@ -528,8 +644,38 @@ impl Network {
             }
         }
 
+        // Commanded lags (components::lag::rate).
+        for (k, l) in self.lags.iter().enumerate() {
+            let si = self.lag_state(k);
+            let r = lag::rate(l.omega, l.zeta, l.command, y[si], y[si + 1]);
+            f[si] = r.ds_dt;
+            f[si + 1] = r.dsdot_dt;
+            if let Some(ft) = ft.as_deref_mut() {
+                ft[si] = 0.0;
+                ft[si + 1] = 0.0;
+            }
+            if let Some(j) = jac.as_deref_mut() {
+                j[(si, si + 1)] = 1.0;
+                j[(si + 1, si)] = r.d_ds;
+                j[(si + 1, si + 1)] = r.d_dsdot;
+            }
+        }
+
         if let Some(q) = quad {
             for (ei, e) in self.elements.iter().enumerate() {
+                let dp = self.pressure(y, e.a) - self.pressure(y, e.b);
+                let p_e = s.flows[ei].q * dp;
+                let input = match &e.kind {
+                    ElementKind::Pump { displacement, .. } => displacement * self.pump_speed * dp,
+                    ElementKind::VariablePump { lag, params } => {
+                        variable_pump::flows(params, y[self.lag_state(*lag)], dp).theoretical * dp
+                    }
+                    ElementKind::MotorPump { lag, params } => params.displacement * y[self.lag_state(*lag)] * dp,
+                    ElementKind::FlowSource { .. } => -p_e,
+                    _ => 0.0,
+                };
+                q.input_power[ei] = input;
+                q.element_loss[ei] = p_e + input;
                 q.element_flow[ei] = s.flows[ei].q;
                 q.pump_power[ei] = if let ElementKind::Pump { .. } = e.kind {
                     // Delivered flow −q against the pressure rise p_a − p_b.
@@ -539,6 +685,20 @@ impl Network {
                 };
             }
             q.rod_power = f_h * v_eff;
+        }
+    }
+
+    /// Flow partial with respect to a lag state `si` into the Jacobian's node rows.
+    #[inline]
+    fn push_state_partial(&self, e: &Element, si: usize, dq: f64, want_jac: bool, s: &mut Scratch, ei: usize) {
+        s.flow_ds[ei] = dq;
+        if want_jac && dq != 0.0 {
+            if let Port::Node(i) = e.a {
+                s.dq_ds.push((i, si, -dq));
+            }
+            if let Port::Node(i) = e.b {
+                s.dq_ds.push((i, si, dq));
+            }
         }
     }
 

@@ -428,6 +428,162 @@ impl Rig {
     }
 }
 
+/// Servo valve of the SHA (MODEL.md §8): critically centred 4/3 spool, second-order
+/// spool dynamics, one turbulent orifice per metering edge, internal leakage P → T.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ServoValveParams {
+    /// Spool natural frequency ω [rad/s].
+    pub omega: f64,
+    /// Spool damping ratio ζ [-].
+    pub zeta: f64,
+    /// Rated flow at full stroke [m³/s].
+    pub rated_flow: f64,
+    /// Valve pressure drop of the rating, across both metering edges in series [Pa].
+    pub rated_drop: f64,
+    /// Internal leakage with the spool centred, at `leakage_drop` across the valve [m³/s].
+    pub leakage_centre: f64,
+    /// Internal leakage at full stroke (pilot stage), at `leakage_drop` [m³/s].
+    pub leakage_stroke: f64,
+    /// Valve pressure drop p_s − p_r of the leakage figures [Pa].
+    pub leakage_drop: f64,
+}
+
+/// Volumetric-efficiency map η_v(Δp, U) of a variable-displacement pump: a table over
+/// pump pressure rise and relative displacement, bilinear between the points.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EfficiencyMap {
+    /// Pressure rises Δp, increasing [Pa].
+    pub pressures: Vec<f64>,
+    /// Relative displacements U, increasing, in (0, 1] [-].
+    pub displacements: Vec<f64>,
+    /// η_v[i][j] at (pressures[i], displacements[j]), each in [0, 1].
+    pub eta: Vec<Vec<f64>>,
+}
+
+/// Variable-displacement pump on a constant-speed motor (SHA `1P1`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct VariablePumpParams {
+    /// Maximum displacement D_pv [m³/rev].
+    pub displacement: f64,
+    /// Shaft speed n [rev/s].
+    pub speed: f64,
+    /// Natural frequency of the displacement lag [rad/s].
+    pub omega: f64,
+    /// Damping ratio of the displacement lag [-].
+    pub zeta: f64,
+    /// Volumetric efficiency map.
+    pub efficiency: EfficiencyMap,
+}
+
+/// SHA controller (MODEL.md §8): spool `u = clamp(K_p·e/e_s + K_i·∫e dt/e_s, ±1)`,
+/// displacement `U = min(slope·|e| + offset, 1)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShaControllerParams {
+    /// Sample period [s].
+    pub period: f64,
+    /// K_p [-].
+    pub k_p: f64,
+    /// K_i [1/s].
+    pub k_i: f64,
+    /// Error giving full spool stroke at K_p = 1, e_s [m] (0.05 m).
+    pub error_scale: f64,
+    /// Displacement law slope [1/m] (13.038).
+    pub displacement_slope: f64,
+    /// Displacement law offset [-] (0.3481).
+    pub displacement_offset: f64,
+}
+
+/// The servo hydraulic actuator of MODEL.md §8.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ShaRig {
+    /// Rig name.
+    pub name: String,
+    /// Fluid.
+    pub fluid: Fluid,
+    /// Four-chamber cylinder (valve 1 drives A/B, valve 2 drives C/D).
+    pub cylinder: Cylinder,
+    /// Moving mass [kg].
+    pub mass: f64,
+    /// Rod friction.
+    pub friction: Friction,
+    /// Pump.
+    pub pump: VariablePumpParams,
+    /// Each of the two servo valves.
+    pub servo: ServoValveParams,
+    /// Supply relief valve `1V1`.
+    pub relief: ReliefParams,
+    /// Volume of the supply line node [m³].
+    pub supply_volume: f64,
+    /// Reservoir pressure p_r [Pa].
+    pub tank_pressure: f64,
+    /// Controller.
+    pub controller: ShaControllerParams,
+}
+
+/// Two-chamber cylinder (EHA): A grows with x, B shrinks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TwoChamberCylinder {
+    /// Piston areas A_A, A_B [m²].
+    pub areas: [f64; 2],
+    /// Stroke l [m].
+    pub stroke: f64,
+    /// Dead volumes V0A, V0B [m³].
+    pub dead_volumes: [f64; 2],
+}
+
+/// Fixed-displacement pump on a variable-speed motor (EHA).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotorPumpParams {
+    /// Displacement D_p [m³/rev].
+    pub displacement: f64,
+    /// Laminar leakage between the ports [m³/(s·Pa)].
+    pub leakage: f64,
+    /// Natural frequency of the speed lag [rad/s].
+    pub omega: f64,
+    /// Damping ratio of the speed lag [-].
+    pub zeta: f64,
+    /// Speed limit |n| ≤ n_max [rev/s].
+    pub speed_limit: f64,
+}
+
+/// EHA controller: speed command `n = G·(K_p·e + K_i·∫e dt)`, limited to ±n_max.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EhaControllerParams {
+    /// Sample period [s].
+    pub period: f64,
+    /// K_p [-].
+    pub k_p: f64,
+    /// K_i [1/s].
+    pub k_i: f64,
+    /// Speed per metre of error G [rev/(s·m)] (24000 rpm/m).
+    pub speed_gain: f64,
+}
+
+/// The electro-hydrostatic actuator of MODEL.md §8.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EhaRig {
+    /// Rig name.
+    pub name: String,
+    /// Fluid.
+    pub fluid: Fluid,
+    /// Symmetric two-chamber cylinder.
+    pub cylinder: TwoChamberCylinder,
+    /// Moving mass [kg].
+    pub mass: f64,
+    /// Rod friction.
+    pub friction: Friction,
+    /// Pump and motor.
+    pub pump: MotorPumpParams,
+    /// Relief valve of each line (to the reservoir).
+    pub relief: ReliefParams,
+    /// Check valves `1S1`, `1S2` (reservoir → line).
+    pub check: CheckValveParams,
+    /// Reservoir pressure p_r [Pa].
+    pub tank_pressure: f64,
+    /// Controller.
+    pub controller: EhaControllerParams,
+}
+
 pub mod reference {
     //! The documented UFSC bench (MODEL.md §6) built in code, for tests and the
     //! benchmark, which must not depend on the rig-file parser (`bench` depends on
@@ -518,6 +674,89 @@ pub mod reference {
                 lcu_delay: UnitDelays::default(),
                 pump_delay: UnitDelays::default(),
             },
+        }
+    }
+
+    /// η_v of the SHA pump's default map: what a constant laminar leakage `k` gives,
+    /// `η_v = 1 − k·Δp/(U·D·n)`, clamped to [0, 1] (MODEL.md §8 assumption).
+    pub fn constant_leak_map(k: f64, displacement: f64, speed: f64) -> EfficiencyMap {
+        let pressures: Vec<f64> = [0.0, 50.0, 100.0, 150.0, 200.0, 250.0].iter().map(|b| b * 1e5).collect();
+        let displacements = vec![0.1, 0.2, 0.35, 0.5, 0.75, 1.0];
+        let eta = pressures
+            .iter()
+            .map(|&p| {
+                displacements.iter().map(|&u| (1.0 - k * p / (u * displacement * speed)).clamp(0.0, 1.0)).collect()
+            })
+            .collect();
+        EfficiencyMap { pressures, displacements, eta }
+    }
+
+    /// The SHA of MODEL.md §8 (assumptions as in `rigs/sha.toml`).
+    pub fn sha() -> ShaRig {
+        let u = ufsc();
+        let a = 453.5e-6;
+        let (d, n) = (6.15e-6, 20.0);
+        ShaRig {
+            name: "sha".into(),
+            fluid: u.fluid.clone(),
+            cylinder: Cylinder {
+                areas: [a; 4],
+                stroke: 0.2,
+                dead_volumes: u.cylinder.dead_volumes,
+                leakage: [1e-16; 3],
+            },
+            mass: u.mass,
+            friction: u.friction,
+            pump: VariablePumpParams {
+                displacement: d,
+                speed: n,
+                omega: 209.43,
+                zeta: 0.9,
+                efficiency: constant_leak_map(4.9e-13, d, n),
+            },
+            servo: ServoValveParams {
+                omega: 1047.2,
+                zeta: 0.9,
+                rated_flow: 10.0 / 60000.0,
+                rated_drop: 70e5,
+                leakage_centre: 1.8 / 60000.0,
+                leakage_stroke: 0.8 / 60000.0,
+                leakage_drop: 200e5,
+            },
+            relief: ReliefParams { p_set: 210e5, k: 1e-9 },
+            supply_volume: 1.5e-4,
+            tank_pressure: 10e5,
+            controller: ShaControllerParams {
+                period: 0.001,
+                k_p: 1.0,
+                k_i: 0.01,
+                error_scale: 0.05,
+                displacement_slope: 13.038,
+                displacement_offset: 0.3481,
+            },
+        }
+    }
+
+    /// The EHA of MODEL.md §8 (assumptions as in `rigs/eha.toml`).
+    pub fn eha() -> EhaRig {
+        let u = ufsc();
+        EhaRig {
+            name: "eha".into(),
+            fluid: u.fluid.clone(),
+            cylinder: TwoChamberCylinder { areas: [9.07e-4; 2], stroke: 0.2, dead_volumes: [6.8e-5, 6.9e-5] },
+            mass: u.mass,
+            friction: u.friction,
+            pump: MotorPumpParams {
+                displacement: 6.15e-6,
+                leakage: 13.44e-13,
+                omega: 240.0,
+                zeta: 0.9,
+                speed_limit: 50.0,
+            },
+            relief: ReliefParams { p_set: 210e5, k: 1e-9 },
+            check: u.anticavitation_check,
+            tank_pressure: 10e5,
+            controller: EhaControllerParams { period: 0.001, k_p: 1.2, k_i: 0.05, speed_gain: 400.0 },
         }
     }
 }

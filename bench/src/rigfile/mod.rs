@@ -19,6 +19,7 @@
 //! `[[sensors]]` list, `error` holds [`RigError`] and [`Location`].
 
 mod build;
+pub mod comparison;
 mod error;
 mod hardware;
 pub mod reader;

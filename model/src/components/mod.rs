@@ -4,15 +4,20 @@
 //! derivatives** the implicit solver needs.
 
 pub mod check_valve;
+pub mod cylinder;
+pub mod lag;
 pub mod laminar;
 pub mod lugre;
+pub mod motor_pump;
 pub mod node;
 pub mod orifice;
 pub mod pump;
 pub mod relief;
 pub mod rod;
 pub mod seat_valve;
+pub mod servo_valve;
 pub mod transmitter;
+pub mod variable_pump;
 
 /// A flow from port a to port b with its partial derivatives.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
