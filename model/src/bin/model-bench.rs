@@ -109,6 +109,18 @@ fn main() {
         baseline.push((h, w, dx));
     }
 
+    // The comparison actuators (MODEL.md §8) on the same reference and load schedule.
+    let mut others = Vec::new();
+    for name in ["SHA", "EHA"] {
+        let t0 = Instant::now();
+        let r = match name {
+            "SHA" => model::circuits::sha::run_sha(&model::rig::reference::sha(), &cfg, true),
+            _ => model::circuits::eha::run_eha(&model::rig::reference::eha(), &cfg, true),
+        }
+        .expect("comparison actuator run failed");
+        others.push((name, t0.elapsed().as_secs_f64(), r));
+    }
+
     let st = run.stats;
     eprintln!("position-load, {} s simulated, documented UFSC rig (loaded friction)", cfg.duration);
     eprintln!(
@@ -153,8 +165,31 @@ fn main() {
     for h in run.hold_metrics(&cfg.reference) {
         eprintln!("  {h}");
     }
+    for (name, w, r) in &others {
+        eprintln!(
+            "{name} (MODEL.md §8), same profile: wall {w:.3} s, real-time factor {:.0}x; {} steps, {} rejected; \
+             E_in {:.0} J, efficiency {:.1} %, x RMSE {:.2} mm",
+            cfg.duration / w,
+            r.stats.steps,
+            r.stats.rejected,
+            r.books.e_in,
+            100.0 * r.books.efficiency(),
+            r.x_rmse() * 1e3
+        );
+    }
+    let others_json: Vec<String> = others
+        .iter()
+        .map(|(name, w, _)| {
+            format!("\"{}\":{{\"wall_s\":{w:.4},\"realtime_factor\":{:.1}}}", name.to_lowercase(), cfg.duration / w)
+        })
+        .collect();
     println!(
-        "{{\"experiment\":\"position-load\",\"simulated_s\":{:.1},\"wall_s\":{:.4},\"realtime_factor\":{:.1},\"refinement\":{{\"x_rms_m\":{:.3e},\"p_rms_pa\":{:.1}}}}}",
-        cfg.duration, wall, rtf, x_rms, p_rms
+        "{{\"experiment\":\"position-load\",\"simulated_s\":{:.1},\"wall_s\":{:.4},\"realtime_factor\":{:.1},\"refinement\":{{\"x_rms_m\":{:.3e},\"p_rms_pa\":{:.1}}},{}}}",
+        cfg.duration,
+        wall,
+        rtf,
+        x_rms,
+        p_rms,
+        others_json.join(",")
     );
 }
