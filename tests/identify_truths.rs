@@ -13,6 +13,7 @@ use bench::experiment::{ExperimentKind, ValveTimingExperiment};
 use daq::backend::sim::SimBackend;
 use end_to_end::{daq, ufsc, workspace_root as root};
 use identify::input::Dataset;
+use identify::Report as _;
 use model::circuits::timing_bench::TimingBench;
 use model::rig::{PumpLeakage, Rig, Valve};
 use model::solver::SolverOptions;
@@ -303,7 +304,7 @@ fn valve_timing_write_back_recovers_each_truths_delays_and_omega() {
         identify::flow::identify(&open(&flow)).unwrap().write_rig(&rig).unwrap();
         let timing = recording(truth, experiment, 1);
         let mut r = identify::timing::identify(&open(&timing)).unwrap();
-        r.bench = identify::timing_match::BenchKnown { volume: Some(volume), flow: Some(exp.flow) };
+        r.bench = identify::timing::BenchKnown { volume: Some(volume), flow: Some(exp.flow) };
         r.write_rig(&rig).unwrap();
         let written = bench::rigfile::load(&rig).unwrap().rig;
         for &v in &exp.valves {

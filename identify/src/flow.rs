@@ -232,9 +232,9 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
     Ok(Report { valves, warnings })
 }
 
-impl Report {
+impl crate::Report for Report {
     /// The `--json` object.
-    pub fn to_json(&self) -> Value {
+    fn to_json(&self) -> Value {
         let mut m = serde_json::Map::new();
         for (name, v) in &self.valves {
             let mut o = serde_json::Map::new();
@@ -254,7 +254,7 @@ impl Report {
     }
 
     /// Human-readable report.
-    pub fn text(&self) -> String {
+    fn text(&self) -> String {
         let mut s = String::new();
         for (name, v) in &self.valves {
             for (lab, d) in [("1→2", &v.d12), ("2→1", &v.d21)] {
@@ -281,7 +281,7 @@ impl Report {
 
     /// Plot q against Δp: one panel per valve (small multiples), each with both
     /// directions' measured points and fitted curves, residuals below.
-    pub fn plot(&self, path: &Path) -> Result<()> {
+    fn plot(&self, path: &Path) -> Result<()> {
         let mut panels = Vec::new();
         for (name, v) in &self.valves {
             let mut series = Vec::new();
@@ -312,7 +312,7 @@ impl Report {
 
     /// Writes c_d12 / c_d21 per valve (a per-valve override `[valves.V_PA]`), so
     /// the model reproduces the measured k_v with the rig's opening geometry.
-    pub fn write_rig(&self, path: &Path) -> Result<Vec<Change>> {
+    fn write_rig_reporting(&self, path: &Path, _: &mut crate::Progress<'_>) -> Result<Vec<Change>> {
         let mut e = RigEdit::open(path)?;
         for (name, v) in &self.valves {
             for (key, d) in [("c_d12", &v.d12), ("c_d21", &v.d21)] {

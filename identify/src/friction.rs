@@ -395,9 +395,11 @@ impl Report {
         }
         (s / n.max(1) as f64).sqrt()
     }
+}
 
+impl crate::Report for Report {
     /// The `--json` object (SI units; schema in issue 5).
-    pub fn to_json(&self) -> Value {
+    fn to_json(&self) -> Value {
         let dir = |f: &Option<DirectionFit>| match f {
             None => Value::Null,
             Some(f) => {
@@ -426,7 +428,7 @@ impl Report {
     }
 
     /// Human-readable report (bar, mm/s for reading; the JSON stays SI).
-    pub fn text(&self) -> String {
+    fn text(&self) -> String {
         let mut s = String::new();
         for f in self.fits() {
             let e = &f.stderr;
@@ -460,7 +462,7 @@ impl Report {
 
     /// Plot: F against signed v per direction, fitted curves (parameters in the
     /// legend), residuals below.
-    pub fn plot(&self, path: &Path) -> Result<()> {
+    fn plot(&self, path: &Path) -> Result<()> {
         let mut series = Vec::new();
         for f in self.fits() {
             let sg = f.direction.sign();
@@ -490,7 +492,7 @@ impl Report {
     }
 
     /// Writes F_S, F_C, v_s, σ2 (and α when fitted) per direction into the rig file.
-    pub fn write_rig(&self, path: &Path) -> Result<Vec<Change>> {
+    fn write_rig_reporting(&self, path: &Path, _: &mut crate::Progress<'_>) -> Result<Vec<Change>> {
         let mut e = RigEdit::open(path)?;
         for f in self.fits() {
             let t = ["friction", f.direction.name()];

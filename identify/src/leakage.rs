@@ -71,6 +71,9 @@ pub struct Report {
     pub pumps: BTreeMap<u32, PumpFit>,
     /// Warnings.
     pub warnings: Vec<String>,
+    /// Write-back writes the leakage as a table (pressure → leakage flow) instead of
+    /// a coefficient (`--table`; off after [`identify`]).
+    pub write_table: bool,
 }
 
 /// Runs the identification.
@@ -210,12 +213,12 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
     if pumps.is_empty() {
         return Err(IdentifyError::Fit(format!("no pump could be fitted: {}", warnings.join("; "))));
     }
-    Ok(Report { pumps, warnings })
+    Ok(Report { pumps, warnings, write_table: false })
 }
 
-impl Report {
+impl crate::Report for Report {
     /// The `--json` object.
-    pub fn to_json(&self) -> Value {
+    fn to_json(&self) -> Value {
         let mut m = serde_json::Map::new();
         for (n, p) in &self.pumps {
             let mut pts: Vec<&Point> = p.points.iter().collect();
@@ -234,7 +237,7 @@ impl Report {
     }
 
     /// Human-readable report.
-    pub fn text(&self) -> String {
+    fn text(&self) -> String {
         let mut s = String::new();
         for (n, p) in &self.pumps {
             s += &format!(
@@ -261,7 +264,7 @@ impl Report {
     }
 
     /// Plot delivered flow against pressure rise per pump.
-    pub fn plot(&self, path: &Path) -> Result<()> {
+    fn plot(&self, path: &Path) -> Result<()> {
         let mut series = Vec::new();
         for (n, p) in &self.pumps {
             let speed = p.points.iter().map(|q| q.n).sum::<f64>() / p.points.len() as f64;
@@ -292,9 +295,11 @@ impl Report {
     }
 
     /// Writes each fitted pump's displacement and its leakage — as a laminar
-    /// coefficient, or with `table` as a `leakage_table` of the measured leakage
-    /// `D·n − q` at the measured pressures — into `[[pumps.pump]]` entry `pump − 1`.
-    pub fn write_rig(&self, path: &Path, table: bool) -> Result<Vec<Change>> {
+    /// coefficient, or with [`Report::write_table`] as a `leakage_table` of the
+    /// measured leakage `D·n − q` at the measured pressures — into `[[pumps.pump]]`
+    /// entry `pump − 1`.
+    fn write_rig_reporting(&self, path: &Path, _: &mut crate::Progress<'_>) -> Result<Vec<Change>> {
+        let table = self.write_table;
         let mut e = RigEdit::open(path)?;
         for (n, p) in &self.pumps {
             let i = (*n - 1) as usize;

@@ -50,3 +50,27 @@ pub mod rigwrite;
 pub mod stats;
 pub mod timing;
 pub mod timing_match;
+
+use std::path::Path;
+
+/// A write-back's progress: `(items done, items in all, item under way)`.
+pub type Progress<'a> = dyn FnMut(usize, usize, &str) + 'a;
+
+/// What every identification tool's report offers its callers (the `identify`
+/// binary, tests, other programs): the same four things whatever was identified, so a
+/// front end handles the four tools alike.
+pub trait Report {
+    /// The `--json` object (SI units).
+    fn to_json(&self) -> serde_json::Value;
+    /// The human report (with warnings).
+    fn text(&self) -> String;
+    /// A PNG of the data, the fit and the residuals.
+    fn plot(&self, path: &Path) -> error::Result<()>;
+    /// Writes the identified values into the rig file `path` (comments and layout
+    /// kept), calling `progress` as it goes; returns what changed.
+    fn write_rig_reporting(&self, path: &Path, progress: &mut Progress<'_>) -> error::Result<Vec<rigwrite::Change>>;
+    /// [`Report::write_rig_reporting`] without progress.
+    fn write_rig(&self, path: &Path) -> error::Result<Vec<rigwrite::Change>> {
+        self.write_rig_reporting(path, &mut |_, _, _| {})
+    }
+}

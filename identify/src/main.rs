@@ -4,10 +4,10 @@
 use clap::{Args, Parser, Subcommand};
 use identify::error::IdentifyError;
 use identify::input::Dataset;
-use identify::rigwrite::Change;
+use identify::Report;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 /// Fit component parameters of the DEHA bench from identification recordings.
@@ -79,71 +79,6 @@ enum Cmd {
     },
 }
 
-/// What each experiment's report offers the front end.
-trait Outcome {
-    fn json(&self) -> serde_json::Value;
-    fn text(&self) -> String;
-    fn plot(&self, path: &Path) -> identify::error::Result<()>;
-    /// Writes the results into `path`; `progress(done, total, what)` tells how far a
-    /// long write-back is.
-    fn write_rig(&self, path: &Path, progress: &mut Progress<'_>) -> identify::error::Result<Vec<Change>>;
-}
-
-/// A write-back's progress callback: (items done, items in all, item under way).
-type Progress<'a> = dyn FnMut(usize, usize, &str) + 'a;
-
-macro_rules! outcome {
-    ($t:ty) => {
-        impl Outcome for $t {
-            fn json(&self) -> serde_json::Value {
-                self.to_json()
-            }
-            fn text(&self) -> String {
-                <$t>::text(self)
-            }
-            fn plot(&self, path: &Path) -> identify::error::Result<()> {
-                <$t>::plot(self, path)
-            }
-            fn write_rig(&self, path: &Path, _: &mut Progress<'_>) -> identify::error::Result<Vec<Change>> {
-                <$t>::write_rig(self, path)
-            }
-        }
-    };
-}
-outcome!(identify::friction::Report);
-outcome!(identify::flow::Report);
-
-struct Leak(identify::leakage::Report, bool);
-impl Outcome for Leak {
-    fn json(&self) -> serde_json::Value {
-        self.0.to_json()
-    }
-    fn text(&self) -> String {
-        self.0.text()
-    }
-    fn plot(&self, path: &Path) -> identify::error::Result<()> {
-        self.0.plot(path)
-    }
-    fn write_rig(&self, path: &Path, _: &mut Progress<'_>) -> identify::error::Result<Vec<Change>> {
-        self.0.write_rig(path, self.1)
-    }
-}
-
-impl Outcome for identify::timing::Report {
-    fn json(&self) -> serde_json::Value {
-        self.to_json()
-    }
-    fn text(&self) -> String {
-        identify::timing::Report::text(self)
-    }
-    fn plot(&self, path: &Path) -> identify::error::Result<()> {
-        identify::timing::Report::plot(self, path)
-    }
-    fn write_rig(&self, path: &Path, progress: &mut Progress<'_>) -> identify::error::Result<Vec<Change>> {
-        identify::timing_match::write_rig_reporting(self, path, progress)
-    }
-}
-
 fn run(cli: Cli) -> Result<(), IdentifyError> {
     let (common, name) = match &cli.cmd {
         Cmd::Friction { common, .. } => (common, "friction"),
@@ -161,13 +96,17 @@ fn run(cli: Cli) -> Result<(), IdentifyError> {
         ds.rec.phases().len(),
         ds.rig_source
     );
-    let out: Box<dyn Outcome> = match &cli.cmd {
+    let out: Box<dyn Report> = match &cli.cmd {
         Cmd::Friction { free_alpha, sigma0, sigma1, .. } => {
             let o = identify::friction::Options { free_alpha: *free_alpha, sigma0: *sigma0, sigma1: *sigma1 };
             Box::new(identify::friction::identify(&ds, &o)?)
         }
         Cmd::FlowCoefficient { .. } => Box::new(identify::flow::identify(&ds)?),
-        Cmd::PumpLeakage { table, .. } => Box::new(Leak(identify::leakage::identify(&ds)?, *table)),
+        Cmd::PumpLeakage { table, .. } => {
+            let mut r = identify::leakage::identify(&ds)?;
+            r.write_table = *table;
+            Box::new(r)
+        }
         Cmd::ValveTiming { bench_volume, bench_flow, .. } => {
             for (name, v) in [("--bench-volume", bench_volume), ("--bench-flow", bench_flow)] {
                 if v.is_some_and(|x| !(x.is_finite() && x > 0.0)) {
@@ -175,7 +114,7 @@ fn run(cli: Cli) -> Result<(), IdentifyError> {
                 }
             }
             let mut r = identify::timing::identify(&ds)?;
-            r.bench = identify::timing_match::BenchKnown { volume: *bench_volume, flow: *bench_flow };
+            r.bench = identify::timing::BenchKnown { volume: *bench_volume, flow: *bench_flow };
             Box::new(r)
         }
     };
@@ -197,7 +136,7 @@ fn run(cli: Cli) -> Result<(), IdentifyError> {
         } else {
             ProgressBar::hidden()
         };
-        changes = out.write_rig(r, &mut |done, total, what| {
+        changes = out.write_rig_reporting(r, &mut |done, total, what| {
             bar.set_length(total as u64);
             bar.set_position(done as u64);
             bar.set_message(what.to_string());
@@ -209,7 +148,7 @@ fn run(cli: Cli) -> Result<(), IdentifyError> {
         }
     }
     if common.json {
-        let mut j = out.json();
+        let mut j = out.to_json();
         if let Some(o) = j.as_object_mut() {
             if common.write_rig.is_some() {
                 let ch: Vec<_> =

@@ -21,7 +21,6 @@
 use crate::error::{IdentifyError, Result};
 use crate::input::{label, Dataset};
 use crate::plot::{edge_grid, EdgeGrid, EdgeGroup, EdgePanel, Mark};
-use crate::rigwrite::Change;
 use crate::stats::{mad_sigma, mean_std, median};
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
@@ -119,7 +118,7 @@ pub struct Report {
     /// Warnings.
     pub warnings: Vec<String>,
     /// What is known about the bench for the write-back (set by the caller).
-    pub bench: crate::timing_match::BenchKnown,
+    pub bench: BenchKnown,
     /// Rig file constants used by the write-back (fluid, valve geometry, sensor).
     pub(crate) rig: bench::rigfile::RigFile,
 }
@@ -213,6 +212,16 @@ fn analyse(t: &[f64], p: &[f64], k: usize, t_cmd: f64) -> std::result::Result<(f
         return Err(format!("the pressure changed {:.1} ms before the command", (t_cmd - t10) * 1e3));
     }
     Ok((pb, pa, noise, t10, t90, filtered))
+}
+
+/// What the user knows about the valve-timing bench (`--bench-volume`,
+/// `--bench-flow`); unknown values are estimated from the recording.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct BenchKnown {
+    /// Volume at the valve's port 1 [m³].
+    pub volume: Option<f64>,
+    /// Bench flow [m³/s].
+    pub flow: Option<f64>,
 }
 
 /// Runs the analysis over all valve-timing windows.
@@ -382,13 +391,6 @@ impl Report {
             panels: &panels,
         };
         edge_grid(path, &g)
-    }
-
-    /// Writes the model parameters (solenoid delays t_SOD/t_SCD and ω_on/ω_off) per
-    /// valve, found by matching the simulated valve-timing bench to the measured
-    /// crossing times ([`crate::timing_match`]).
-    pub fn write_rig(&self, path: &Path) -> Result<Vec<Change>> {
-        crate::timing_match::write_rig(self, path)
     }
 }
 

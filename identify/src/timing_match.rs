@@ -218,16 +218,6 @@ impl BenchModel {
     }
 }
 
-/// What the user knows about the valve-timing bench (`--bench-volume`,
-/// `--bench-flow`); unknown values are estimated from the recording.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct BenchKnown {
-    /// Volume at the valve's port 1 [m³].
-    pub volume: Option<f64>,
-    /// Bench flow [m³/s].
-    pub flow: Option<f64>,
-}
-
 /// The bench set-up estimated from the recording (see the module docs).
 pub fn estimate_setup(r: &Report, name: &str) -> Option<TimingBenchSetup> {
     let rig = &r.rig.rig;
@@ -276,16 +266,12 @@ pub fn estimate_setup(r: &Report, name: &str) -> Option<TimingBenchSetup> {
 /// is limited by the valve's own motion, so β·q/slope is an upper bound. The
 /// largest volume at or below it (halving from the bound) for which every edge of
 /// the valve can be matched is used, unless the user gave the volume
-/// ([`BenchKnown`]): then ω and the delay are determined, otherwise only the
+/// ([`crate::timing::BenchKnown`]): then ω and the delay are determined, otherwise only the
 /// crossing times are guaranteed (a smaller volume with a slower valve gives the
 /// same times).
-pub fn write_rig(r: &Report, path: &Path) -> Result<Vec<Change>> {
-    write_rig_reporting(r, path, &mut |_, _, _| {})
-}
-
-/// [`write_rig`], calling `progress(done, total, valve)` before each valve's bench
-/// model is matched (the slow part: a second or more for a whole bench), so a front
-/// end can show how far it is.
+///
+/// `progress(done, total, valve)` is called before each valve's bench model is
+/// matched (the slow part: a second or more for a whole bench).
 pub fn write_rig_reporting(
     r: &Report,
     path: &Path,
@@ -374,4 +360,24 @@ pub fn write_rig_reporting(
         return Err(IdentifyError::Fit(format!("no valve edge could be matched: {}", skipped.join("; "))));
     }
     e.save()
+}
+
+/// The valve-timing report: its analysis (JSON, text, plot) from [`crate::timing`],
+/// its write-back from here — so the analysis does not depend on the write-back.
+impl crate::Report for Report {
+    fn to_json(&self) -> serde_json::Value {
+        Report::to_json(self)
+    }
+    fn text(&self) -> String {
+        Report::text(self)
+    }
+    fn plot(&self, path: &Path) -> Result<()> {
+        Report::plot(self, path)
+    }
+    /// Writes the model parameters (solenoid delays t_SOD/t_SCD and ω_on/ω_off) per
+    /// valve, found by matching the simulated valve-timing bench to the measured
+    /// crossing times.
+    fn write_rig_reporting(&self, path: &Path, progress: &mut crate::Progress<'_>) -> Result<Vec<Change>> {
+        write_rig_reporting(self, path, progress)
+    }
 }

@@ -4,6 +4,7 @@
 mod common;
 
 use common::*;
+use identify::Report as _;
 use model::rig::{Rig, Valve};
 use std::sync::OnceLock;
 
@@ -124,7 +125,7 @@ fn write_back_with_the_bench_volume_recovers_delay_and_omega() {
     let p = dir.path().join("t.mcap");
     tr.write(&p, 5, "valve-timing", |_, _| {});
     let mut r = identify::timing::identify(&dataset(&p)).unwrap();
-    r.bench = identify::timing_match::BenchKnown { volume: Some(5e-5), flow: Some(0.7 * 20.0 / 60_000.0) };
+    r.bench = identify::timing::BenchKnown { volume: Some(5e-5), flow: Some(0.7 * 20.0 / 60_000.0) };
     let rig = dir.path().join("rig.toml");
     std::fs::write(&rig, rig_text().replace("virtual_twin = \"virtual/ufsc-deha.toml\"", "")).unwrap();
     r.write_rig(&rig).unwrap();
