@@ -99,6 +99,10 @@ enum Cmd {
         /// Print one JSON object on stdout.
         #[arg(long)]
         json: bool,
+        /// Write the comparison figures (positions.png, energy-time.png, energy-bars.png,
+        /// efficiency.png, losses.png) into this directory.
+        #[arg(long)]
+        plot: Option<PathBuf>,
     },
     /// Sizes against load.
     Sweep {
@@ -247,13 +251,24 @@ fn sweep(
     Ok(())
 }
 
-fn compare(experiment: &Path, actuators: &str, deha: &Path, eha: &Path, sha: &Path, json: bool) -> Result<()> {
+fn compare(
+    experiment: &Path,
+    actuators: &str,
+    deha: &Path,
+    eha: &Path,
+    sha: &Path,
+    json: bool,
+    plot: &Option<PathBuf>,
+) -> Result<()> {
     let which = design::compare::parse_actuators(actuators)?;
     eprintln!("comparing {} on {}…", which.join(", "), experiment.display());
     let (name, c) = design::compare::compare(experiment, &which, deha, eha, sha)?;
     eprint!("{}", design::compare::text(&name, &c));
     if json {
         print_json(&design::compare::json(&name, &c));
+    }
+    if let Some(dir) = plot {
+        plots_done(&design::plot::compare_plots(dir, &name, &c)?);
     }
     Ok(())
 }
@@ -265,8 +280,8 @@ fn main() -> ExitCode {
             size(requirements, target, *json, plot, write_rig, template, *verify, *search)
         }
         Cmd::Pumps { rig, speed, target, json, plot, search } => pumps(rig, speed, target, *json, plot, *search),
-        Cmd::Compare { experiment, actuators, deha_rig, eha_rig, sha_rig, json } => {
-            compare(experiment, actuators, deha_rig, eha_rig, sha_rig, *json)
+        Cmd::Compare { experiment, actuators, deha_rig, eha_rig, sha_rig, json, plot } => {
+            compare(experiment, actuators, deha_rig, eha_rig, sha_rig, *json, plot)
         }
         Cmd::Sweep { requirements, load, target, json, plot, search } => {
             sweep(requirements, load, target, *json, plot, *search)
