@@ -55,9 +55,11 @@ fn failure(e: RecordingError, input: &Path) -> Failure {
     }
 }
 
-/// `daq export` in a build without the `export` feature (polars).
+/// `daq export` in a build without the `export` feature (polars): what is wrong with
+/// the file is said first (it would be after a rebuild too), then how to build export.
 #[cfg(not(feature = "export"))]
 pub fn export(args: ExportArgs) -> Result<(), Failure> {
+    recording::Recording::open(&args.file).map_err(|e| failure(e, &args.file))?;
     Err(Failure::input(format!(
         "{}: this daq was built without the `export` feature (csv/parquet through polars); rebuild with `cargo build -p daq --features export`",
         args.file.display()

@@ -54,7 +54,6 @@ fn export_without_the_feature_says_how_to_build_it() {
     export(&f, "csv", &dir.path().join("o")).assert().code(2).stderr(predicate::str::contains("--features export"));
 }
 
-#[cfg(feature = "export")]
 #[test]
 fn export_of_bad_input_exits_2_naming_the_file() {
     let dir = tempfile::tempdir().unwrap();

@@ -9,10 +9,20 @@
 //! converter's scale means the input is clipped and reads as NaN (a fault upstream,
 //! never a plausible number).
 
-use super::hardware::{AnalogInput, HardwareError, ScanInfo};
+use super::analog::{AnalogInput, ScanInfo};
 use bench::rigfile::HardwareMap;
 use comedi_sys::{cr_pack, Converter, Device};
 use std::path::PathBuf;
+
+/// The card refused something (open, subdevice, range, command).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("DAQ card {}: {message}", device.display())]
+pub struct ComediError {
+    /// The device path.
+    pub device: PathBuf,
+    /// What the card or comedilib said.
+    pub message: String,
+}
 
 /// One channel's decoding.
 struct Channel {
@@ -38,9 +48,9 @@ pub struct ComediInput {
 impl ComediInput {
     /// Open the card of the channel map and check every channel (subdevice, channel,
     /// range) against it; the acquisition starts at the first read.
-    pub fn open(map: &HardwareMap, period: f64) -> Result<ComediInput, HardwareError> {
+    pub fn open(map: &HardwareMap, period: f64) -> Result<ComediInput, ComediError> {
         let device = map.comedi_device.clone();
-        let err = |message: String| HardwareError::Comedi { device: device.clone(), message };
+        let err = |message: String| ComediError { device: device.clone(), message };
         let dev = Device::open(&device).map_err(|e| err(e.to_string()))?;
         let Some(first) = map.channels.first() else {
             return Err(err("the channel map is empty".into()));

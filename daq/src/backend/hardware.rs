@@ -21,6 +21,7 @@
 //! [`open`] checks the devices before anything is opened, so a machine without the
 //! card or the CAN interface gets an error saying which one and how to check it.
 
+pub use super::analog::{AnalogInput, ScanInfo};
 use super::calibration::{NoSignal, ScanCalibration};
 use super::can::{BoosterClient, BoosterSettings, CanError, START_TIMEOUT};
 use super::{Backend, BackendError, Capabilities, Health, Scan};
@@ -36,26 +37,6 @@ pub const PERIOD: f64 = 1e-3;
 
 /// Scans waiting in the card's buffer beyond which the loop counts as behind.
 pub const BACKLOG_LIMIT: u32 = 2;
-
-/// What a [`HardwareBackend::read_scan`] got from the card.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct ScanInfo {
-    /// Complete scans still waiting in the card's buffer after this one.
-    pub backlog: u32,
-}
-
-/// A source of hardware-timed scans in volts (the Comedi card; a fake in tests).
-pub trait AnalogInput {
-    /// Block until the next scan has arrived and write its voltages, one per mapped
-    /// channel in map order. The first call starts the acquisition.
-    fn read_volts(&mut self, volts: &mut [f64]) -> Result<ScanInfo, String>;
-}
-
-impl<A: AnalogInput + ?Sized> AnalogInput for Box<A> {
-    fn read_volts(&mut self, volts: &mut [f64]) -> Result<ScanInfo, String> {
-        (**self).read_volts(volts)
-    }
-}
 
 /// Why the hardware backend cannot start.
 #[derive(Debug, thiserror::Error)]
@@ -279,7 +260,9 @@ fn check(rig: &RigFile) -> Result<(&HardwareMap, BoosterSettings), HardwareError
 
 #[cfg(feature = "comedi")]
 fn open_adc(hw: &HardwareMap) -> Result<Box<dyn AnalogInput + Send>, HardwareError> {
-    Ok(Box::new(super::comedi::ComediInput::open(hw, PERIOD)?))
+    let adc = super::comedi::ComediInput::open(hw, PERIOD)
+        .map_err(|e| HardwareError::Comedi { device: e.device, message: e.message })?;
+    Ok(Box::new(adc))
 }
 
 #[cfg(not(feature = "comedi"))]

@@ -11,6 +11,7 @@
 //! `k + 1`. Nothing above this interface knows whether the bench is real: a
 //! simulated backend applies its fault injections internally and shows only raw values.
 
+pub mod analog;
 pub mod calibration;
 pub mod can;
 #[cfg(feature = "comedi")]
