@@ -84,14 +84,10 @@ pub(crate) fn rig_file(src: &Source<'_>, root: &Table) -> Result<Parts, RigError
         None
     };
 
-    let fluid = fluid(&root.section("fluid", FLUID_KEYS)?)?;
+    let fluid = fluid(&root)?;
     let cylinder = cylinder(&root.section("cylinder", CYLINDER_KEYS)?)?;
     let mass = root.section("rod", ROD_KEYS)?.quantity("mass", Kind::Mass, Rule::Positive)?;
-    let fr = root.section("friction", FRICTION_KEYS)?;
-    let friction = Friction {
-        positive: lugre(&fr.section("positive", LUGRE_KEYS)?)?,
-        negative: lugre(&fr.section("negative", LUGRE_KEYS)?)?,
-    };
+    let friction = friction(&root)?;
     let pump = pumps(&root.section("pumps", PUMPS_KEYS)?)?;
     let valves = valves(&root)?;
 
@@ -143,7 +139,9 @@ pub(crate) fn rig_file(src: &Source<'_>, root: &Table) -> Result<Parts, RigError
     Ok(Parts { rig, sensors, boosters, safety, hardware, virtual_twin })
 }
 
-fn fluid(s: &Section<'_>) -> Result<Fluid, RigError> {
+/// The `[fluid]` section of any rig file (the DEHA's, the SHA's, the EHA's).
+pub(super) fn fluid(root: &Section<'_>) -> Result<Fluid, RigError> {
+    let s = root.section("fluid", FLUID_KEYS)?;
     let vapour_pressure = s.quantity("vapour_pressure", Kind::Pressure, Rule::Any)?;
     // Gauge pressure: between absolute vacuum (−1.01325 bar) and atmosphere.
     if !(-1.01325e5..=0.0).contains(&vapour_pressure) {
@@ -199,6 +197,15 @@ fn cylinder(s: &Section<'_>) -> Result<Cylinder, RigError> {
         }
     }
     Ok(c)
+}
+
+/// The `[friction.positive]` and `[friction.negative]` LuGre sets of any rig file.
+pub(super) fn friction(root: &Section<'_>) -> Result<Friction, RigError> {
+    let fr = root.section("friction", FRICTION_KEYS)?;
+    Ok(Friction {
+        positive: lugre(&fr.section("positive", LUGRE_KEYS)?)?,
+        negative: lugre(&fr.section("negative", LUGRE_KEYS)?)?,
+    })
 }
 
 fn lugre(s: &Section<'_>) -> Result<LuGreSet, RigError> {

@@ -7,12 +7,13 @@
 //! `[servo_valve]` (SHA), `[efficiency]` (SHA: `pressures`, `displacements`, `eta`
 //! rows), `[check_valves]` (EHA), `[relief]`, `[supply]` (SHA), `[tank]`, `[controller]`.
 
+use super::build;
 use super::error::RigError;
 use super::reader::{Rule, Section, Source};
 use crate::units::Kind;
 use model::rig::{
-    CheckValveParams, Cylinder, EfficiencyMap, EhaControllerParams, EhaRig, Fluid, Friction, LuGreSet, MotorPumpParams,
-    ReliefParams, ServoValveParams, ShaControllerParams, ShaRig, TwoChamberCylinder, VariablePumpParams,
+    CheckValveParams, Cylinder, EfficiencyMap, EhaControllerParams, EhaRig, Friction, MotorPumpParams, ReliefParams,
+    ServoValveParams, ShaControllerParams, ShaRig, TwoChamberCylinder, VariablePumpParams,
 };
 use std::path::Path;
 use toml_edit::Value;
@@ -34,19 +35,6 @@ const SHA_ROOT: &[&str] = &[
 const EHA_ROOT: &[&str] =
     &["rig", "fluid", "cylinder", "rod", "friction", "pump", "check_valves", "relief", "tank", "controller"];
 const RIG_KEYS: &[&str] = &["name", "kind"];
-const FLUID_KEYS: &[&str] = &["bulk_modulus", "density", "vapour_pressure", "laminar_transition"];
-const LUGRE_KEYS: &[&str] = &["sigma0", "sigma1", "sigma2", "F_S", "F_C", "v_s", "alpha"];
-
-fn document(text: &str, src: &Source<'_>) -> Result<toml_edit::Document<String>, RigError> {
-    toml_edit::Document::parse(text.to_string()).map_err(|e| {
-        let line = e.span().map(|s| src.line(s.start)).unwrap_or(1);
-        RigError::Syntax { at: src.at(line, ""), message: e.message().trim().to_string() }
-    })
-}
-
-fn read(path: &Path) -> Result<String, RigError> {
-    std::fs::read_to_string(path).map_err(|source| RigError::Io { path: path.to_path_buf(), source })
-}
 
 fn header(root: &Section<'_>, kind: &str) -> Result<String, RigError> {
     let meta = root.section("rig", RIG_KEYS)?;
@@ -58,39 +46,9 @@ fn header(root: &Section<'_>, kind: &str) -> Result<String, RigError> {
     Ok(name)
 }
 
-fn fluid(s: &Section<'_>) -> Result<Fluid, RigError> {
-    let vapour_pressure = s.quantity("vapour_pressure", Kind::Pressure, Rule::Any)?;
-    if !(-1.01325e5..=0.0).contains(&vapour_pressure) {
-        return Err(s.non_physical("vapour_pressure", "a gauge pressure between -1.01325 bar (vacuum) and 0 bar"));
-    }
-    Ok(Fluid {
-        bulk_modulus: s.quantity("bulk_modulus", Kind::Pressure, Rule::Positive)?,
-        density: s.quantity("density", Kind::Density, Rule::Positive)?,
-        vapour_pressure,
-        laminar_transition: s.quantity("laminar_transition", Kind::Pressure, Rule::Positive)?,
-    })
-}
-
-fn lugre(s: &Section<'_>) -> Result<LuGreSet, RigError> {
-    Ok(LuGreSet {
-        sigma0: s.quantity("sigma0", Kind::Stiffness, Rule::Positive)?,
-        sigma1: s.quantity("sigma1", Kind::Damping, Rule::NonNegative)?,
-        sigma2: s.quantity("sigma2", Kind::Damping, Rule::NonNegative)?,
-        f_s: s.quantity("F_S", Kind::Force, Rule::Positive)?,
-        f_c: s.quantity("F_C", Kind::Force, Rule::Positive)?,
-        v_s: s.quantity("v_s", Kind::Velocity, Rule::Positive)?,
-        alpha: s.quantity("alpha", Kind::Dimensionless, Rule::Positive)?,
-    })
-}
-
 fn rod(root: &Section<'_>) -> Result<(f64, Friction), RigError> {
     let mass = root.section("rod", &["mass"])?.quantity("mass", Kind::Mass, Rule::Positive)?;
-    let fr = root.section("friction", &["positive", "negative"])?;
-    let friction = Friction {
-        positive: lugre(&fr.section("positive", LUGRE_KEYS)?)?,
-        negative: lugre(&fr.section("negative", LUGRE_KEYS)?)?,
-    };
-    Ok((mass, friction))
+    Ok((mass, build::friction(root)?))
 }
 
 fn relief(root: &Section<'_>, tank: f64) -> Result<ReliefParams, RigError> {
@@ -168,10 +126,10 @@ fn efficiency(s: &Section<'_>) -> Result<EfficiencyMap, RigError> {
 /// Read and validate `rigs/sha.toml`-style text.
 pub fn parse_sha(text: &str, path: &Path) -> Result<ShaRig, RigError> {
     let src = Source::new(path, text);
-    let doc = document(text, &src)?;
+    let doc = super::document(text, &src)?;
     let root = Section::root(&src, doc.as_table(), SHA_ROOT)?;
     let name = header(&root, "sha")?;
-    let fluid = fluid(&root.section("fluid", FLUID_KEYS)?)?;
+    let fluid = build::fluid(&root)?;
     let c = root.section("cylinder", &["A_A", "A_B", "A_C", "A_D", "stroke", "V0A", "V0B", "V0C", "V0D", "C_L"])?;
     let q = |k: &str, kind, rule| c.quantity(k, kind, rule);
     let c_l = q("C_L", Kind::LaminarCoefficient, Rule::NonNegative)?;
@@ -232,10 +190,10 @@ pub fn parse_sha(text: &str, path: &Path) -> Result<ShaRig, RigError> {
 /// Read and validate `rigs/eha.toml`-style text.
 pub fn parse_eha(text: &str, path: &Path) -> Result<EhaRig, RigError> {
     let src = Source::new(path, text);
-    let doc = document(text, &src)?;
+    let doc = super::document(text, &src)?;
     let root = Section::root(&src, doc.as_table(), EHA_ROOT)?;
     let name = header(&root, "eha")?;
-    let fluid = fluid(&root.section("fluid", FLUID_KEYS)?)?;
+    let fluid = build::fluid(&root)?;
     let c = root.section("cylinder", &["A_A", "A_B", "stroke", "V0A", "V0B"])?;
     let cylinder = TwoChamberCylinder {
         areas: [c.quantity("A_A", Kind::Area, Rule::Positive)?, c.quantity("A_B", Kind::Area, Rule::Positive)?],
@@ -275,12 +233,12 @@ pub fn parse_eha(text: &str, path: &Path) -> Result<EhaRig, RigError> {
 
 /// Read and validate an SHA rig file.
 pub fn load_sha(path: &Path) -> Result<ShaRig, RigError> {
-    parse_sha(&read(path)?, path)
+    parse_sha(&super::read(path)?, path)
 }
 
 /// Read and validate an EHA rig file.
 pub fn load_eha(path: &Path) -> Result<EhaRig, RigError> {
-    parse_eha(&read(path)?, path)
+    parse_eha(&super::read(path)?, path)
 }
 
 #[cfg(test)]

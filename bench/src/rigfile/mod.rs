@@ -136,18 +136,27 @@ impl SafetyLimits {
 /// Read, parse and validate a rig file. The virtual twin is not looked for (see
 /// [`RigFile::require_virtual_twin`]).
 pub fn load(path: &Path) -> Result<RigFile, RigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| RigError::Io { path: path.to_path_buf(), source })?;
-    parse(&text, path)
+    parse(&read(path)?, path)
+}
+
+/// The TOML document of a rig file's text; a syntax error names its line.
+fn document(text: &str, src: &reader::Source<'_>) -> Result<toml_edit::Document<String>, RigError> {
+    toml_edit::Document::parse(text.to_string()).map_err(|e| {
+        let line = e.span().map(|s| src.line(s.start)).unwrap_or(1);
+        RigError::Syntax { at: src.at(line, ""), message: e.message().trim().to_string() }
+    })
+}
+
+/// Reads a rig file's text; an I/O error names the file.
+fn read(path: &Path) -> Result<String, RigError> {
+    std::fs::read_to_string(path).map_err(|source| RigError::Io { path: path.to_path_buf(), source })
 }
 
 /// Parse and validate rig-file text; `path` names the file in errors and anchors
 /// the relative `virtual_twin` path. Touches no file.
 pub fn parse(text: &str, path: &Path) -> Result<RigFile, RigError> {
     let src = reader::Source::new(path, text);
-    let doc = toml_edit::Document::parse(text).map_err(|e| {
-        let line = e.span().map(|s| src.line(s.start)).unwrap_or(1);
-        RigError::Syntax { at: src.at(line, ""), message: e.message().trim().to_string() }
-    })?;
+    let doc = document(text, &src)?;
     let parts = build::rig_file(&src, doc.as_table())?;
     let (virtual_twin, virtual_twin_at) = match parts.virtual_twin {
         Some((v, at)) => (Some(path.parent().unwrap_or(Path::new("")).join(v)), Some(at)),
