@@ -9,6 +9,8 @@
 pub mod experiment;
 pub mod file_error;
 #[cfg(feature = "plot")]
+pub mod plot_axis;
+#[cfg(feature = "plot")]
 pub mod plot_font;
 pub mod recording;
 pub mod rigfile;

@@ -62,17 +62,9 @@ fn color(k: usize) -> RGBColor {
     C[k % C.len()]
 }
 
+/// (lo, hi) of the finite values, padded by 6 %; (0, 1) when there are none.
 fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for v in vals.filter(|v| v.is_finite()) {
-        lo = lo.min(v);
-        hi = hi.max(v);
-    }
-    if !lo.is_finite() {
-        return (0.0, 1.0);
-    }
-    let pad = ((hi - lo) * 0.06).max(1e-9 * (1.0 + hi.abs()));
-    (lo - pad, hi + pad)
+    bench::plot_axis::padded_range(vals, 0.06, 1e-9)
 }
 
 type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;

@@ -21,6 +21,7 @@
 //! have no guaranteed system fonts.
 
 use crate::error::{IdentifyError, Result};
+use bench::plot_axis::{fixed_label, padded_range, tick_decimals};
 use bench::plot_font::{self, FAMILY};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -176,60 +177,13 @@ const GREY: RGBColor = RGBColor(90, 90, 90);
 
 /// (lo, hi) of the finite values, padded by 5 %; (0, 1) when there are none.
 fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for v in vals.filter(|v| v.is_finite()) {
-        lo = lo.min(v);
-        hi = hi.max(v);
-    }
-    if !lo.is_finite() {
-        return (0.0, 1.0);
-    }
-    let pad = ((hi - lo) * 0.05).max(1e-12 * (1.0 + hi.abs()));
-    (lo - pad, hi + pad)
-}
-
-/// The step between the tick labels plotters puts on an axis spanning `lo..hi` with
-/// at most `n` labels (its algorithm for `f64` ranges: a power of ten, divided by
-/// 2, 5 or 10 while the labels stay at most `n`).
-fn tick_step(lo: f64, hi: f64, n: usize) -> f64 {
-    let span = hi - lo;
-    if !(span.is_finite() && span > f64::EPSILON) || n == 0 {
-        return 1.0;
-    }
-    let rem = |a: f64, b: f64| {
-        let r = a - (a / b).floor() * b;
-        if (r - b).abs() < f64::EPSILON {
-            0.0
-        } else {
-            r
-        }
-    };
-    let mut scale = 10f64.powf(span.log10().floor());
-    if 1 + (span / scale).floor() as usize > n {
-        scale *= 10.0;
-    }
-    for _ in 0..40 {
-        let old = scale;
-        for nxt in [2.0, 5.0, 10.0] {
-            let mut left = lo - rem(lo, old / nxt);
-            if left < lo {
-                left += old / nxt;
-            }
-            let right = hi - rem(hi, old / nxt);
-            if (1.0 + (right - left) / old * nxt).round() as usize > n {
-                return scale;
-            }
-            scale = old / nxt;
-        }
-    }
-    scale
+    padded_range(vals, 0.05, 1e-12)
 }
 
 /// Decimals for the tick labels of an axis spanning `lo..hi` with at most `n`
 /// labels: as many as the step between labels needs.
 fn decimals(lo: f64, hi: f64, n: usize) -> usize {
-    let step = tick_step(lo, hi, n);
-    (-(step.log10() + 1e-9).floor()).clamp(0.0, 12.0) as usize
+    tick_decimals(lo, hi, n, 12)
 }
 
 /// A tick label with `d` decimals ("0" rather than "-0.00"); scientific notation
@@ -238,12 +192,7 @@ fn tick(v: f64, d: usize) -> String {
     if d > 5 {
         return if v == 0.0 || (v.abs() < 1e-12) { "0".into() } else { format!("{v:.1e}") };
     }
-    let s = format!("{v:.d$}");
-    if s.trim_start_matches('-').chars().all(|c| c == '0' || c == '.') {
-        "0".into()
-    } else {
-        s
-    }
+    fixed_label(v, d)
 }
 
 /// Text style of `px` pixels in colour `c`, anchored at `pos`.
@@ -796,6 +745,7 @@ fn edge_panel(root: &Area<'_>, cell: &Area<'_>, g: &EdgeGrid<'_>, p: &EdgePanel)
 #[cfg(test)]
 mod tests {
     use super::*;
+    use bench::plot_axis::tick_step;
 
     fn series(label: &str) -> Series {
         Series {

@@ -9,6 +9,7 @@
 
 use crate::metrics::FileResult;
 use crate::{FileValidation, ValidateError};
+use bench::plot_axis::{fixed_label, tick_decimals};
 use bench::plot_font::{self, FAMILY};
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -214,51 +215,10 @@ fn polyline(c: &Chart<'_, '_>, pts: &[(f64, f64)], col: RGBColor, width: u32) ->
     Ok(())
 }
 
-/// Step between the tick labels plotters puts on `lo..hi` with at most `n` labels.
-fn tick_step(lo: f64, hi: f64, n: usize) -> f64 {
-    let span = hi - lo;
-    if !(span.is_finite() && span > f64::EPSILON) || n == 0 {
-        return 1.0;
-    }
-    let rem = |a: f64, b: f64| {
-        let r = a - (a / b).floor() * b;
-        if (r - b).abs() < f64::EPSILON {
-            0.0
-        } else {
-            r
-        }
-    };
-    let mut scale = 10f64.powf(span.log10().floor());
-    if 1 + (span / scale).floor() as usize > n {
-        scale *= 10.0;
-    }
-    for _ in 0..40 {
-        let old = scale;
-        for nxt in [2.0, 5.0, 10.0] {
-            let mut left = lo - rem(lo, old / nxt);
-            if left < lo {
-                left += old / nxt;
-            }
-            let right = hi - rem(hi, old / nxt);
-            if (1.0 + (right - left) / old * nxt).round() as usize > n {
-                return scale;
-            }
-            scale = old / nxt;
-        }
-    }
-    scale
-}
-
 /// A tick label with as many decimals as the label step of `lo..hi` (`n` labels)
 /// needs; "0" rather than "-0.0".
 fn tick(v: f64, lo: f64, hi: f64, n: usize) -> String {
-    let d = (-(tick_step(lo, hi, n).log10() + 1e-9).floor()).clamp(0.0, 6.0) as usize;
-    let s = format!("{v:.d$}");
-    if s.trim_start_matches('-').chars().all(|c| c == '0' || c == '.') {
-        "0".into()
-    } else {
-        s
-    }
+    fixed_label(v, tick_decimals(lo, hi, n, 6))
 }
 
 fn style(c: &RGBColor) -> TextStyle<'_> {
