@@ -71,18 +71,19 @@ impl Books {
         self.e_in - self.e_out - self.losses.total() - self.stored_compression + self.reservoir_work
     }
 
+    /// The totals as the DEHA's energy accounting states them.
+    pub fn energy(&self) -> crate::energy::Energy {
+        crate::energy::Energy { e_in: self.e_in, e_out: self.e_out }
+    }
+
     /// E_diss = E_in − E_out.
     pub fn e_diss(&self) -> f64 {
-        self.e_in - self.e_out
+        self.energy().e_diss()
     }
 
     /// η = E_out/E_in (0 when nothing went in).
     pub fn efficiency(&self) -> f64 {
-        if self.e_in > 0.0 {
-            self.e_out / self.e_in
-        } else {
-            0.0
-        }
+        self.energy().efficiency()
     }
 
     /// The books of a network's integrals; `kinetic` is ½M(v² − v0²).

@@ -10,8 +10,9 @@ use super::books::Books;
 use super::deha::DehaBench;
 use crate::controller::Controller;
 use crate::experiment::{hold_metrics, step_metrics, ClosedLoopConfig, HoldMetrics, Profile, StepMetrics};
+use crate::network::Network;
 use crate::rig::Rig;
-use crate::solver::{SolverError, SolverStats};
+use crate::solver::{Integrator, SolverError, SolverStats};
 
 /// One controller tick of an actuator run.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -139,4 +140,40 @@ impl ErrorIntegral {
         self.value += e * dt;
         self.value
     }
+}
+
+/// A comparison circuit the closed loop drives ([`run_loop`]): its network and
+/// integrator, and what a tick samples.
+pub(crate) trait LoopBench {
+    /// The network and its integrator.
+    fn parts(&mut self) -> (&mut Network, &mut Integrator);
+    /// The tick's sample at reference `x_ref`.
+    fn sample(&self, x_ref: f64) -> ActuatorSample;
+}
+
+/// The closed loop of the SHA and the EHA: per controller tick (`dt`) the load of that
+/// instant, a sample, `command(bench, x_ref − x)` (the circuit's controller), then the
+/// solver to the next tick; the books at the end.
+pub(crate) fn run_loop<B: LoopBench>(
+    name: &'static str,
+    bench: &mut B,
+    cfg: &ClosedLoopConfig,
+    dt: f64,
+    tank_pressure: f64,
+    mut command: impl FnMut(&mut B, f64),
+) -> Result<ActuatorRun, SolverError> {
+    let n = (cfg.duration / dt).round() as usize;
+    let mut samples = Vec::with_capacity(n);
+    for k in 0..n {
+        let t = k as f64 * dt;
+        bench.parts().0.load_force = cfg.load.value(t);
+        let x_ref = cfg.reference.value(t);
+        let s = bench.sample(x_ref);
+        command(bench, x_ref - s.x);
+        samples.push(s);
+        let (net, integ) = bench.parts();
+        integ.advance(net, (k + 1) as f64 * dt)?;
+    }
+    let (net, integ) = bench.parts();
+    Ok(ActuatorRun { name, books: Books::of(net, integ), samples, stats: integ.stats, tank_pressure })
 }

@@ -10,8 +10,7 @@
 //! Controller ([`EhaController`]), every tick with `e = x_ref − x`:
 //! `n_cmd = G·(K_p·e + K_i·∫e dt)` limited to ±n_max (G = 24000 rpm/m).
 
-use super::books::Books;
-use super::comparison::{ActuatorRun, ActuatorSample, ErrorIntegral};
+use super::comparison::{run_loop, ActuatorRun, ActuatorSample, ErrorIntegral, LoopBench};
 use crate::components::cylinder;
 use crate::components::motor_pump;
 use crate::components::rod::{Rod, StopState};
@@ -125,6 +124,15 @@ impl EhaController {
     }
 }
 
+impl LoopBench for EhaBench {
+    fn parts(&mut self) -> (&mut Network, &mut Integrator) {
+        (&mut self.net, &mut self.integ)
+    }
+    fn sample(&self, x_ref: f64) -> ActuatorSample {
+        EhaBench::sample(self, x_ref)
+    }
+}
+
 /// The EHA on a closed-loop experiment (its reference, load, reservoir pressure and
 /// duration; the EHA's own controller).
 pub fn run_eha(rig: &EhaRig, cfg: &ClosedLoopConfig, pump_leakage: bool) -> Result<ActuatorRun, SolverError> {
@@ -135,23 +143,5 @@ pub fn run_eha(rig: &EhaRig, cfg: &ClosedLoopConfig, pump_leakage: bool) -> Resu
     let dt = rig.controller.period;
     let mut bench = EhaBench::new(&rig, cfg.reference.initial, cfg.load.value(0.0), cfg.solver, pump_leakage);
     let mut ctrl = EhaController::new(rig.controller);
-    let n = (cfg.duration / dt).round() as usize;
-    let mut samples = Vec::with_capacity(n);
-    for k in 0..n {
-        let t = k as f64 * dt;
-        bench.net.load_force = cfg.load.value(t);
-        let x_ref = cfg.reference.value(t);
-        let s = bench.sample(x_ref);
-        let n_cmd = ctrl.step(x_ref - s.x);
-        bench.command(n_cmd);
-        samples.push(s);
-        bench.integ.advance(&mut bench.net, (k + 1) as f64 * dt)?;
-    }
-    Ok(ActuatorRun {
-        name: "eha",
-        books: Books::of(&bench.net, &bench.integ),
-        samples,
-        stats: bench.integ.stats,
-        tank_pressure: rig.tank_pressure,
-    })
+    run_loop("eha", &mut bench, cfg, dt, rig.tank_pressure, |b, e| b.command(ctrl.step(e)))
 }

@@ -11,8 +11,7 @@
 //! spool `u = clamp(K_p·e/e_s + K_i·∫e dt/e_s, −1, 1)` to both valves,
 //! displacement `U = min(slope·|e| + offset, 1)` (13.038 1/m, 0.3481).
 
-use super::books::Books;
-use super::comparison::{ActuatorRun, ActuatorSample, ErrorIntegral};
+use super::comparison::{run_loop, ActuatorRun, ActuatorSample, ErrorIntegral, LoopBench};
 use crate::components::node::Volume;
 use crate::components::rod::{Rod, StopState};
 use crate::components::servo_valve;
@@ -185,6 +184,15 @@ impl ShaController {
     }
 }
 
+impl LoopBench for ShaBench {
+    fn parts(&mut self) -> (&mut Network, &mut Integrator) {
+        (&mut self.net, &mut self.integ)
+    }
+    fn sample(&self, x_ref: f64) -> ActuatorSample {
+        ShaBench::sample(self, x_ref)
+    }
+}
+
 /// The SHA on a closed-loop experiment (its reference, load, reservoir pressure and
 /// duration; the SHA's own controller).
 pub fn run_sha(rig: &ShaRig, cfg: &ClosedLoopConfig, servo_leakage: bool) -> Result<ActuatorRun, SolverError> {
@@ -195,23 +203,8 @@ pub fn run_sha(rig: &ShaRig, cfg: &ClosedLoopConfig, servo_leakage: bool) -> Res
     let dt = rig.controller.period;
     let mut bench = ShaBench::new(&rig, cfg.reference.initial, cfg.load.value(0.0), cfg.solver, servo_leakage);
     let mut ctrl = ShaController::new(rig.controller);
-    let n = (cfg.duration / dt).round() as usize;
-    let mut samples = Vec::with_capacity(n);
-    for k in 0..n {
-        let t = k as f64 * dt;
-        bench.net.load_force = cfg.load.value(t);
-        let x_ref = cfg.reference.value(t);
-        let s = bench.sample(x_ref);
-        let (u, disp) = ctrl.step(x_ref - s.x);
-        bench.command(u, disp);
-        samples.push(s);
-        bench.integ.advance(&mut bench.net, (k + 1) as f64 * dt)?;
-    }
-    Ok(ActuatorRun {
-        name: "sha",
-        books: Books::of(&bench.net, &bench.integ),
-        samples,
-        stats: bench.integ.stats,
-        tank_pressure: rig.tank_pressure,
+    run_loop("sha", &mut bench, cfg, dt, rig.tank_pressure, |b, e| {
+        let (u, disp) = ctrl.step(e);
+        b.command(u, disp);
     })
 }
