@@ -457,7 +457,7 @@ pub fn execute(
     }
     let (report, writer, refused) =
         handle.join().map_err(|_| Failure::failed("the loop thread panicked; the recording may be incomplete"))?;
-    let active = PathBuf::from(format!("{}{}", out.display(), rec::ACTIVE_SUFFIX));
+    let active = rec::active_path(&out);
     let (dropped, recording_error) = match writer.finish() {
         Ok(s) => (s.dropped.iter().sum::<u64>(), None),
         Err(e) => {

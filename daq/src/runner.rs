@@ -365,7 +365,8 @@ pub fn run<B: Plant + ?Sized>(
         for (v, c) in values.iter_mut().zip(&cal) {
             *v = *c.as_ref().unwrap_or(&f64::NAN);
         }
-        // 3. Safety on the scan and the requests.
+        // 3. Safety on the scan, the recording and the requests.
+        let writer_failed = lp.writer.failed();
         if lp.mode == Mode::Run {
             if let Some(ev) = scan_trip(t, &cal, &caps.channels, ch, &safety) {
                 lp.trip(k, ev);
@@ -382,7 +383,7 @@ pub fn run<B: Plant + ?Sized>(
                     lp.end_at = k + 1;
                 }
             }
-            if lp.writer.failed() {
+            if writer_failed {
                 let name = if lp.writer.storage_full() { "disk_full" } else { "recording_failed" };
                 let file = lp.writer.path().display().to_string();
                 lp.trip(k, rec::Event::new(t, EventKind::Trip, name).with("file", file));
@@ -396,7 +397,7 @@ pub fn run<B: Plant + ?Sized>(
                 );
             }
         }
-        if lp.writer.failed() {
+        if writer_failed {
             // Nothing of the rest of the run can be kept: end it in this tick, which
             // still commands the safe state (the trip above, or an earlier one).
             lp.end_at = lp.end_at.min(k + 1);

@@ -97,4 +97,4 @@ pub use reader::{ReadOptions, Recording, TopicInfo, Truncation};
 pub use recover::{default_output as default_recover_output, recover, recover_leftovers, RecoverReport};
 pub use schema::{sensor_description, FieldKind, Topic};
 pub use table::{phases, Column, ColumnData, ColumnKind, Phase, Table, TextColumn};
-pub use writer::{part_path, RecordingWriter, WriteSummary, WriterOptions, ACTIVE_SUFFIX};
+pub use writer::{active_path, part_path, RecordingWriter, WriteSummary, WriterOptions, ACTIVE_SUFFIX};

@@ -99,7 +99,8 @@ pub struct RecordingWriter {
     channels: usize,
 }
 
-fn active_path(path: &Path) -> PathBuf {
+/// The file a recording `F.mcap` is written to until it is closed: `F.mcap.active`.
+pub fn active_path(path: &Path) -> PathBuf {
     let mut s = path.as_os_str().to_owned();
     s.push(ACTIVE_SUFFIX);
     PathBuf::from(s)
