@@ -3,8 +3,8 @@
 //! end (completed, `stop`, `abort`) with memory and file descriptors flat, and a disk
 //! that fills up during a recording.
 
-use bench::recording::{EventKind, Recording};
 use end_to_end::{daq, limit_file_size, run_ok, ufsc, wait_for, Daemon};
+use recording::{EventKind, Recording};
 use serde_json::Value;
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};

@@ -3,8 +3,8 @@
 //! committed one message for message (all per-tick topics column by column, bit for
 //! bit, and the events). The committed files must also match the manifest's SHA-256.
 
-use bench::recording::{ColumnData, Recording, Table};
 use end_to_end::{daq, workspace_root};
+use recording::{ColumnData, Recording, Table};
 
 fn same_table(a: &Table, b: &Table, file: &str) {
     assert_eq!(a.len(), b.len(), "{file} {}: row count", a.topic());

@@ -28,7 +28,7 @@ fn a_sized_actuator_is_a_rig_file_the_daemon_accepts_with_the_promised_velocitie
     assert_eq!(listed, promised, "the daemon's velocity set of the written rig is the report's");
 
     // The areas written are the report's, as the rig parser reads them back.
-    let rf = bench::rigfile::load(&rig).unwrap();
+    let rf = config::rigfile::load(&rig).unwrap();
     let a = &report["areas"];
     for (got, key) in rf.rig.cylinder.areas.into_iter().zip(["A_A", "A_B", "A_C", "A_D"]) {
         assert!((got - a[key].as_f64().unwrap()).abs() <= 1e-12, "{key}: {got} against {}", a[key]);

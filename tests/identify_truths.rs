@@ -9,7 +9,7 @@
 //! noise-free transmitter signal, computed here by simulating the daemon's valve-timing
 //! bench at 10 µs resolution (the valve model's delay and ω are not 10/90 % times).
 
-use bench::experiment::{ExperimentKind, ValveTimingExperiment};
+use config::experiment::{ExperimentKind, ValveTimingExperiment};
 use daq::backend::sim::SimBackend;
 use end_to_end::{daq, ufsc, workspace_root as root};
 use identify::input::Dataset;
@@ -40,8 +40,8 @@ const TRUTHS: [Truth; 2] = [
 const SEEDS: [u64; 2] = [1, 2];
 
 impl Truth {
-    fn load(&self) -> bench::virtual_rig::VirtualRig {
-        bench::virtual_rig::load(&root().join(self.virtual_rig)).unwrap()
+    fn load(&self) -> config::virtual_rig::VirtualRig {
+        config::virtual_rig::load(&root().join(self.virtual_rig)).unwrap()
     }
 }
 
@@ -206,7 +206,7 @@ fn true_crossings(truth: &Rig, tau: f64, exp: &ValveTimingExperiment, valve: Val
 #[test]
 fn valve_timings_for_two_truths_and_two_seeds_against_the_noise_free_crossings() {
     let experiment = "experiments/valve-timing.toml";
-    let ExperimentKind::ValveTiming(exp) = bench::experiment::load(&root().join(experiment)).unwrap().kind else {
+    let ExperimentKind::ValveTiming(exp) = config::experiment::load(&root().join(experiment)).unwrap().kind else {
         panic!("{experiment} is a valve-timing experiment");
     };
     let mut worst: f64 = 0.0;
@@ -285,7 +285,7 @@ fn valve_timing_write_back_recovers_each_truths_delays_and_omega() {
     // MODEL.md §7 identifies it; with the documented β the LCU valves' ω come out
     // 15-25 % low on the UFSC truth).
     let experiment = "experiments/valve-timing.toml";
-    let ExperimentKind::ValveTiming(exp) = bench::experiment::load(&root().join(experiment)).unwrap().kind else {
+    let ExperimentKind::ValveTiming(exp) = config::experiment::load(&root().join(experiment)).unwrap().kind else {
         panic!("{experiment} is a valve-timing experiment");
     };
     let volume = SimBackend::timing_setup(exp.flow, exp.bypass_pressure).volume;
@@ -306,7 +306,7 @@ fn valve_timing_write_back_recovers_each_truths_delays_and_omega() {
         let mut r = identify::timing::identify(&open(&timing)).unwrap();
         r.bench = identify::timing::BenchKnown { volume: Some(volume), flow: Some(exp.flow) };
         r.write_rig(&rig).unwrap();
-        let written = bench::rigfile::load(&rig).unwrap().rig;
+        let written = config::rigfile::load(&rig).unwrap().rig;
         for &v in &exp.valves {
             let (got, want) = (written.valve(v), t.valve(v));
             for (what, g, w) in [("t_SOD", got.t_sod, want.t_sod), ("t_SCD", got.t_scd, want.t_scd)] {

@@ -4,8 +4,8 @@
 //! identified into a new rig file, validated against the documented one — and the
 //! export a researcher opens in Python.
 
-use bench::recording::Recording;
 use end_to_end::{command, daq, python, run_json, run_ok, ufsc, workspace_root};
+use recording::Recording;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Stdio;

@@ -18,8 +18,8 @@ fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let rig_path = root.join("rigs/ufsc-deha.toml");
     let exp_path = root.join("experiments/position-load.toml");
-    let rf = bench::rigfile::load(&rig_path).expect("rig");
-    let exp = bench::experiment::load(&exp_path).expect("experiment");
+    let rf = config::rigfile::load(&rig_path).expect("rig");
+    let exp = config::experiment::load(&exp_path).expect("experiment");
     let pos = exp.position().expect("a position experiment");
     let rig = pos.rig(&rf.rig);
     let cfg = pos.config(&rig);
@@ -30,7 +30,7 @@ fn main() {
     std::hint::black_box(&result);
 
     let twin_path = rf.require_virtual_twin().expect("the documented rig names its virtual twin");
-    let twin = bench::virtual_rig::load(twin_path).expect("virtual twin");
+    let twin = config::virtual_rig::load(twin_path).expect("virtual twin");
     let twin_rig = pos.rig(&twin.truth.rig);
     let twin_cfg = pos.config(&twin_rig);
     let t0 = Instant::now();

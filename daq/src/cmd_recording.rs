@@ -1,13 +1,13 @@
-//! `daq export` and `daq recover`: thin wrappers over `bench::recording`.
+//! `daq export` and `daq recover`: thin wrappers over `recording`.
 //!
 //! Human text goes to stderr; nothing is printed on stdout. Exit 2 for bad input
 //! (unreadable, truncated, corrupt or non-conforming recording, output that would
 //! be overwritten), 1 when writing the output fails.
 
 use crate::Failure;
-use bench::recording::{self, RecordingError};
+use recording::{self, RecordingError};
 #[cfg(feature = "export")]
-use bench::recording::{ExportFormat, Recording};
+use recording::{ExportFormat, Recording};
 use std::path::{Path, PathBuf};
 
 /// Output formats of `daq export`.

@@ -2,9 +2,9 @@
 //! before a run is started with it.
 
 use crate::Failure;
-use bench::rigfile::{self, RigFile};
-use bench::units::{to_unit, Kind};
 use clap::{Args, Subcommand};
+use config::rigfile::{self, RigFile};
+use config::units::{to_unit, Kind};
 use model::velocity_set::{VelocityEntry, VelocitySet};
 use std::path::{Path, PathBuf};
 

@@ -14,11 +14,10 @@
 //! input.
 
 use crate::Failure;
-use bench::experiment::{self, Experiment, ExperimentKind};
-use bench::recording::{self as rec, Attachment, RecordingWriter, RunMetadata, Software};
-use bench::rigfile::RigFile;
-use bench::units::{self, Kind};
 use clap::{Args, ValueEnum};
+use config::experiment::{self, Experiment, ExperimentKind};
+use config::rigfile::RigFile;
+use config::units::{self, Kind};
 use daq::backend::calibration::ScanCalibration;
 use daq::backend::sim::SimBackend;
 use daq::backend::{Backend as _, Configuration, Plant};
@@ -26,6 +25,7 @@ use daq::program::{self, Program};
 use daq::runner::{self, Channels, RunControl, RunOptions, RunReport, Safety, Speed};
 use model::controller::Controller;
 use model::velocity_set::VelocitySet;
+use recording::{self as rec, Attachment, RecordingWriter, RunMetadata, Software};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
@@ -186,7 +186,7 @@ fn build_program(exp: &Experiment, rig: &model::Rig, path: &Path) -> Result<Box<
 /// The sim backend for an experiment: the truth plumbed as the bench it needs.
 fn sim_backend(
     exp: &Experiment,
-    vr: &mut bench::virtual_rig::VirtualRig,
+    vr: &mut config::virtual_rig::VirtualRig,
     seed: u64,
     program: &dyn Program,
 ) -> Result<SimBackend, daq::backend::BackendError> {
@@ -240,7 +240,7 @@ fn pressure_limits<'a>(
     args: &RunArgs,
     rf: &'a RigFile,
     channels: &[String],
-    fallback: impl Fn(&str) -> Option<&'a bench::rigfile::SensorSpec>,
+    fallback: impl Fn(&str) -> Option<&'a config::rigfile::SensorSpec>,
 ) -> Result<Vec<Option<f64>>, Failure> {
     let fixed = match &args.pressure_limit {
         None => None,
@@ -296,7 +296,7 @@ fn create_recording(
 
 /// Parses and checks everything, builds backend and program, creates the recording.
 pub fn prepare(args: &RunArgs) -> Result<Prepared, Failure> {
-    let rf: RigFile = bench::rigfile::load(&args.rig).map_err(input)?;
+    let rf: RigFile = config::rigfile::load(&args.rig).map_err(input)?;
     let exp = experiment::load(&args.experiment).map_err(input)?;
     let mut program = build_program(&exp, &rf.rig, &args.experiment)?;
     if args.backend == BackendArg::Hardware {
@@ -310,7 +310,7 @@ pub fn prepare(args: &RunArgs) -> Result<Prepared, Failure> {
             .map_err(|e| Failure::input(format!("{e} (the sim backend runs it)")))?
             .to_path_buf(),
     };
-    let mut vr = bench::virtual_rig::load(&vr_path).map_err(input)?;
+    let mut vr = config::virtual_rig::load(&vr_path).map_err(input)?;
     let backend: Box<dyn Plant + Send> = Box::new(
         sim_backend(&exp, &mut vr, args.seed, program.as_ref())
             .map_err(|e| Failure::input(format!("{}: {e}", vr_path.display())))?,

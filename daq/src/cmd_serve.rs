@@ -105,14 +105,14 @@ fn absolute(p: &Path) -> PathBuf {
 /// Run `daq serve`.
 pub fn serve(args: ServeArgs) -> Result<(), Failure> {
     // The rig is checked once, now: a bad rig file is an error at start-up.
-    bench::rigfile::load(&args.rig).map_err(|e| Failure::input(e.to_string()))?;
+    config::rigfile::load(&args.rig).map_err(|e| Failure::input(e.to_string()))?;
     if !args.runs.is_dir() {
         std::fs::create_dir_all(&args.runs).map_err(|e| {
             Failure::input(format!("--runs {}: cannot create the runs folder: {e}", args.runs.display()))
         })?;
         eprintln!("daq serve: created the runs folder {}", args.runs.display());
     }
-    match bench::recording::recover_leftovers(&args.runs) {
+    match recording::recover_leftovers(&args.runs) {
         Ok(results) => {
             for r in results {
                 match r {

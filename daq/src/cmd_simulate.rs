@@ -76,7 +76,7 @@ impl Experiment {
 
 /// Run `daq simulate`.
 pub fn run(args: SimulateArgs) -> Result<(), Failure> {
-    let rf = bench::rigfile::load(&args.rig).map_err(|e| Failure::input(e.to_string()))?;
+    let rf = config::rigfile::load(&args.rig).map_err(|e| Failure::input(e.to_string()))?;
     let (rig, cfg) = args.experiment.configure(&rf.rig);
     check_reference_within_stroke(&args, &rig, &cfg)?;
     let name = args.experiment.name();

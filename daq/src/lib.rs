@@ -4,7 +4,7 @@
 //!   raw electrical values per 1 ms tick and takes one valve command; the layers above
 //!   (calibration, controller, safety, logger) never know whether the bench is real.
 //!   [`backend::sim::SimBackend`] implements it with the model running a virtual rig
-//!   ([`bench::virtual_rig`]), including fault hooks for the safety tests.
+//!   ([`config::virtual_rig`]), including fault hooks for the safety tests.
 
 //! - [`program`]: what each experiment kind does per tick (controller, open-loop
 //!   velocity test, identification sequences with their phase windows).

@@ -3,7 +3,7 @@
 //! every grant and a `warning` for every refusal): on an unprivileged account or a
 //! shared VM they are refused, and the loop runs anyway.
 
-use bench::recording::{Event, EventKind};
+use recording::{Event, EventKind};
 
 /// SCHED_FIFO priority asked for (below the kernel's own threads at 99).
 pub const FIFO_PRIORITY: i32 = 80;

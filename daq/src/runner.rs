@@ -29,8 +29,8 @@
 use crate::backend::calibration::{Fault as CalFault, ScanCalibration};
 use crate::backend::{BackendError, Plant, Scan};
 use crate::program::{Output, Program};
-use bench::recording::{self as rec, EventKind, Mode, RecordingWriter};
 use model::rig::{Chamber, Valve};
+use recording::{self as rec, EventKind, Mode, RecordingWriter};
 use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
 use std::time::{Duration, Instant};
 
@@ -66,7 +66,7 @@ pub struct Safety {
 
 impl Safety {
     /// The rig file's limits.
-    pub fn from_rig(s: &bench::rigfile::SafetyLimits) -> Safety {
+    pub fn from_rig(s: &config::rigfile::SafetyLimits) -> Safety {
         Safety { soft_limits: (s.x_min, s.x_max), overrun_limit: s.overrun_limit }
     }
 }
@@ -507,13 +507,13 @@ mod safety_tests {
     use crate::backend::sim::{Fault, SimBackend};
     use crate::backend::{Backend, Configuration};
     use crate::program::PositionProgram;
-    use bench::recording::{Attachment, Backend as RecBackend, Recording, RunMetadata, Software};
-    use bench::rigfile::RigFile;
-    use bench::virtual_rig::VirtualRig;
+    use config::rigfile::RigFile;
+    use config::virtual_rig::VirtualRig;
     use model::controller::Controller;
     use model::experiment::{Profile, Segment};
     use model::velocity_set::{ChamberMode, VelocitySet};
     use proptest::prelude::*;
+    use recording::{Attachment, Backend as RecBackend, Recording, RunMetadata, Software};
     use std::path::Path;
     use std::sync::OnceLock;
 
@@ -522,8 +522,8 @@ mod safety_tests {
         R.get_or_init(|| {
             let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
             (
-                bench::rigfile::load(&root.join("rigs/ufsc-deha.toml")).unwrap(),
-                bench::virtual_rig::load(&root.join("rigs/virtual/ufsc-deha.toml")).unwrap(),
+                config::rigfile::load(&root.join("rigs/ufsc-deha.toml")).unwrap(),
+                config::virtual_rig::load(&root.join("rigs/virtual/ufsc-deha.toml")).unwrap(),
             )
         })
     }

@@ -20,14 +20,14 @@ fn root() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
 }
 
-fn rig() -> &'static bench::rigfile::RigFile {
-    static RF: OnceLock<bench::rigfile::RigFile> = OnceLock::new();
-    RF.get_or_init(|| bench::rigfile::load(&root().join("rigs/ufsc-deha.toml")).unwrap())
+fn rig() -> &'static config::rigfile::RigFile {
+    static RF: OnceLock<config::rigfile::RigFile> = OnceLock::new();
+    RF.get_or_init(|| config::rigfile::load(&root().join("rigs/ufsc-deha.toml")).unwrap())
 }
 
-fn twin() -> &'static bench::virtual_rig::VirtualRig {
-    static VR: OnceLock<bench::virtual_rig::VirtualRig> = OnceLock::new();
-    VR.get_or_init(|| bench::virtual_rig::load(&root().join("rigs/virtual/ufsc-deha.toml")).unwrap())
+fn twin() -> &'static config::virtual_rig::VirtualRig {
+    static VR: OnceLock<config::virtual_rig::VirtualRig> = OnceLock::new();
+    VR.get_or_init(|| config::virtual_rig::load(&root().join("rigs/virtual/ufsc-deha.toml")).unwrap())
 }
 
 fn settings() -> BoosterSettings {
@@ -462,10 +462,10 @@ fn a_silent_board_fails_the_run() {
 
 #[test]
 fn configuration_mismatch_is_a_trip_in_the_loop_and_the_recording() {
-    use bench::recording::{Attachment, EventKind, Recording, RecordingWriter};
     use daq::program::{PositionProgram, Program};
     use daq::runner::{self, Channels, RunControl, RunOptions, Safety, Speed};
     use model::experiment::Profile;
+    use recording::{Attachment, EventKind, Recording, RecordingWriter};
     let (rf, vr) = (rig(), twin());
     let mut emu = Emulator::bench();
     emu.board_mut(0).unwrap().inject(Fault::Supply(20.0));
@@ -485,12 +485,12 @@ fn configuration_mismatch_is_a_trip_in_the_loop_and_the_recording() {
     };
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("mismatch.mcap");
-    let meta = bench::recording::RunMetadata {
+    let meta = recording::RunMetadata {
         operator: "t".into(),
-        started_utc: bench::recording::rfc3339_from_unix_ns(0),
+        started_utc: recording::rfc3339_from_unix_ns(0),
         host: "t".into(),
-        software: bench::recording::Software { name: "daq".into(), version: "0".into(), git: "-".into() },
-        backend: bench::recording::Backend::Sim,
+        software: recording::Software { name: "daq".into(), version: "0".into(), git: "-".into() },
+        backend: recording::Backend::Sim,
         seed: Some(1),
         experiment: "mismatch".into(),
         rig: "ufsc-deha".into(),

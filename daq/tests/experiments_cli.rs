@@ -6,8 +6,8 @@
 
 mod common;
 
-use bench::recording::{Event, EventKind, Recording};
 use common::{daq, ufsc};
+use recording::{Event, EventKind, Recording};
 use std::path::{Path, PathBuf};
 
 /// Runs experiment text `exp` into `dir/name.mcap`; returns the file and stderr.

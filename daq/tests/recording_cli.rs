@@ -4,9 +4,9 @@
 mod common;
 
 use assert_cmd::Command;
-use bench::recording::{synthetic, Recording, RecordingWriter};
 use common::daq;
 use predicates::prelude::*;
+use recording::{synthetic, Recording, RecordingWriter};
 use std::path::Path;
 
 /// `daq export <input> --format <fmt> --out <out>`.

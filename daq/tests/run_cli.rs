@@ -3,9 +3,9 @@
 mod common;
 
 use assert_cmd::Command;
-use bench::recording::{EventKind, Recording};
 use common::{daq, ufsc};
 use predicates::str::contains;
+use recording::{EventKind, Recording};
 use std::path::{Path, PathBuf};
 
 const SHORT: &str = r#"
@@ -148,7 +148,7 @@ fn low_pressure_limit_trips_to_safe_state_and_exits_1() {
     let mode = rec.command.text("mode").unwrap();
     assert_eq!(mode.get(k), Some("safe"));
     assert_eq!(mode.get(n - 1), Some("safe"));
-    for v in bench::recording::VALVES {
+    for v in recording::VALVES {
         assert!(rec.command.require(v).unwrap()[k..].iter().all(|&c| c == 0.0), "{v}");
     }
 }

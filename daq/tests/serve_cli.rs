@@ -3,8 +3,8 @@
 
 mod common;
 
-use bench::recording::{EventKind, Recording};
 use common::{daq, ufsc};
+use recording::{EventKind, Recording};
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};

@@ -57,7 +57,7 @@ pub fn compare(
     eha: &Path,
     sha: &Path,
 ) -> Result<(String, Vec<Compared>)> {
-    let exp = bench::experiment::load(experiment).map_err(|e| DesignError::argument("--experiment", e.to_string()))?;
+    let exp = config::experiment::load(experiment).map_err(|e| DesignError::argument("--experiment", e.to_string()))?;
     let pos = exp.position().ok_or_else(|| {
         DesignError::argument("--experiment", format!("{}: a position experiment is needed", experiment.display()))
     })?;
@@ -66,7 +66,7 @@ pub fn compare(
     for &a in actuators {
         let run = match a {
             "deha" => {
-                let rf = bench::rigfile::load(deha)?;
+                let rf = config::rigfile::load(deha)?;
                 let rig = pos.rig(&rf.rig);
                 let cfg = pos.config(&rig);
                 let base = run_closed_loop(&rig, &cfg).map_err(|e| fail(a, e))?;
@@ -77,7 +77,7 @@ pub fn compare(
                 run
             }
             "eha" => {
-                let mut r = bench::rigfile::comparison::load_eha(eha)?;
+                let mut r = config::rigfile::comparison::load_eha(eha)?;
                 if let Some(s2) = pos.friction_sigma2 {
                     r.friction.positive.sigma2 = s2;
                     r.friction.negative.sigma2 = s2;
@@ -85,7 +85,7 @@ pub fn compare(
                 run_eha(&r, &config(pos), true).map_err(|e| fail(a, e))?
             }
             _ => {
-                let mut r = bench::rigfile::comparison::load_sha(sha)?;
+                let mut r = config::rigfile::comparison::load_sha(sha)?;
                 if let Some(s2) = pos.friction_sigma2 {
                     r.friction.positive.sigma2 = s2;
                     r.friction.negative.sigma2 = s2;
@@ -100,7 +100,7 @@ pub fn compare(
     Ok((exp.name.clone(), out))
 }
 
-fn config(pos: &bench::experiment::PositionExperiment) -> ClosedLoopConfig {
+fn config(pos: &config::experiment::PositionExperiment) -> ClosedLoopConfig {
     ClosedLoopConfig {
         reference: pos.reference.clone(),
         load: pos.load.clone(),

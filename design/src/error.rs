@@ -3,7 +3,7 @@
 //! bench; the binary prints one paragraph and exits 2 for bad input, 1 for a failed
 //! run (verification, writing outputs).
 
-use bench::rigfile::RigError;
+use config::rigfile::RigError;
 use std::path::PathBuf;
 
 /// Why a design could not be made or reported.

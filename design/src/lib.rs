@@ -207,7 +207,7 @@ pub fn parse_load_range(s: &str) -> Result<Vec<f64>> {
     }
     let mut v = [0.0; 3];
     for (x, p) in v.iter_mut().zip(&parts) {
-        *x = bench::units::parse_as(p.trim(), bench::units::Kind::Force).map_err(|e| bad(e.to_string()))?;
+        *x = config::units::parse_as(p.trim(), config::units::Kind::Force).map_err(|e| bad(e.to_string()))?;
     }
     let [from, to, step] = v;
     if !(step > 0.0 && to >= from && from >= 0.0) {

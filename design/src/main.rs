@@ -184,7 +184,7 @@ fn size(
         }
     }
     if verify {
-        let rf = bench::rigfile::load(template)?;
+        let rf = config::rigfile::load(template)?;
         let v = design::verify::verify(&s, &rf.rig)?;
         eprint!("{}", design::verify::text(&v));
     }
@@ -202,10 +202,10 @@ fn pumps(
     plot: &Option<PathBuf>,
     search: SearchArgs,
 ) -> Result<()> {
-    let rf = bench::rigfile::load(rig)?;
+    let rf = config::rigfile::load(rig)?;
     let n = match speed {
         None => rf.rig.pump.speed,
-        Some(s) => bench::units::parse_as(s, bench::units::Kind::RotationalSpeed)
+        Some(s) => config::units::parse_as(s, config::units::Kind::RotationalSpeed)
             .ok()
             .filter(|n| *n > 0.0)
             .ok_or_else(|| {

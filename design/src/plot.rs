@@ -4,12 +4,12 @@
 //! load; for `design compare`, the three actuators ([`compare_plots`]). PNG; every
 //! panel has a title, axis labels with units and its legend in a strip of its own
 //! above the plotting area, never over the data. Text uses the
-//! font embedded in the binary ([`bench::plot_font`]), as the other tools do.
+//! font embedded in the binary ([`figure::font`]), as the other tools do.
 
 use crate::error::{DesignError, Result};
 use crate::report::Report;
 use crate::SweepPoint;
-use bench::plot_font::{self, FAMILY};
+use figure::font::{self as plot_font, FAMILY};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -64,7 +64,7 @@ fn color(k: usize) -> RGBColor {
 
 /// (lo, hi) of the finite values, padded by 6 %; (0, 1) when there are none.
 fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
-    bench::plot_axis::padded_range(vals, 0.06, 1e-9)
+    figure::axis::padded_range(vals, 0.06, 1e-9)
 }
 
 type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;

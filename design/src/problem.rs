@@ -247,6 +247,6 @@ mod tests {
         let r = a.rounded();
         assert_eq!(r.areas[0], "12.346e-4".parse::<f64>().unwrap());
         assert_eq!(r.displacements[0], "1.235e-6".parse::<f64>().unwrap());
-        assert_eq!(bench::units::parse_as("12.346 cm^2", bench::units::Kind::Area).unwrap(), r.areas[0]);
+        assert_eq!(config::units::parse_as("12.346 cm^2", config::units::Kind::Area).unwrap(), r.areas[0]);
     }
 }

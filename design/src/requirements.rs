@@ -1,7 +1,7 @@
 //! Requirements files (MODEL.md §9): what an actuator must do, in the rig-file style —
 //! unit strings or bare SI numbers, unknown keys are errors, every error names the
 //! file, the line and the key. Read with the bench's own rig-file reader
-//! ([`bench::rigfile::reader`]), so the rules cannot drift apart.
+//! ([`config::rigfile::reader`]), so the rules cannot drift apart.
 //!
 //! ```toml
 //! name = "case-study"
@@ -19,9 +19,9 @@
 
 use crate::error::Result;
 use crate::target::TargetSpec;
-use bench::rigfile::reader::{quantity_value, Rule, Section, Source};
-use bench::rigfile::{Location, RigError};
-use bench::units::Kind;
+use config::rigfile::reader::{quantity_value, Rule, Section, Source};
+use config::rigfile::{Location, RigError};
+use config::units::Kind;
 use model::velocity_set::velocity_count;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};

@@ -9,7 +9,7 @@
 use crate::error::{DesignError, Result};
 use crate::report::Report;
 use crate::Sizing;
-use bench::units::{parse_as, Kind};
+use config::units::{parse_as, Kind};
 use model::velocity_set::VelocitySet;
 use std::path::Path;
 use toml_edit::{DocumentMut, Item, Table, Value};
@@ -147,7 +147,7 @@ pub fn write(s: &Sizing, report: &Report, template: &Path, out: &Path) -> Result
         message: format!("cannot read the template rig: {e}"),
     })?;
     let (new_text, changes) = render(s, &text, template)?;
-    let rf = bench::rigfile::parse(&new_text, out).map_err(|e| DesignError::Output {
+    let rf = config::rigfile::parse(&new_text, out).map_err(|e| DesignError::Output {
         file: out.to_path_buf(),
         message: format!("the designed rig would not be valid, nothing written: {e}"),
     })?;

@@ -4,9 +4,9 @@
 
 use crate::error::{DesignError, Result};
 use crate::requirements::VELOCITIES;
-use bench::rigfile::reader::{quantity_value, Rule, Section, Source};
-use bench::rigfile::RigError;
-use bench::units::Kind;
+use config::rigfile::reader::{quantity_value, Rule, Section, Source};
+use config::rigfile::RigError;
+use config::units::Kind;
 use std::path::{Path, PathBuf};
 
 /// Exponent of the `nonlinear` target unless the requirements give one.

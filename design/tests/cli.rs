@@ -114,7 +114,7 @@ fn written_rig_lists_exactly_the_promised_velocities() {
         plots.to_str().unwrap(),
     ]);
     assert!(text.contains("cylinder.A_A: \"15.44 cm^2\" -> \"12.863 cm^2\""), "{text}");
-    let rf = bench::rigfile::load(&out).expect("daq rig check accepts it");
+    let rf = config::rigfile::load(&out).expect("daq rig check accepts it");
     let set = model::velocity_set::VelocitySet::from_rig(&rf.rig);
     // serde_json's default float parser is not correctly rounded: read the printed
     // (shortest round-trip) numbers with Rust's own parser, as Python's json would.

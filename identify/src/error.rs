@@ -9,10 +9,10 @@ use std::path::PathBuf;
 pub enum IdentifyError {
     /// The recording could not be read or lacks a topic, field or channel.
     #[error(transparent)]
-    Recording(#[from] bench::recording::RecordingError),
+    Recording(#[from] recording::RecordingError),
     /// The rig file (given with `--rig` or attached to the recording) is invalid.
     #[error(transparent)]
-    Rig(#[from] bench::rigfile::RigError),
+    Rig(#[from] config::rigfile::RigError),
     /// The input is readable but does not hold what the experiment needs (no phases
     /// of this experiment, a missing channel, a window with the rod at a stop, ...).
     #[error("{}: {field}: {detail}", file.display())]

@@ -4,8 +4,8 @@
 //! windows of one experiment with the channels they need, checked for finiteness.
 
 use crate::error::{IdentifyError, Result};
-use bench::recording::{Phase, Recording, Table};
-use bench::rigfile::RigFile;
+use config::rigfile::RigFile;
+use recording::{Phase, Recording, Table};
 use std::path::{Path, PathBuf};
 
 /// A recording together with the rig file that supplies areas, geometry and fluid.
@@ -25,7 +25,7 @@ impl Dataset {
     pub fn open(path: &Path, rig: Option<&Path>) -> Result<Dataset> {
         let rec = Recording::open(path)?;
         let (rig, rig_source) = match rig {
-            Some(r) => (bench::rigfile::load(r)?, r.display().to_string()),
+            Some(r) => (config::rigfile::load(r)?, r.display().to_string()),
             None => {
                 let att = rec.attachment("rig.toml").ok_or_else(|| {
                     IdentifyError::input(
@@ -37,7 +37,7 @@ impl Dataset {
                 })?;
                 let text = String::from_utf8_lossy(&att.data).into_owned();
                 let name = PathBuf::from(format!("{}#rig.toml", path.display()));
-                (bench::rigfile::parse(&text, &name)?, name.display().to_string())
+                (config::rigfile::parse(&text, &name)?, name.display().to_string())
             }
         };
         Ok(Dataset { rec, rig, rig_source })

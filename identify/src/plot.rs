@@ -16,13 +16,13 @@
 //! lines: plotters joins the segments of a wide polyline with mitres, which shoot
 //! far outside the plot at the sharp corners of a step response.
 //!
-//! Text is drawn with the font embedded in the binary ([`bench::plot_font`]): plotters
+//! Text is drawn with the font embedded in the binary ([`figure::font`]): plotters
 //! panics on text when no font backend is available, and the lab's machines and CI
 //! have no guaranteed system fonts.
 
 use crate::error::{IdentifyError, Result};
-use bench::plot_axis::{fixed_label, padded_range, tick_decimals};
-use bench::plot_font::{self, FAMILY};
+use figure::axis::{fixed_label, padded_range, tick_decimals};
+use figure::font::{self as plot_font, FAMILY};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -745,7 +745,7 @@ fn edge_panel(root: &Area<'_>, cell: &Area<'_>, g: &EdgeGrid<'_>, p: &EdgePanel)
 #[cfg(test)]
 mod tests {
     use super::*;
-    use bench::plot_axis::tick_step;
+    use figure::axis::tick_step;
 
     fn series(label: &str) -> Series {
         Series {

@@ -148,7 +148,7 @@ impl RigEdit {
     /// Validates the edited file as a rig file and writes it back. Returns the changes.
     pub fn save(self) -> Result<Vec<Change>> {
         let text = self.doc.to_string();
-        bench::rigfile::parse(&text, &self.path).map_err(|e| IdentifyError::Output {
+        config::rigfile::parse(&text, &self.path).map_err(|e| IdentifyError::Output {
             file: self.path.clone(),
             detail: format!("the updated rig file would not be valid, nothing written: {e}"),
         })?;

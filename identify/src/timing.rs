@@ -120,7 +120,7 @@ pub struct Report {
     /// What is known about the bench for the write-back (set by the caller).
     pub bench: BenchKnown,
     /// Rig file constants used by the write-back (fluid, valve geometry, sensor).
-    pub(crate) rig: bench::rigfile::RigFile,
+    pub(crate) rig: config::rigfile::RigFile,
 }
 
 /// Sub-sample time where the sampled signal crosses `level` between samples `i` and

@@ -26,7 +26,7 @@ fn identify(kind: &str, file: &str) -> Value {
 }
 
 fn truth() -> model::Rig {
-    bench::virtual_rig::load(&root().join("rigs/virtual/ufsc-deha.toml")).unwrap().truth.rig
+    config::virtual_rig::load(&root().join("rigs/virtual/ufsc-deha.toml")).unwrap().truth.rig
 }
 
 fn within(name: &str, got: f64, want: f64, rel: f64) {

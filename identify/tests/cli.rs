@@ -60,7 +60,7 @@ fn friction_json_plot_and_write_rig() {
     assert!(text.contains("# LuGre friction, one set per direction of motion."), "comments kept");
     assert!(!text.contains("F_S = \"798.96 N\""), "positive F_S replaced");
     // The written rig is valid and holds the fitted value.
-    let rf = bench::rigfile::load(&rig).unwrap();
+    let rf = config::rigfile::load(&rig).unwrap();
     assert!((rf.rig.friction.positive.f_s - fs).abs() < 0.01);
     assert_eq!(rf.rig.cylinder.areas, model::rig::reference::ufsc().cylinder.areas, "other keys untouched");
 }
@@ -210,7 +210,7 @@ fn flow_leakage_and_timing_json() {
     let d = j["pumps"]["1"]["D"].as_f64().unwrap();
     assert!((d / 2.5e-6 - 1.0).abs() < 0.01, "{d}");
     assert_eq!(j["pumps"]["1"]["eta_v"].as_array().unwrap().len(), LEAK_PRESSURES.len());
-    let rf = bench::rigfile::load(&rig).unwrap();
+    let rf = config::rigfile::load(&rig).unwrap();
     assert!(
         matches!(rf.rig.pump.pumps[0].leakage, model::rig::PumpLeakage::Table(ref t) if t.len() == LEAK_PRESSURES.len())
     );

@@ -123,11 +123,11 @@ fn one_direction_missing_and_end_stop_windows_are_reported() {
     let mut open = false;
     for e in t2.events.drain(..) {
         match e.1.kind {
-            bench::recording::EventKind::PhaseStart => {
+            recording::EventKind::PhaseStart => {
                 open = true;
                 fixed.push(e);
             }
-            bench::recording::EventKind::PhaseEnd if open => {
+            recording::EventKind::PhaseEnd if open => {
                 open = false;
                 fixed.push(e);
             }

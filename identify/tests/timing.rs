@@ -76,7 +76,7 @@ fn write_back_matches_the_measured_crossing_times() {
     std::fs::write(&rig, rig_text().replace("virtual_twin = \"virtual/ufsc-deha.toml\"", "")).unwrap();
     let changes = r.write_rig(&rig).unwrap();
     assert_eq!(changes.len(), 12, "{changes:?}");
-    let rf = bench::rigfile::load(&rig).unwrap();
+    let rf = config::rigfile::load(&rig).unwrap();
     let tau = 1e-3;
     for v in VALVES {
         let st = r.valves[v.name()].stats();
@@ -129,7 +129,7 @@ fn write_back_with_the_bench_volume_recovers_delay_and_omega() {
     let rig = dir.path().join("rig.toml");
     std::fs::write(&rig, rig_text().replace("virtual_twin = \"virtual/ufsc-deha.toml\"", "")).unwrap();
     r.write_rig(&rig).unwrap();
-    let rf = bench::rigfile::load(&rig).unwrap();
+    let rf = config::rigfile::load(&rig).unwrap();
     for v in VALVES {
         let (got, want) = (rf.rig.valve(v), truth.valve(v));
         let rel = |a: f64, b: f64| (a - b) / b;

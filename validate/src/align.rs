@@ -10,7 +10,7 @@
 //! naming the file, topic and field.
 
 use crate::{Mode, ValidateError, SIGNALS};
-use bench::recording::{Recording, Table, VALVES};
+use recording::{Recording, Table, VALVES};
 use std::path::PathBuf;
 
 /// Where a replay input came from (reported, because a fallback changes what the

@@ -12,7 +12,7 @@
 use crate::align::Aligned;
 use crate::replay::Simulated;
 use crate::{Mode, ValidateError, SIGNALS};
-use bench::recording::{
+use recording::{
     self as rec, Attachment, Command, Controller, RecordingWriter, RunMetadata, Sensors, Setpoint, Software,
 };
 use std::path::Path;

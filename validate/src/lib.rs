@@ -32,8 +32,8 @@ pub mod simulate;
 pub mod thresholds;
 pub mod tube;
 
-use bench::recording::{Recording, RecordingError};
-use bench::rigfile::RigFile;
+use config::rigfile::RigFile;
+use recording::{Recording, RecordingError};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -138,9 +138,9 @@ pub struct FileValidation {
     /// The simulated run.
     pub sim: replay::Simulated,
     /// The recording's metadata (carried into an export).
-    pub metadata: bench::recording::RunMetadata,
+    pub metadata: recording::RunMetadata,
     /// The recording's `experiment.toml` (carried into an export).
-    pub experiment: Option<bench::recording::Attachment>,
+    pub experiment: Option<recording::Attachment>,
 }
 
 /// Reads, replays and scores one recording against a rig file. `progress` is called

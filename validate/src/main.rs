@@ -8,8 +8,8 @@
 //! or a replay failed; 2: bad input (file, argument, rig or thresholds file), with a
 //! message naming the file and the field.
 
-use bench::rigfile::RigFile;
 use clap::Parser;
+use config::rigfile::RigFile;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -162,7 +162,7 @@ fn human(r: &FileResult) -> String {
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    let rig = match bench::rigfile::load(&args.rig) {
+    let rig = match config::rigfile::load(&args.rig) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("validate: {e}");

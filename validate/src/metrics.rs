@@ -19,11 +19,11 @@ use crate::align::Aligned;
 use crate::replay::{Setup, Simulated};
 use crate::tube::{self, Tube};
 use crate::{Mode, Options, ValidateError, SIGNALS};
-use bench::recording::VALVES;
 use model::energy::Energy;
 use model::experiment::{Profile, Segment};
 use model::rig::PumpSuction;
 use model::Rig;
+use recording::VALVES;
 use serde::ser::SerializeMap;
 use serde::{Serialize, Serializer};
 

@@ -20,15 +20,15 @@
 
 use crate::align::{Aligned, Source};
 use crate::{Mode, ValidateError, SIGNALS};
-use bench::experiment::PositionExperiment;
-use bench::recording::Recording;
-use bench::rigfile::RigFile;
+use config::experiment::PositionExperiment;
+use config::rigfile::RigFile;
 use model::circuits::DehaBench;
 use model::controller::{Controller, ControllerOutput};
 use model::energy::Energy;
 use model::rig::ControllerParams;
 use model::solver::{SolverError, SolverOptions, SolverStats};
 use model::Rig;
+use recording::Recording;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -68,7 +68,7 @@ impl Setup {
                 let name = PathBuf::from(format!("{}#experiment.toml", rec.path.display()));
                 let parsed = std::str::from_utf8(&a.data)
                     .map_err(|e| format!("not UTF-8 text: {e}"))
-                    .and_then(|text| bench::experiment::parse(text, &name).map_err(|e| e.to_string()));
+                    .and_then(|text| config::experiment::parse(text, &name).map_err(|e| e.to_string()));
                 match parsed {
                     Ok(exp) => {
                         experiment = Some(exp.name.clone());
@@ -318,13 +318,13 @@ mod tests {
     use crate::simulate::{model_recording, Variant, SHORT_EXPERIMENT};
     use crate::thresholds::Thresholds;
     use crate::{validate_file, Mode, Options};
-    use bench::rigfile::RigFile;
+    use config::rigfile::RigFile;
     use std::path::{Path, PathBuf};
     use std::sync::OnceLock;
 
     fn rig() -> RigFile {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-        bench::rigfile::load(&root.join("rigs/ufsc-deha.toml")).unwrap()
+        config::rigfile::load(&root.join("rigs/ufsc-deha.toml")).unwrap()
     }
 
     /// A noise-free recording of the short experiment, made by the model's own

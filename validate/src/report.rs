@@ -3,14 +3,14 @@
 //! on top, the error model − bench below, with axis labels and units.
 //!
 //! Plots are drawn with plotters' bitmap backend. Text uses the font embedded in the
-//! binary ([`bench::plot_font`]), so labels render on machines without system fonts
+//! binary ([`figure::font`]), so labels render on machines without system fonts
 //! (CI containers). Units appear only
 //! here: mm, bar, s.
 
 use crate::metrics::FileResult;
 use crate::{FileValidation, ValidateError};
-use bench::plot_axis::{fixed_label, tick_decimals};
-use bench::plot_font::{self, FAMILY};
+use figure::axis::{fixed_label, tick_decimals};
+use figure::font::{self as plot_font, FAMILY};
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::fmt::Write as _;

@@ -8,10 +8,10 @@
 //! member can make one to check a rig file or a model change without the daemon.
 
 use crate::{ValidateError, SIGNALS};
-use bench::recording::{
+use config::rigfile::RigFile;
+use recording::{
     self as rec, Attachment, Command, Controller, RecordingWriter, RunMetadata, Sensors, Setpoint, Software,
 };
-use bench::rigfile::RigFile;
 use std::path::Path;
 
 /// What to leave out or change in a generated recording (to make bad input on
@@ -34,7 +34,7 @@ pub fn model_recording(
     variant: &Variant,
 ) -> Result<(), ValidateError> {
     let exp_path = Path::new("experiment.toml");
-    let exp = bench::experiment::parse(experiment_text, exp_path)
+    let exp = config::experiment::parse(experiment_text, exp_path)
         .map_err(|e| ValidateError::input(exp_path, "experiment", e.to_string()))?;
     let pos = exp.position().ok_or_else(|| ValidateError::input(exp_path, "kind", "expected a position experiment"))?;
     let r = pos.rig(&rig.rig);

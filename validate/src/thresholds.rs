@@ -41,12 +41,12 @@
 use crate::metrics::{FileResult, Violation};
 use crate::tube::Tube;
 use crate::SIGNALS;
-use bench::units::{self, Kind};
+use config::units::{self, Kind};
 use std::path::{Path, PathBuf};
 use toml_edit::{Item, TableLike, Value};
 
 /// An error in a thresholds file (`file:line: key k: message`).
-pub type ThresholdError = bench::file_error::KeyError;
+pub type ThresholdError = config::file_error::KeyError;
 
 /// Limits of one signal (SI; fit in %).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -161,7 +161,7 @@ fn signal_unit(name: &str) -> (Kind, Unit) {
 
 struct Src<'a> {
     path: &'a Path,
-    lines: bench::file_error::LineIndex,
+    lines: config::file_error::LineIndex,
 }
 
 impl Src<'_> {
@@ -275,7 +275,7 @@ impl Thresholds {
 
     /// Parses a thresholds file's text (`path` for messages).
     pub fn parse(text: &str, path: &Path) -> Result<Thresholds, ThresholdError> {
-        let src = Src { path, lines: bench::file_error::LineIndex::new(text) };
+        let src = Src { path, lines: config::file_error::LineIndex::new(text) };
         let doc = toml_edit::Document::parse(text)
             .map_err(|e| src.err(e.span(), "", format!("not valid TOML: {}", e.message().trim())))?;
         let mut t = Thresholds { file: Some(path.to_path_buf()), ..Thresholds::default() };

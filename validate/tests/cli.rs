@@ -28,7 +28,7 @@ fn data() -> &'static Data {
     static D: OnceLock<Data> = OnceLock::new();
     D.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap();
-        let rig = bench::rigfile::load(&rig_path()).unwrap();
+        let rig = config::rigfile::load(&rig_path()).unwrap();
         let good = dir.path().join("good.mcap");
         model_recording(&good, &rig, SHORT_EXPERIMENT, &Variant::default()).unwrap();
         let no_x = dir.path().join("no-x.mcap");
@@ -186,7 +186,7 @@ fn nan_in_a_recording_is_bad_input_naming_the_field() {
         .compression_threads(0)
         .create(std::io::BufWriter::new(std::fs::File::create(&p).unwrap()))
         .unwrap();
-    let run = bench::recording::synthetic::run(1.0, start, 1);
+    let run = recording::synthetic::run(1.0, start, 1);
     w.write_metadata(&mcap::records::Metadata { name: "run".into(), metadata: run.metadata.to_map() }).unwrap();
     let sid = w.add_schema("deha.Sensors", "jsonschema", b"{\"type\":\"object\"}").unwrap();
     let ch = w.add_channel(sid, "/bench/sensors", "json", &BTreeMap::new()).unwrap();
@@ -267,8 +267,8 @@ fn report_and_export_are_written_and_the_export_is_a_valid_recording() {
     let png = std::fs::read(rep.join("good-x.png")).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     assert!(png.len() > 10_000, "{} bytes", png.len());
-    let r = bench::recording::Recording::open(&sim).unwrap();
-    let orig = bench::recording::Recording::open(&d.good).unwrap();
+    let r = recording::Recording::open(&sim).unwrap();
+    let orig = recording::Recording::open(&d.good).unwrap();
     assert_eq!(r.sensors.len(), orig.sensors.len());
     let (xs, xo) = (r.sensors.require("x").unwrap(), orig.sensors.require("x").unwrap());
     let rms = (xs.iter().zip(xo).map(|(a, b)| (a - b) * (a - b)).sum::<f64>() / xs.len() as f64).sqrt();

@@ -6,7 +6,7 @@
 //! never as a number. A 0–10 V input cannot tell a broken wire from `min`; only a
 //! non-finite reading or one outside −0.5..10.5 V is a fault there.
 
-use bench::rigfile::{SensorSpec, Signal};
+use config::rigfile::{SensorSpec, Signal};
 
 /// A raw value that is not a measurement.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
@@ -144,7 +144,7 @@ impl ScanCalibration {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use bench::units::Kind;
+    use config::units::Kind;
 
     #[test]
     fn values_are_rounded_just_below_the_16_bit_step() {

@@ -22,13 +22,13 @@
 
 use super::sim::SimBackend;
 use super::{Backend, BackendError, Capabilities, Health, Scan};
-use bench::rigfile::BoosterSpec;
 use booster::bus::{socket_pair, CanSocket};
 use booster::emulator::Emulator;
 use booster::protocol::{
     self, encode_control, BoardState, Command, Config, ConfigRangeError, ControlOp, Message, Status, BOARDS, VALVES,
 };
 use booster::{BusError, CanBus, Frame};
+use config::rigfile::BoosterSpec;
 use std::time::{Duration, Instant};
 
 /// Ticks without a status frame from a board before it counts as silent (five status

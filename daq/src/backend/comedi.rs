@@ -10,8 +10,8 @@
 //! never a plausible number).
 
 use super::analog::{AnalogInput, ScanInfo};
-use bench::rigfile::HardwareMap;
 use comedi_sys::{cr_pack, Converter, Device};
+use config::rigfile::HardwareMap;
 use std::path::PathBuf;
 
 /// The card refused something (open, subdevice, range, command).
@@ -201,8 +201,9 @@ mod tests {
 
     #[test]
     fn a_missing_card_is_an_error() {
-        let rf = bench::rigfile::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../rigs/ufsc-deha.toml"))
-            .unwrap();
+        let rf =
+            config::rigfile::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../rigs/ufsc-deha.toml"))
+                .unwrap();
         let mut hw = rf.hardware.unwrap();
         hw.comedi_device = PathBuf::from("/nonexistent/comedi0");
         let e = ComediInput::open(&hw, 1e-3).err().unwrap().to_string();

@@ -10,7 +10,7 @@
 //!   overrun and trips after the rig's `overrun_limit` in a row) and the health is
 //!   [`Health::Degraded`]; a buffer overflow fails the backend.
 //! - Raw values: the card measures volts; the rig's channel map
-//!   ([`bench::rigfile::HardwareMap`]) turns them into the scan's raw values (mA across a
+//!   ([`config::rigfile::HardwareMap`]) turns them into the scan's raw values (mA across a
 //!   shunt, V directly, trimmed), and [`scan_calibration`] into SI with the rig's
 //!   `[[sensors]]`, so a broken 4–20 mA loop (0 V across its shunt) is a wire-break
 //!   fault in the calibration layer and trips the bench.
@@ -25,10 +25,10 @@ pub use super::analog::{AnalogInput, ScanInfo};
 use super::calibration::{NoSignal, ScanCalibration};
 use super::can::{BoosterClient, BoosterSettings, CanError, START_TIMEOUT};
 use super::{Backend, BackendError, Capabilities, Health, Scan};
-use bench::rigfile::{HardwareMap, RigFile};
 use booster::bus::CanSocket;
 use booster::protocol::VALVES;
 use booster::CanBus;
+use config::rigfile::{HardwareMap, RigFile};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -292,7 +292,7 @@ mod tests {
     use std::path::Path;
 
     fn ufsc() -> RigFile {
-        bench::rigfile::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../rigs/ufsc-deha.toml")).unwrap()
+        config::rigfile::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../rigs/ufsc-deha.toml")).unwrap()
     }
 
     /// Scripted card: each scan returns the next row (the last repeats).

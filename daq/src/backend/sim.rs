@@ -13,8 +13,8 @@
 //! only raw values and unchanged [`Health`], as they would on the real bench.
 
 use super::{Apparatus, Backend, BackendError, Capabilities, Configuration, Family, Health, Plant, Scan};
-use bench::rigfile::Signal;
-use bench::virtual_rig::{SensorModel, VirtualRig};
+use config::rigfile::Signal;
+use config::virtual_rig::{SensorModel, VirtualRig};
 use model::circuits::deha::DehaState;
 use model::circuits::flow_bench::{FlowBench, FlowBenchSetup};
 use model::circuits::friction_bench::{FrictionBench, FrictionBenchSetup};
@@ -587,7 +587,7 @@ mod tests {
         static VR: OnceLock<VirtualRig> = OnceLock::new();
         VR.get_or_init(|| {
             let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../rigs/virtual/ufsc-deha.toml");
-            bench::virtual_rig::load(&p).unwrap()
+            config::virtual_rig::load(&p).unwrap()
         })
     }
 

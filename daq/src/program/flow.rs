@@ -6,9 +6,9 @@
 use super::timeline::{Step, TimelineProgram};
 use crate::backend::Configuration;
 use crate::data;
-use bench::experiment::FlowCoefficientExperiment;
-use bench::recording as rec;
+use config::experiment::FlowCoefficientExperiment;
 use model::Valve;
+use recording as rec;
 
 /// Valve commands holding `v` open (normally-open pump valves: de-energised).
 pub(crate) fn held_open(v: Valve) -> [bool; 11] {

@@ -9,10 +9,10 @@
 use super::{phase_end, phase_start, Clock, HeldChannel, Output, Program};
 use crate::backend::Configuration;
 use crate::data;
-use bench::experiment::FrictionMapExperiment;
-use bench::recording as rec;
+use config::experiment::FrictionMapExperiment;
 use model::rig::Chamber;
 use model::Rig;
+use recording as rec;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Step {

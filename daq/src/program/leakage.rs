@@ -6,9 +6,9 @@
 use super::timeline::{Step, TimelineProgram};
 use crate::backend::Configuration;
 use crate::data;
-use bench::experiment::PumpLeakageExperiment;
-use bench::recording as rec;
+use config::experiment::PumpLeakageExperiment;
 use model::{Rig, Valve};
+use recording as rec;
 
 /// The sequence; speed and nominal displacement from the documented rig.
 pub fn pump_leakage(s: &PumpLeakageExperiment, rig: &Rig) -> TimelineProgram {

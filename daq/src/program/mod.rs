@@ -6,7 +6,7 @@
 //! (FORMAT.md). The loop enforces safety whatever a program asks for.
 
 use crate::backend::{Apparatus, Configuration};
-use bench::recording::{self as rec, EventKind};
+use recording::{self as rec, EventKind};
 
 mod flow;
 mod friction;

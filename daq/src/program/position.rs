@@ -3,9 +3,9 @@
 
 use super::{HeldChannel, Output, Program};
 use crate::backend::Configuration;
-use bench::recording as rec;
 use model::controller::Controller;
 use model::experiment::Profile;
+use recording as rec;
 
 /// The position experiment.
 pub struct PositionProgram {

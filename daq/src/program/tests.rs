@@ -27,7 +27,7 @@ fn timeline_steps_last_their_ticks_and_windows_pair_up() {
         tl.tick(k as f64 * 1e-3, &mut out);
         seen.push((out.commands[0], out.events.iter().map(|e| e.kind).collect::<Vec<_>>(), out.done));
     }
-    use bench::recording::EventKind::*;
+    use recording::EventKind::*;
     assert_eq!(seen[0], (true, vec![], false));
     assert_eq!(seen[2], (true, vec![], false));
     assert_eq!(seen[3], (false, vec![PhaseStart], false));
@@ -37,7 +37,7 @@ fn timeline_steps_last_their_ticks_and_windows_pair_up() {
 
 #[test]
 fn flow_sequence_opens_the_valve_before_the_flow_and_marks_every_step() {
-    let s = bench::experiment::FlowCoefficientExperiment {
+    let s = config::experiment::FlowCoefficientExperiment {
         valves: vec![model::Valve::PA, model::Valve::P2],
         directions: vec![true, false],
         flows: vec![1e-4, 2e-4],
@@ -50,12 +50,10 @@ fn flow_sequence_opens_the_valve_before_the_flow_and_marks_every_step() {
     assert!(outs.last().unwrap().done);
     let starts: usize = outs
         .iter()
-        .map(|o| {
-            o.events.iter().filter(|e| e.name == "flow" && e.kind == bench::recording::EventKind::PhaseStart).count()
-        })
+        .map(|o| o.events.iter().filter(|e| e.name == "flow" && e.kind == recording::EventKind::PhaseStart).count())
         .sum();
     let ends: usize =
-        outs.iter().map(|o| o.events.iter().filter(|e| e.kind == bench::recording::EventKind::PhaseEnd).count()).sum();
+        outs.iter().map(|o| o.events.iter().filter(|e| e.kind == recording::EventKind::PhaseEnd).count()).sum();
     assert_eq!((starts, ends), (8, 8));
     // Whenever there is flow, the valve under test is held open; V_PA energised,
     // the normally-open 1V2 de-energised.

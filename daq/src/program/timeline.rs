@@ -5,7 +5,7 @@
 
 use super::Output;
 use crate::backend::{Apparatus, Configuration};
-use bench::recording as rec;
+use recording as rec;
 use serde_json::{Map, Value};
 
 /// One step of a timeline.

@@ -7,9 +7,9 @@
 use super::timeline::{Step, TimelineProgram};
 use crate::backend::Configuration;
 use crate::data;
-use bench::experiment::ValveTimingExperiment;
-use bench::recording as rec;
+use config::experiment::ValveTimingExperiment;
 use model::Valve;
+use recording as rec;
 
 /// The sequence.
 pub fn valve_timing(s: &ValveTimingExperiment) -> TimelineProgram {

@@ -8,10 +8,10 @@
 use super::{phase_end, phase_start, Clock, HeldChannel, Output, Program};
 use crate::backend::Configuration;
 use crate::data;
-use bench::experiment::VelocityOpenLoopExperiment;
-use bench::recording as rec;
+use config::experiment::VelocityOpenLoopExperiment;
 use model::controller::Controller;
 use model::velocity_set::VelocitySet;
+use recording as rec;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Step {

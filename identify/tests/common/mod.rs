@@ -7,11 +7,11 @@
 //! file the tool reads is the documented UFSC rig.
 #![allow(dead_code)]
 
-use bench::recording::{
+use model::rig::Rig;
+use recording::{
     rfc3339_from_unix_ns, Attachment, Backend, Command, Event, EventKind, Mode, RecordingWriter, RunMetadata, Sensors,
     Setpoint, Software,
 };
-use model::rig::Rig;
 use serde_json::{Map, Value};
 use std::path::Path;
 
@@ -147,7 +147,7 @@ impl Trace {
         let att =
             [Attachment::toml("rig.toml", rig_text()), Attachment::toml("virtual-rig.toml", "this is not TOML = = [")];
         let mut w = RecordingWriter::create(path, &meta, &att, &self.channels).unwrap();
-        let push = |w: &mut RecordingWriter, m: bench::recording::Message| {
+        let push = |w: &mut RecordingWriter, m: recording::Message| {
             w.push_waiting(m);
         };
         let meas = self.measured(seed);

@@ -2,14 +2,14 @@
 //! hour-long recording, file size per hour — each with a baseline measured in the
 //! same run.
 //!
-//! `cargo bench -p bench --bench recording` (release). Environment:
+//! `cargo bench -p recording --bench recording` (release). Environment:
 //! `RECORDING_BENCH_HOURS` (default 1) length of the reader test recording,
 //! `RECORDING_BENCH_PACED_S` (default 10) length of the real-time 1 kHz run,
 //! `RECORDING_BENCH_READ=FILE` only time reading FILE (for profiling the reader;
 //! `RECORDING_BENCH_THREADS` sets the decoding threads),
 //! `RECORDING_BENCH_KEEP=FILE` keep the hour-long recording as FILE.
 
-use bench::recording::*;
+use recording::*;
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 

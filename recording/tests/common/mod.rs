@@ -22,7 +22,7 @@ pub fn python(test: &str) -> Option<PathBuf> {
     }
 }
 
-/// Path of a script in `bench/tests/python/`.
+/// Path of a script in `recording/tests/python/`.
 pub fn script(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python").join(name)
 }

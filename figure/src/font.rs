@@ -1,5 +1,5 @@
 //! The font of every plot the tools draw (`identify --plot`, `validate --report`):
-//! DejaVu Sans (Bitstream Vera licence, `bench/assets/DejaVuSans-LICENSE.txt`),
+//! DejaVu Sans (Bitstream Vera licence, `figure/assets/DejaVuSans-LICENSE.txt`),
 //! embedded in the binary and registered with plotters' `ab_glyph` renderer. Plotters
 //! panics on text when no font backend is available, and the lab's machines and CI
 //! have no guaranteed system fonts.

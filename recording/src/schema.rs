@@ -315,7 +315,7 @@ mod tests {
             assert!(v["required"].as_array().unwrap().iter().any(|r| r == "t"));
         }
         let doc = schema_document(Topic::Sensors, &["x".into(), "p_A".into()]);
-        let keys = crate::recording::json::Parser::new(doc.as_bytes()).keys_at(&["properties"]).unwrap();
+        let keys = crate::json::Parser::new(doc.as_bytes()).keys_at(&["properties"]).unwrap();
         assert_eq!(keys, vec!["seq", "t", "x", "p_A"]);
     }
 }

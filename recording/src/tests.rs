@@ -1,6 +1,6 @@
 //! Tests of the recording module: round trip, crash/truncation, bad input, writer
 //! policies (non-finite values, full queue, rotation), recovery, analysis helpers.
-//! Interoperability with Python and the SIGKILL test live in `bench/tests/`.
+//! Interoperability with Python and the SIGKILL test live in `recording/tests/`.
 
 use super::mcap_read::{decompress_chunk, op, parse_message, Records, Scanner, Step};
 use super::*;

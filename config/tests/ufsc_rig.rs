@@ -2,7 +2,7 @@
 //! assumptions of MODEL.md. The expected numbers are written here from MODEL.md, in SI,
 //! never taken from the parser, so a typo in the rig file or a unit slip fails here.
 
-use bench::rigfile::{self, Signal};
+use config::rigfile::{self, Signal};
 use model::rig::{PumpLeakage, PumpSuction, SeatValveParams, UnitDelays};
 use model::Valve;
 use std::path::PathBuf;

@@ -2,7 +2,7 @@
 """Writes a recording that follows shared/FORMAT.md with Python's `mcap` package only.
 
 It is the interoperability fixture generator: the Rust reader must read what another
-program writes from the format description alone (bench/tests/recording_python.rs).
+program writes from the format description alone (recording/tests/recording_python.rs).
 Values follow simple formulas so the Rust test can check them exactly:
 
   tick i (1 kHz):  seq = i, t = i / 1000

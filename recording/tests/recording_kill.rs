@@ -11,7 +11,7 @@
 
 mod common;
 
-use bench::recording::*;
+use recording::*;
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader, Write};
 use std::process::{Command, Stdio};

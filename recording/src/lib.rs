@@ -4,7 +4,7 @@
 //! # Writing (the 1 kHz loop)
 //!
 //! ```no_run
-//! use bench::recording::*;
+//! use recording::*;
 //! # fn main() -> Result<(), RecordingError> {
 //! let run = synthetic::run(1.0, 1_700_000_000_000_000_000, 1); // metadata, attachments, channels
 //! let mut w = RecordingWriter::create("runs/r1.mcap", &run.metadata, &run.attachments, &run.channels)?;
@@ -46,7 +46,7 @@
 //! # Reading (analysis)
 //!
 //! ```no_run
-//! use bench::recording::*;
+//! use recording::*;
 //! # fn main() -> Result<(), RecordingError> {
 //! let rec = Recording::open("runs/r1.mcap")?;
 //! let x: &[f64] = rec.sensors.require("x")?;           // plain f64 column

@@ -5,7 +5,7 @@
 
 mod common;
 
-use bench::recording::*;
+use recording::*;
 use std::collections::BTreeMap;
 use std::ffi::OsStr;
 
