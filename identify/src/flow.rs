@@ -17,6 +17,7 @@ use crate::plot::{fit_grid, Labels, Panel, Series};
 use crate::rigwrite::{sig, Change, RigEdit};
 use crate::stats::{fit_line, steady_part, wls, Steady};
 use model::rig::Valve;
+use model::Channel;
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -174,7 +175,11 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
                 ))
             }
         };
-        let w = window(&ds.rec.sensors, ph, &["p_v1", "p_v2", "q_m"])?;
+        let w = window(
+            &ds.rec.sensors,
+            ph,
+            &[Channel::ValvePort1, Channel::ValvePort2, Channel::FlowMeter].map(Channel::name),
+        )?;
         let dp: Vec<f64> = w.cols[0].iter().zip(&w.cols[1]).map(|(a, b)| if forward { a - b } else { b - a }).collect();
         let q = &w.cols[2];
         let r = match steady_part(&w.t, &[(&dp, Steady::Level), (q, Steady::Level)]) {

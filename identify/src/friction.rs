@@ -17,6 +17,7 @@ use crate::input::{label, window, Dataset};
 use crate::plot::{fit_plot, Labels, Series};
 use crate::rigwrite::{quantity, Change, RigEdit};
 use crate::stats::{fit_line, steady_part, Steady};
+use model::Channel;
 use serde_json::{json, Value};
 use std::path::Path;
 
@@ -159,7 +160,12 @@ pub fn points(ds: &Dataset, warnings: &mut Vec<String>) -> Result<Vec<Point>> {
                 continue;
             }
         };
-        let w = window(&ds.rec.sensors, ph, &["x", "p_A", "p_B", "p_C", "p_D"])?;
+        let w = window(
+            &ds.rec.sensors,
+            ph,
+            &[Channel::Position, Channel::ChamberA, Channel::ChamberB, Channel::ChamberC, Channel::ChamberD]
+                .map(Channel::name),
+        )?;
         if w.dropped > 0 {
             warnings.push(format!("window {}: {} samples with a missing value left out", label(ph), w.dropped));
         }

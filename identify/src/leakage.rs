@@ -15,6 +15,7 @@ use crate::input::{label, window, Dataset};
 use crate::plot::{fit_plot, Labels, Series};
 use crate::rigwrite::{quantity, sig, Change, RigEdit};
 use crate::stats::{fit_line, steady_part, wls, Steady};
+use model::Channel;
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -80,8 +81,8 @@ pub struct Report {
 pub fn identify(ds: &Dataset) -> Result<Report> {
     let file = ds.file().to_path_buf();
     let phases = ds.phases("pump-leakage")?;
-    let has_pt = ds.rec.sensors.f64("p_T").is_some();
-    let has_np = ds.rec.sensors.f64("n_p").is_some();
+    let has_pt = ds.rec.sensors.f64(Channel::Tank.name()).is_some();
+    let has_np = ds.rec.sensors.f64(Channel::PumpSpeed.name()).is_some();
     let mut warnings = Vec::new();
     let mut groups: BTreeMap<u32, (Option<f64>, Vec<Point>)> = BTreeMap::new();
     for ph in &phases {
@@ -95,13 +96,13 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
                 ))
             }
         };
-        let outlet = format!("p_{pump}");
-        let mut chans: Vec<&str> = vec![outlet.as_str(), "q_m"];
+        let outlet = Channel::PUMP_OUTLETS[pump as usize - 1].name();
+        let mut chans: Vec<&str> = vec![outlet, Channel::FlowMeter.name()];
         if has_pt {
-            chans.push("p_T");
+            chans.push(Channel::Tank.name());
         }
         if has_np {
-            chans.push("n_p");
+            chans.push(Channel::PumpSpeed.name());
         }
         let speed = ph.f64("speed");
         if !has_np && !speed.is_some_and(|s| s.is_finite() && s > 0.0) {

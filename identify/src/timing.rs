@@ -22,6 +22,7 @@ use crate::error::{IdentifyError, Result};
 use crate::input::{label, Dataset};
 use crate::plot::{edge_grid, EdgeGrid, EdgeGroup, EdgePanel, Mark};
 use crate::stats::{mad_sigma, mean_std, median};
+use model::Channel;
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -232,7 +233,7 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
     let mut valves: BTreeMap<String, ValveTiming> = BTreeMap::new();
     for ph in &phases {
         let vname = crate::input::phase_valve(&file, ph)?.name();
-        let chan = ph.str("pressure").unwrap_or("p_v1").to_string();
+        let chan = ph.str("pressure").unwrap_or(Channel::ValvePort1.name()).to_string();
         let w = crate::input::window(&ds.rec.sensors, ph, &[chan.as_str()])?;
         let cmd_all = ds.rec.command.require(vname).map_err(|_| {
             IdentifyError::input(&file, format!("/bench/command {vname}"), "the valve under test has no command column")

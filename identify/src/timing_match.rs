@@ -21,6 +21,7 @@ use crate::timing::Report;
 use model::circuits::timing_bench::{TimingBench, TimingBenchSetup};
 use model::components::transmitter::FirstOrderLag;
 use model::rig::{ReliefParams, Rig, Valve};
+use model::Channel;
 use std::path::Path;
 
 /// The model parameters matched for one edge direction.
@@ -230,7 +231,7 @@ pub fn estimate_setup(r: &Report, name: &str) -> Option<TimingBenchSetup> {
     let k_by = 1e-9;
     // Steepest rise of the pressure at the port, with the transmitter's first-order
     // lag undone (u = y + τ·dy/dt), which otherwise flattens the rise.
-    let tau = r.rig.sensor("p_v1").and_then(|s| s.response_time).unwrap_or(0.0);
+    let tau = r.rig.sensor(Channel::ValvePort1.name()).and_then(|s| s.response_time).unwrap_or(0.0);
     let mut slopes = Vec::new();
     for tr in v.edges.iter().map(|e| &e.trace) {
         if tr.len() < 4 {
@@ -278,7 +279,7 @@ pub fn write_rig_reporting(
     progress: &mut dyn FnMut(usize, usize, &str),
 ) -> Result<Vec<Change>> {
     let mut e = RigEdit::open(path)?;
-    let tau = r.rig.sensor("p_v1").and_then(|s| s.response_time).unwrap_or(0.0);
+    let tau = r.rig.sensor(Channel::ValvePort1.name()).and_then(|s| s.response_time).unwrap_or(0.0);
     let mut skipped = Vec::new();
     for (i, (name, vt)) in r.valves.iter().enumerate() {
         progress(i, r.valves.len(), name);

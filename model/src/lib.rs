@@ -11,9 +11,11 @@
 //! - [`circuits`]: the DEHA bench and the four identification benches.
 //! - [`velocity_set`], [`controller`]: what the digital actuator can do and how the
 //!   1 kHz controller chooses among it.
+//! - [`channel`]: the reserved sensor channels of the recording format.
 //! - [`energy`]: hydraulic input, mechanical output, dissipation.
 //! - [`experiment`]: reference profiles and a closed-loop runner.
 
+pub mod channel;
 pub mod circuits;
 pub mod components;
 pub mod controller;
@@ -24,4 +26,5 @@ pub mod rig;
 pub mod solver;
 pub mod velocity_set;
 
+pub use channel::Channel;
 pub use rig::{Chamber, Rig, Valve};

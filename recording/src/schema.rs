@@ -1,6 +1,7 @@
 //! Topics, their JSON Schema documents and the field rules the reader checks.
 
 use super::messages::{ChamberMode, VALVES};
+use model::Channel;
 use serde_json::{json, Map, Value};
 
 /// The six topics of FORMAT.md.
@@ -162,26 +163,7 @@ pub(crate) fn field_kind(topic: Topic, name: &str) -> Option<FieldKind> {
 
 /// Meaning and unit of the reserved sensor names (FORMAT.md).
 pub fn sensor_description(name: &str) -> Option<&'static str> {
-    Some(match name {
-        "p_A" => "chamber A pressure, Pa (gauge)",
-        "p_B" => "chamber B pressure, Pa (gauge)",
-        "p_C" => "chamber C pressure, Pa (gauge)",
-        "p_D" => "chamber D pressure, Pa (gauge)",
-        "p_1" => "pump 1 outlet pressure, Pa (gauge)",
-        "p_2" => "pump 2 outlet pressure, Pa (gauge)",
-        "p_3" => "pump 3 outlet pressure, Pa (gauge)",
-        "p_S" => "pump line pressure, Pa (gauge)",
-        "p_T" => "reservoir pressure, Pa (gauge)",
-        "p_L1" => "load cylinder chamber 1 pressure, Pa (gauge)",
-        "p_L2" => "load cylinder chamber 2 pressure, Pa (gauge)",
-        "x" => "rod position, m (0 = fully retracted, forward positive)",
-        "F_L" => "load cell force, N (positive opposes forward motion)",
-        "q_m" => "flow meter, m^3/s (magnitude, >= 0)",
-        "p_v1" => "pressure at port 1 of the valve under test, Pa (gauge)",
-        "p_v2" => "pressure at port 2 of the valve under test, Pa (gauge)",
-        "n_p" => "pump speed, rev/s",
-        _ => return None,
-    })
+    Channel::from_name(name).map(Channel::description)
 }
 
 fn num(desc: &str) -> Value {

@@ -3,17 +3,12 @@
 //! Messages are generated on the fly, so an hour costs no memory.
 
 use super::messages::*;
+use model::Channel;
 use serde_json::json;
 
-/// The UFSC bench's reserved channel names (17 sensors).
+/// Every reserved channel name (17 sensors), in FORMAT.md's order.
 pub fn channels() -> Vec<String> {
-    [
-        "p_A", "p_B", "p_C", "p_D", "p_1", "p_2", "p_3", "p_S", "p_T", "p_L1", "p_L2", "x", "F_L", "q_m", "p_v1",
-        "p_v2", "n_p",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect()
+    Channel::ALL.iter().map(|c| c.name().to_string()).collect()
 }
 
 /// A synthetic run description.
@@ -81,11 +76,11 @@ impl SyntheticRun {
             .iter()
             .enumerate()
             .map(|(k, name)| {
-                let (range, base) = match name.as_str() {
-                    "x" => (0.5, 0.25 + 0.2 * (0.5 * t).sin()),
-                    "F_L" => (20_000.0, 2_000.0 * (0.3 * t).cos()),
-                    "q_m" => (1e-3, 2e-4 + 1e-4 * (0.7 * t).sin().abs()),
-                    "n_p" => (50.0, 25.0),
+                let (range, base) = match Channel::from_name(name) {
+                    Some(Channel::Position) => (0.5, 0.25 + 0.2 * (0.5 * t).sin()),
+                    Some(Channel::LoadForce) => (20_000.0, 2_000.0 * (0.3 * t).cos()),
+                    Some(Channel::FlowMeter) => (1e-3, 2e-4 + 1e-4 * (0.7 * t).sin().abs()),
+                    Some(Channel::PumpSpeed) => (50.0, 25.0),
                     _ => (25e6, 5e6 + 2e6 * (0.2 * t + k as f64).sin()),
                 };
                 let noise = (uniform(self.seed, i, k as u64) - 0.5) * range * 1e-3;

@@ -10,6 +10,7 @@
 //! naming the file, topic and field.
 
 use crate::{Mode, ValidateError, SIGNALS};
+use model::Channel;
 use recording::{Recording, Table, VALVES};
 use std::path::PathBuf;
 
@@ -149,7 +150,7 @@ pub fn align(rec: &Recording, mode: Mode) -> Result<Aligned, ValidateError> {
     }
 
     let mut bench = Vec::new();
-    for name in SIGNALS {
+    for name in SIGNALS.map(Channel::name) {
         match on_grid(sensors, name, seq0, n) {
             Some(v) => {
                 let absent = v.iter().filter(|x| x.is_nan()).count();
@@ -158,7 +159,7 @@ pub fn align(rec: &Recording, mode: Mode) -> Result<Aligned, ValidateError> {
                 }
                 bench.push((name, v));
             }
-            None if name == "x" => {
+            None if name == Channel::Position.name() => {
                 return Err(ValidateError::input(
                     &file,
                     "/bench/sensors.x",
@@ -186,7 +187,7 @@ pub fn align(rec: &Recording, mode: Mode) -> Result<Aligned, ValidateError> {
     }
 
     // The measured load is what acted on the rod; the set point is only what was asked.
-    let f_load = match on_grid(sensors, "F_L", seq0, n) {
+    let f_load = match on_grid(sensors, Channel::LoadForce.name(), seq0, n) {
         Some(mut v) => {
             hold_last(&mut v);
             Some((v, Source::Sensor))
@@ -197,7 +198,7 @@ pub fn align(rec: &Recording, mode: Mode) -> Result<Aligned, ValidateError> {
             (v, Source::Setpoint)
         }),
     };
-    let p_tank = on_grid(sensors, "p_T", seq0, n).map(|mut v| {
+    let p_tank = on_grid(sensors, Channel::Tank.name(), seq0, n).map(|mut v| {
         hold_last(&mut v);
         v
     });

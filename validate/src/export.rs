@@ -12,6 +12,7 @@
 use crate::align::Aligned;
 use crate::replay::Simulated;
 use crate::{Mode, ValidateError, SIGNALS};
+use model::Channel;
 use recording::{
     self as rec, Attachment, Command, Controller, RecordingWriter, RunMetadata, Sensors, Setpoint, Software,
 };
@@ -44,9 +45,8 @@ pub fn write(out: &Path, data: &Aligned, sim: &Simulated, ctx: &ExportContext<'_
     if let Some(e) = ctx.experiment {
         attachments.push(e.clone());
     }
-    let mut channels: Vec<String> = SIGNALS.iter().map(|s| s.to_string()).collect();
-    channels.push("p_T".into());
-    channels.push("F_L".into());
+    let channels: Vec<String> =
+        SIGNALS.iter().chain(&[Channel::Tank, Channel::LoadForce]).map(|c| c.name().to_string()).collect();
     let mut w = RecordingWriter::create(out, &metadata, &attachments, &channels).map_err(fail)?;
     let mut values = vec![0.0; channels.len()];
     for k in 0..data.len() {

@@ -33,13 +33,34 @@ pub mod thresholds;
 pub mod tube;
 
 use config::rigfile::RigFile;
+use model::Channel;
 use recording::{Recording, RecordingError};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
 /// The compared signals, in report order: position, chamber pressures, pump outlets,
 /// pump line (FORMAT.md's reserved sensor names).
-pub const SIGNALS: [&str; 9] = ["x", "p_A", "p_B", "p_C", "p_D", "p_1", "p_2", "p_3", "p_S"];
+pub const SIGNALS: [Channel; 9] = [
+    Channel::Position,
+    Channel::ChamberA,
+    Channel::ChamberB,
+    Channel::ChamberC,
+    Channel::ChamberD,
+    Channel::PumpOutlet1,
+    Channel::PumpOutlet2,
+    Channel::PumpOutlet3,
+    Channel::PumpLine,
+];
+
+/// How a compared signal prints: the factor from SI and the unit (mm for the
+/// position, bar for the pressures).
+pub fn display_scale(signal: &str) -> (f64, &'static str) {
+    if signal == Channel::Position.name() {
+        (1e3, "mm")
+    } else {
+        (1e-5, "bar")
+    }
+}
 
 /// How the model is driven on replay.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]

@@ -125,7 +125,7 @@ fn human(r: &FileResult) -> String {
         r.replay.wall_time
     );
     for (name, m) in &r.signals.0 {
-        let (k, u) = if name == "x" { (1e3, "mm") } else { (1e-5, "bar") };
+        let (k, u) = validate::display_scale(name);
         s += &format!(
             "  {name:<4} RMSE {:>8.3} {u:<3} fit {:>7} %  max {:>8.3} {u:<3} outside tube {:>6.2} %\n",
             m.rmse * k,

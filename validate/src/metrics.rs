@@ -22,6 +22,7 @@ use crate::{Mode, Options, ValidateError, SIGNALS};
 use model::energy::Energy;
 use model::experiment::{Profile, Segment};
 use model::rig::PumpSuction;
+use model::Channel;
 use model::Rig;
 use recording::VALVES;
 use serde::ser::SerializeMap;
@@ -364,10 +365,12 @@ pub fn switchings(commands: &[[bool; 11]], i: usize) -> u64 {
 /// a noisy position). Trapezoidal rule; intervals with a missing sample count 0.
 /// `None` when a pump or chamber pressure is not recorded.
 pub fn bench_energy(data: &Aligned, rig: &Rig, p_tank: &[f64]) -> Option<Energy> {
-    let p = |name: &str| data.signal(name);
-    let pumps = [p("p_1")?, p("p_2")?, p("p_3")?];
-    let ch = [p("p_A")?, p("p_B")?, p("p_C")?, p("p_D")?];
-    let x = p("x")?;
+    let p = |c: Channel| data.signal(c.name());
+    let [p1, p2, p3] = Channel::PUMP_OUTLETS.map(p);
+    let pumps = [p1?, p2?, p3?];
+    let [a, b, c, d] = Channel::CHAMBERS.map(p);
+    let ch = [a?, b?, c?, d?];
+    let x = p(Channel::Position)?;
     let n = data.len();
     let areas = rig.cylinder.areas;
     let f_h = |k: usize| areas[0] * ch[0][k] - areas[1] * ch[1][k] + areas[2] * ch[2][k] - areas[3] * ch[3][k];
@@ -411,17 +414,18 @@ pub fn bench_energy(data: &Aligned, rig: &Rig, p_tank: &[f64]) -> Option<Energy>
 pub fn score(data: &Aligned, sim: &Simulated, setup: &Setup, options: &Options) -> Result<FileResult, ValidateError> {
     let dt = data.dt;
     let mut signals = Vec::new();
-    for name in SIGNALS {
+    for name in SIGNALS.map(Channel::name) {
         let (Some(b), Some(m)) = (data.signal(name), sim.signal(name)) else { continue };
         let Some((rmse, fit, max_abs, n)) = error_metrics(b, m) else { continue };
         let tube: Tube = options.thresholds.tube(name);
         let tube_outside = tube::check(b, m, dt, tube).fraction();
         signals.push((name.to_string(), SignalMetrics { rmse, fit, max_abs, tube_outside, n }));
     }
-    let (steps, holds) = match (&data.x_ref, data.signal("x"), sim.signal("x")) {
-        (Some(r), Some(xb), Some(xm)) => step_results(&sim.t, xb, xm, r, dt),
-        _ => (Vec::new(), Vec::new()),
-    };
+    let (steps, holds) =
+        match (&data.x_ref, data.signal(Channel::Position.name()), sim.signal(Channel::Position.name())) {
+            (Some(r), Some(xb), Some(xm)) => step_results(&sim.t, xb, xm, r, dt),
+            _ => (Vec::new(), Vec::new()),
+        };
     let valve_switchings = match &data.commands {
         Some(bc) => Ordered(
             VALVES

@@ -27,6 +27,7 @@ use model::controller::{Controller, ControllerOutput};
 use model::energy::Energy;
 use model::rig::ControllerParams;
 use model::solver::{SolverError, SolverOptions, SolverStats};
+use model::Channel;
 use model::Rig;
 use recording::Recording;
 use std::path::{Path, PathBuf};
@@ -249,7 +250,8 @@ pub fn replay(
             vec![setup.tank_pressure; n]
         }
     };
-    let x0 = data.signal("x").and_then(|x| x.iter().copied().find(|v| v.is_finite())).unwrap_or(0.0);
+    let x0 =
+        data.signal(Channel::Position.name()).and_then(|x| x.iter().copied().find(|v| v.is_finite())).unwrap_or(0.0);
     let mut rig = setup.rig.clone();
     rig.tank_pressure = p_tank[0];
     let mut bench = DehaBench::new(&rig, x0, f_load[0], SolverOptions::default());
@@ -260,7 +262,8 @@ pub fn replay(
     };
     let x_ref = data.x_ref.as_deref();
     let recorded = data.commands.as_deref();
-    let mut signals: Vec<(&'static str, Vec<f64>)> = SIGNALS.iter().map(|&s| (s, Vec::with_capacity(n))).collect();
+    let mut signals: Vec<(&'static str, Vec<f64>)> =
+        SIGNALS.iter().map(|s| (s.name(), Vec::with_capacity(n))).collect();
     let mut commands = Vec::with_capacity(n);
     let mut outputs = ctrl.as_ref().map(|_| Vec::with_capacity(n));
     let fail = |e: SolverError, t: f64| ValidateError::Replay { file: data.file.clone(), t, message: e.to_string() };

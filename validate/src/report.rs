@@ -16,14 +16,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-/// Display scale and unit of a signal.
-fn display(name: &str) -> (f64, &'static str) {
-    if name == "x" {
-        (1e3, "mm")
-    } else {
-        (1e-5, "bar")
-    }
-}
+use crate::display_scale as display;
 
 fn opt(v: Option<f64>, scale: f64, digits: usize) -> String {
     match v {

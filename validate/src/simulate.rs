@@ -9,6 +9,7 @@
 
 use crate::{ValidateError, SIGNALS};
 use config::rigfile::RigFile;
+use model::Channel;
 use recording::{
     self as rec, Attachment, Command, Controller, RecordingWriter, RunMetadata, Sensors, Setpoint, Software,
 };
@@ -64,24 +65,23 @@ pub fn model_recording(
     if !variant.omit_experiment {
         attachments.push(Attachment::toml("experiment.toml", experiment_text));
     }
-    let channels: Vec<String> = SIGNALS
-        .iter()
-        .copied()
-        .chain(["p_T", "F_L"])
-        .filter(|c| !variant.omit_channels.iter().any(|o| o == c))
-        .map(String::from)
+    let channels: Vec<Channel> = SIGNALS
+        .into_iter()
+        .chain([Channel::Tank, Channel::LoadForce])
+        .filter(|c| !variant.omit_channels.iter().any(|o| o == c.name()))
         .collect();
-    let mut w = RecordingWriter::create(out, &metadata, &attachments, &channels).map_err(fail)?;
+    let names: Vec<String> = channels.iter().map(|c| c.name().to_string()).collect();
+    let mut w = RecordingWriter::create(out, &metadata, &attachments, &names).map_err(fail)?;
     let mut values = vec![0.0; channels.len()];
     for (k, s) in run.samples.iter().enumerate() {
         let (seq, t) = (k as u64, k as f64 * cfg.controller.period);
         for (v, c) in values.iter_mut().zip(&channels) {
-            *v = s.state.channel(c).expect("every channel written is a DEHA sensor");
+            *v = s.state.channel(*c).expect("every channel written is a DEHA sensor");
         }
         // The load cell's sample at t_k reads the force that acted up to t_k: in
         // `run_closed_loop` that is the previous tick's load (it sets load(t_k) for
         // [t_k, t_k+1)), as on the daemon, whose scan k follows the load of tick k.
-        if let Some(i) = channels.iter().position(|c| c == "F_L") {
+        if let Some(i) = channels.iter().position(|&c| c == Channel::LoadForce) {
             values[i] = run.samples[k.saturating_sub(1)].state.f_load;
         }
         w.push_waiting(Sensors::new(seq, t, &values));

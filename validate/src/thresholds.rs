@@ -42,6 +42,7 @@ use crate::metrics::{FileResult, Violation};
 use crate::tube::Tube;
 use crate::SIGNALS;
 use config::units::{self, Kind};
+use model::Channel;
 use std::path::{Path, PathBuf};
 use toml_edit::{Item, TableLike, Value};
 
@@ -318,13 +319,13 @@ impl Thresholds {
                 }
                 "pressures" => pressures = signal_limits(&read_table(&src, table, name, &SIGNAL_KEYS, Kind::Pressure)?),
                 _ => {
-                    let Some(&sig) = SIGNALS.iter().find(|s| **s == name) else {
+                    let Some(sig) = SIGNALS.map(Channel::name).into_iter().find(|s| *s == name) else {
                         return Err(src.err(
                             span,
                             name,
                             format!(
                                 "unknown table; expected a signal ({}), pressures, steps, valves or energy",
-                                SIGNALS.join(", ")
+                                SIGNALS.map(Channel::name).join(", ")
                             ),
                         ));
                     };
@@ -334,9 +335,10 @@ impl Thresholds {
             }
         }
         t.signals = SIGNALS
-            .iter()
-            .map(|&s| {
-                let base = if s == "x" { SignalLimits::default() } else { pressures };
+            .map(Channel::name)
+            .into_iter()
+            .map(|s| {
+                let base = if s == Channel::Position.name() { SignalLimits::default() } else { pressures };
                 let mine = own.iter().find(|(n, _)| *n == s).map(|(_, l)| *l).unwrap_or_default();
                 (s, base.overlay(mine))
             })

@@ -6,6 +6,7 @@
 //! Nodes: A, B, C, D (chambers), P1, P2, P3 (pump outlets), S (pump line).
 //! Boundaries: tank (p_T) and suction (p_T or atmosphere).
 
+use crate::channel::Channel;
 use crate::components::node::Volume;
 use crate::components::rod::{Rod, StopState};
 use crate::components::seat_valve::SeatValve;
@@ -42,21 +43,21 @@ pub struct DehaState {
 }
 
 impl DehaState {
-    /// The value a sensor channel of the bench reads, by its FORMAT.md name (`x`,
-    /// `p_A`..`p_D`, `p_1`..`p_3`, `p_S`, `p_T`, `F_L`); `None` for any other name.
-    pub fn channel(&self, name: &str) -> Option<f64> {
-        Some(match name {
-            "x" => self.x,
-            "p_A" => self.p_chambers[0],
-            "p_B" => self.p_chambers[1],
-            "p_C" => self.p_chambers[2],
-            "p_D" => self.p_chambers[3],
-            "p_1" => self.p_pumps[0],
-            "p_2" => self.p_pumps[1],
-            "p_3" => self.p_pumps[2],
-            "p_S" => self.p_line,
-            "p_T" => self.p_tank,
-            "F_L" => self.f_load,
+    /// The value a reserved sensor channel of the DEHA reads; `None` for the
+    /// channels of the identification benches (`q_m`, `p_v1`, …) and the load cylinder.
+    pub fn channel(&self, channel: Channel) -> Option<f64> {
+        Some(match channel {
+            Channel::Position => self.x,
+            Channel::ChamberA => self.p_chambers[0],
+            Channel::ChamberB => self.p_chambers[1],
+            Channel::ChamberC => self.p_chambers[2],
+            Channel::ChamberD => self.p_chambers[3],
+            Channel::PumpOutlet1 => self.p_pumps[0],
+            Channel::PumpOutlet2 => self.p_pumps[1],
+            Channel::PumpOutlet3 => self.p_pumps[2],
+            Channel::PumpLine => self.p_line,
+            Channel::Tank => self.p_tank,
+            Channel::LoadForce => self.f_load,
             _ => return None,
         })
     }
@@ -289,7 +290,7 @@ impl DehaBench {
 
 #[cfg(test)]
 mod channel_tests {
-    use super::DehaState;
+    use super::{Channel, DehaState};
 
     #[test]
     fn every_sensor_channel_reads_its_own_field() {
@@ -308,8 +309,9 @@ mod channel_tests {
         };
         let names = ["x", "p_A", "p_B", "p_C", "p_D", "p_1", "p_2", "p_3", "p_S", "p_T", "F_L"];
         for (k, n) in names.iter().enumerate() {
-            assert_eq!(s.channel(n), Some(k as f64 + 1.0), "{n}");
+            let c = Channel::from_name(n).unwrap();
+            assert_eq!(s.channel(c), Some(k as f64 + 1.0), "{n}");
         }
-        assert_eq!(s.channel("q_m"), None);
+        assert_eq!(s.channel(Channel::FlowMeter), None);
     }
 }
