@@ -16,12 +16,13 @@
 //! SIGINT/SIGTERM stop a run in progress cleanly (safe state, file closed), then the
 //! daemon exits and removes its socket.
 
-use crate::cmd_run::{self, BackendArg, RunArgs};
+use crate::cmd_run;
 use crate::Failure;
 use clap::Args;
 use clap::ValueEnum;
 use daq::runner::Speed;
 use daq::runner::{Request, RunControl};
+use daq::session::{self, BackendChoice, RunSpec};
 use serde_json::{json, Value};
 use std::io::{BufRead, BufReader, Write};
 use std::os::unix::fs::PermissionsExt;
@@ -249,13 +250,14 @@ fn start(req: &Value, state: &Arc<Mutex<State>>, rig: &Path, signalled: &Arc<Ato
     let Ok(speed) = Speed::from_str(s, false) else {
         return json!({"ok": false, "error": format!("speed {s:?}: expected \"realtime\" or \"max\"")});
     };
-    let args = RunArgs {
+    let spec = RunSpec {
         rig: rig.to_path_buf(),
         experiment,
+        backend: BackendChoice::Sim {
+            virtual_rig: text("virtual_rig"),
+            seed: req.get("seed").and_then(Value::as_u64).unwrap_or(0),
+        },
         out: out.clone(),
-        backend: BackendArg::Sim,
-        virtual_rig: text("virtual_rig"),
-        seed: req.get("seed").and_then(Value::as_u64).unwrap_or(0),
         speed,
         pressure_limit: None,
     };
@@ -268,20 +270,23 @@ fn start(req: &Value, state: &Arc<Mutex<State>>, rig: &Path, signalled: &Arc<Ato
         )});
     }
     // Prepared under the lock, so two clients cannot both pass the check.
-    let prepared = match cmd_run::prepare(&args) {
+    let prepared = match session::prepare(&spec) {
         Ok(p) => p,
-        Err(f) => return json!({"ok": false, "error": f.message, "code": f.code}),
+        Err(e) => {
+            let f = Failure::from(e);
+            return json!({"ok": false, "error": f.message, "code": f.code});
+        }
     };
     let control = Arc::new(RunControl::default());
-    let experiment = args.experiment.display().to_string();
+    let experiment = spec.experiment.display().to_string();
     s.active = Some(Active { control: Arc::clone(&control), experiment: experiment.clone(), out: out.clone() });
     drop(s);
     let (state, signalled) = (Arc::clone(state), Arc::clone(signalled));
     std::thread::spawn(move || {
-        let result = cmd_run::execute(prepared, &control, &signalled, false);
+        let result = session::execute(prepared, &control, &signalled, |_| {});
         let last = match result {
             Ok(summary) => {
-                eprintln!("{}", summary.text);
+                eprintln!("daq run: {summary}");
                 json!({
                     "experiment": experiment,
                     "out": summary.out.display().to_string(),
@@ -293,7 +298,7 @@ fn start(req: &Value, state: &Arc<Mutex<State>>, rig: &Path, signalled: &Arc<Ato
                     "error": summary.recording_error,
                 })
             }
-            Err(f) => json!({"experiment": experiment, "error": f.message}),
+            Err(e) => json!({"experiment": experiment, "error": e.to_string()}),
         };
         let mut s = lock(&state);
         s.active = None;

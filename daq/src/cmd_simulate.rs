@@ -105,18 +105,10 @@ pub fn run(args: SimulateArgs) -> Result<(), Failure> {
     Ok(())
 }
 
-/// The lowest and highest reference position over the run (sampled every 10 ms) [m].
-pub(crate) fn reference_range(cfg: &ClosedLoopConfig) -> (f64, f64) {
-    let n = (cfg.duration / 0.01).ceil() as usize;
-    (0..=n)
-        .map(|k| cfg.reference.value(k as f64 * 0.01))
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| (lo.min(x), hi.max(x)))
-}
-
 /// The reference profile must stay within the rig's stroke (a short-stroke rig cannot
 /// run the 50 mm-step profile): bad input, not a simulation failure.
 fn check_reference_within_stroke(args: &SimulateArgs, rig: &Rig, cfg: &ClosedLoopConfig) -> Result<(), Failure> {
-    let (lo, hi) = reference_range(cfg);
+    let (lo, hi) = daq::session::reference_range(cfg);
     let stroke = rig.cylinder.stroke;
     if lo < 0.0 || hi > stroke {
         return Err(Failure::input(format!(

@@ -10,8 +10,12 @@
 //!   velocity test, identification sequences with their phase windows).
 //! - [`runner`]: the 1 kHz loop: scan → calibration → safety → program → interlock →
 //!   command → log.
+//! - [`session`]: one run from a plain [`session::RunSpec`] (rig, experiment, backend,
+//!   recording) to a closed recording: what `daq run`, `daq serve` and the benchmark
+//!   start runs with.
 
 pub mod backend;
 pub mod program;
 pub mod realtime;
 pub mod runner;
+pub mod session;

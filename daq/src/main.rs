@@ -63,6 +63,16 @@ impl Failure {
     }
 }
 
+/// A session's bad input exits 2, its failure 1.
+impl From<daq::session::SessionError> for Failure {
+    fn from(e: daq::session::SessionError) -> Failure {
+        match e {
+            daq::session::SessionError::Input(m) => Failure::input(m),
+            daq::session::SessionError::Failed(m) => Failure::failed(m),
+        }
+    }
+}
+
 /// Writes `text` to stdout. A reader that stopped reading (`daq rig velocities | head`)
 /// is not an error: its broken pipe ends the output quietly instead of panicking as
 /// `print!` does.

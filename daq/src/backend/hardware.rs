@@ -11,8 +11,8 @@
 //!   [`Health::Degraded`]; a buffer overflow fails the backend.
 //! - Raw values: the card measures volts; the rig's channel map
 //!   ([`config::rigfile::HardwareMap`]) turns them into the scan's raw values (mA across a
-//!   shunt, V directly, trimmed), and [`scan_calibration`] into SI with the rig's
-//!   `[[sensors]]`, so a broken 4–20 mA loop (0 V across its shunt) is a wire-break
+//!   shunt, V directly, trimmed), and the calibration into SI with the rig's
+//!   `[[sensors]]` ([`fitted_sensors`]), so a broken 4–20 mA loop (0 V across its shunt) is a wire-break
 //!   fault in the calibration layer and trips the bench.
 //! - Valves: [`BoosterClient`] sends one command frame per `write_command` from the
 //!   loop thread; a board error (watchdog tripped, coil fault, configuration mismatch,
@@ -22,13 +22,12 @@
 //! card or the CAN interface gets an error saying which one and how to check it.
 
 pub use super::analog::{AnalogInput, ScanInfo};
-use super::calibration::{NoSignal, ScanCalibration};
 use super::can::{BoosterClient, BoosterSettings, CanError, START_TIMEOUT};
 use super::{Backend, BackendError, Capabilities, Health, Scan};
 use booster::bus::CanSocket;
 use booster::protocol::VALVES;
 use booster::CanBus;
-use config::rigfile::{HardwareMap, RigFile};
+use config::rigfile::{HardwareMap, RigFile, SensorSpec};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -224,10 +223,11 @@ impl<A: AnalogInput, B: CanBus> Drop for HardwareBackend<A, B> {
     }
 }
 
-/// The calibration of the hardware scan: the rig's `[[sensors]]` for the mapped
-/// channels, a sensor without a documented `signal` taking the one its channel map
-/// implies (the load cell's 0–10 V amplifier).
-pub fn scan_calibration(rig: &RigFile, map: &HardwareMap) -> Result<ScanCalibration, NoSignal> {
+/// The sensors the hardware scan is calibrated with
+/// ([`ScanCalibration::new`](super::calibration::ScanCalibration::new) over the mapped
+/// channels): the rig's `[[sensors]]`, a sensor without a documented `signal` taking
+/// the one its channel map implies (the load cell's 0–10 V amplifier).
+pub fn fitted_sensors(rig: &RigFile, map: &HardwareMap) -> Vec<SensorSpec> {
     let mut sensors = rig.sensors.clone();
     for s in &mut sensors {
         if s.signal.is_none() {
@@ -236,8 +236,7 @@ pub fn scan_calibration(rig: &RigFile, map: &HardwareMap) -> Result<ScanCalibrat
             }
         }
     }
-    let names: Vec<String> = map.channels.iter().map(|c| c.name.clone()).collect();
-    ScanCalibration::new(&names, &sensors)
+    sensors
 }
 
 /// Check that the rig file describes the hardware and that the devices exist.
@@ -285,7 +284,7 @@ pub fn open(rig: &RigFile) -> Result<HardwareBackend, HardwareError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::backend::calibration::Fault;
+    use crate::backend::calibration::{Fault, ScanCalibration};
     use crate::backend::can::wall_clock::{settle, wall_clock_settings, START_PATIENCE};
     use booster::bus::MemBus;
     use booster::emulator::{Emulator, EmulatorThread, Fault as BoardFault};
@@ -311,6 +310,12 @@ mod tests {
         }
     }
 
+    /// The calibration `daq run` gives the hardware scan.
+    fn scan_calibration(rf: &RigFile, hw: &HardwareMap) -> ScanCalibration {
+        let names: Vec<String> = hw.channels.iter().map(|c| c.name.clone()).collect();
+        ScanCalibration::new(&names, &fitted_sensors(rf, hw)).unwrap()
+    }
+
     fn volts_of(rf: &RigFile, f: impl Fn(&str) -> f64) -> Vec<f64> {
         rf.hardware.as_ref().unwrap().channels.iter().map(|c| f(&c.name)).collect()
     }
@@ -319,7 +324,7 @@ mod tests {
     fn channel_map_calibration_by_hand() {
         let rf = ufsc();
         let hw = rf.hardware.clone().unwrap();
-        let cal = scan_calibration(&rf, &hw).unwrap();
+        let cal = scan_calibration(&rf, &hw);
         let ch = |n: &str| hw.channels.iter().position(|c| c.name == n).unwrap();
         let si = |n: &str, volts: f64| cal.channels[ch(n)].to_si(hw.channels[ch(n)].raw_from_volts(volts));
         // p_A: IFM PU5401 0–250 bar, 4–20 mA over 250 Ω. 3 V → 12 mA → 125 bar.
@@ -364,7 +369,7 @@ mod tests {
             HardwareBackend::with_start_timeout(&hw, adc, BoosterClient::new(bus.endpoint(), settings), START_PATIENCE);
         assert_eq!(b.health(), Health::Ok);
         assert_eq!(b.capabilities().channels.len(), hw.channels.len());
-        let cal = scan_calibration(&rf, &hw).unwrap();
+        let cal = scan_calibration(&rf, &hw);
         let mut scan = Scan::default();
         let mut si = Vec::new();
         let mut cmd = [false; VALVES];
