@@ -1,17 +1,22 @@
-//! Benchmark: generating the 70 s loaded position experiment with `daq run --speed max`
-//! (the whole daemon: virtual rig, sensor models, calibration, safety, controller,
-//! MCAP writer), against two baselines of the model alone simulating the experiment in
+//! Benchmark: generating the 70 s loaded position experiment as `daq run --speed max`
+//! does (the whole daemon: virtual rig, sensor models, calibration, safety, controller,
+//! MCAP writer; `daq::session::prepare` and `execute` in this process, so no process
+//! start is counted), against two baselines of the model alone simulating the experiment in
 //! this process (`model::experiment::run_closed_loop`): on the documented rig, and on
 //! the rig the daemon's sim backend actually simulates (the virtual twin: valve
 //! scatter, dynamic check-valve poppets, entrained air — a stiffer, slower plant).
 //! The second is the daemon's own simulation without sensors, loop and logger, so the
 //! ratio to it is what the daemon adds. Prints wall times, real-time factors and both
-//! ratios; the acceptance target is < 2 s for the daemon.
+//! ratios; the daemon's figure is the median of three runs (seeds 1, 2, 3, each from
+//! reading the files to the closed recording); the acceptance target is < 2 s.
 //!
 //! `cargo bench -p daq --bench loaded_run`
 
+use daq::runner::{RunControl, Speed};
+use daq::session::{self, BackendChoice, RunSpec};
 use std::path::Path;
-use std::process::Command;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 use std::time::Instant;
 
 fn main() {
@@ -44,19 +49,20 @@ fn main() {
     for seed in 1..=3 {
         // A recording is never overwritten: one file per run.
         let out = dir.join(format!("position-load-{seed}.mcap"));
+        let spec = RunSpec {
+            rig: rig_path.clone(),
+            experiment: exp_path.clone(),
+            backend: BackendChoice::Sim { virtual_rig: None, seed },
+            out,
+            speed: Speed::Max,
+            pressure_limit: None,
+        };
         let t0 = Instant::now();
-        let o = Command::new(env!("CARGO_BIN_EXE_daq"))
-            .args(["run", "--rig"])
-            .arg(&rig_path)
-            .arg("--experiment")
-            .arg(&exp_path)
-            .arg("--out")
-            .arg(&out)
-            .args(["--speed", "max", "--seed", &seed.to_string()])
-            .output()
-            .expect("daq runs");
+        let prepared = session::prepare(&spec).expect("the run is prepared");
+        let summary = session::execute(prepared, &Arc::new(RunControl::default()), &AtomicBool::new(false), |_| {})
+            .expect("the run completes");
         let s = t0.elapsed().as_secs_f64();
-        assert!(o.status.success(), "daq run failed: {}", String::from_utf8_lossy(&o.stderr));
+        assert!(summary.recording_error.is_none() && summary.report.trips.is_empty(), "daq run failed: {summary}");
         runs.push(s);
     }
     let _ = std::fs::remove_dir_all(&dir);
@@ -72,7 +78,7 @@ fn main() {
         duration / twin_s
     );
     println!(
-        "daq run --speed max (median of {}): {daq_s:.3} s ({:.0}x real time), {:.2}x the documented-rig model, \
+        "daq run --speed max, in process (median of {}): {daq_s:.3} s ({:.0}x real time), {:.2}x the documented-rig model, \
          {:.2}x the twin's model; target < 2 s: {}",
         runs.len(),
         duration / daq_s,
