@@ -13,9 +13,7 @@
 //! only raw values and unchanged [`Health`], as they would on the real bench.
 
 use super::{Apparatus, Backend, BackendError, Capabilities, Configuration, Family, Health, Plant, Scan};
-use config::rigfile::Signal;
 use config::virtual_rig::{SensorModel, VirtualRig};
-use model::circuits::deha::DehaState;
 use model::circuits::flow_bench::{FlowBench, FlowBenchSetup};
 use model::circuits::friction_bench::{FrictionBench, FrictionBenchSetup};
 use model::circuits::leakage_bench::{LeakageBench, LeakageBenchSetup};
@@ -333,7 +331,9 @@ impl SimBackend {
         }
     }
 
-    /// Inject a fault (it stays until [`SimBackend::clear_faults`]).
+    /// Inject a fault (it stays until [`SimBackend::clear_faults`]): the safety tests'
+    /// hook.
+    #[cfg(test)]
     pub fn inject(&mut self, fault: Fault) {
         if !self.faults.contains(&fault) {
             self.faults.push(fault);
@@ -342,35 +342,28 @@ impl SimBackend {
     }
 
     /// Remove every injected fault.
+    #[cfg(test)]
     pub fn clear_faults(&mut self) {
         self.faults.clear();
         self.apply_command();
     }
 
-    /// Faults currently injected.
-    pub fn faults(&self) -> &[Fault] {
-        &self.faults
-    }
-
-    /// The true physical state of the DEHA now (ground truth for tests and datasets;
-    /// not part of the [`Backend`] interface); `None` in another configuration.
-    pub fn deha_state(&self) -> Option<DehaState> {
+    /// The true physical state of the DEHA now: ground truth the tests compare with
+    /// (not part of the [`Backend`] interface, which shows only raw values).
+    ///
+    /// # Panics
+    /// When the virtual rig is plumbed as an identification bench.
+    #[cfg(any(test, feature = "test-support"))]
+    pub fn truth_state(&self) -> model::circuits::deha::DehaState {
         match &self.circuit {
-            Circuit::Deha(b) => Some(b.state()),
-            _ => None,
+            Circuit::Deha(b) => b.state(),
+            _ => panic!("the virtual rig is not plumbed as the DEHA"),
         }
     }
 
-    /// The true physical state of the DEHA now.
-    ///
-    /// # Panics
-    /// When the virtual rig is plumbed as an identification bench (tests only).
-    pub fn truth_state(&self) -> DehaState {
-        self.deha_state().expect("the virtual rig is not plumbed as the DEHA")
-    }
-
-    /// True opening of a valve now (0 closed, 1 open), ground truth; 0 for a valve
-    /// the current configuration does not have.
+    /// True opening of a valve now (0 closed, 1 open), ground truth for the tests; 0
+    /// for a valve the current configuration does not have.
+    #[cfg(any(test, feature = "test-support"))]
     pub fn valve_opening(&self, v: Valve) -> f64 {
         match &self.circuit {
             Circuit::Deha(b) => b.valve_opening(v),
@@ -570,14 +563,15 @@ impl Backend for SimBackend {
     }
 }
 
-/// True if a channel's signal is a current loop (wire breaks are detectable).
-pub fn is_current_loop(model: &SensorModel) -> bool {
-    model.signal == Signal::Current4To20mA
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use config::rigfile::Signal;
+
+    /// True if a channel's signal is a current loop (wire breaks are detectable).
+    fn is_current_loop(model: &SensorModel) -> bool {
+        model.signal == Signal::Current4To20mA
+    }
     use crate::backend::calibration::{Calibration, Fault as CalFault, ScanCalibration};
     use model::velocity_set::{ChamberMode, VelocitySet};
     use std::path::Path;
