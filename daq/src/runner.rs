@@ -549,7 +549,7 @@ mod safety_tests {
         fn configuration(&self) -> Configuration {
             Configuration::Deha
         }
-        fn required_channels(&self) -> &'static [&'static str] {
+        fn required_channels(&self) -> &'static [model::Channel] {
             &[]
         }
         fn bind(&mut self, _: &[String]) -> Result<(), String> {

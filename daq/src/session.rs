@@ -27,6 +27,7 @@ use config::units::Kind;
 use config::virtual_rig::VirtualRig;
 use model::controller::Controller;
 use model::velocity_set::VelocitySet;
+use model::Channel;
 use recording::{self as rec, Attachment, RecordingWriter, RunMetadata, Software};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -354,10 +355,11 @@ fn bind_channels(
     exp_path: &Path,
 ) -> Result<(), SessionError> {
     for need in program.required_channels() {
-        if !channels.iter().any(|c| c == need) {
+        if !channels.iter().any(|c| c == need.name()) {
             return Err(SessionError::Input(format!(
-                "{}: no sensor channel {need:?} fitted for the {} bench; experiment {} needs it",
+                "{}: no sensor channel {:?} fitted for the {} bench; experiment {} needs it",
                 source.display(),
+                need.name(),
                 exp.kind.name(),
                 exp_path.display()
             )));
@@ -450,7 +452,7 @@ fn assemble(
         BenchKind::Hardware => SessionError::Input(format!("{}: {e}", spec.rig.display())),
     })?;
     let pressure_limits = pressure_limits(spec.pressure_limit, &rf, &channels, &sensors);
-    let position = channels.iter().position(|c| c == "x");
+    let position = channels.iter().position(|c| c == Channel::Position.name());
     let mut attachments =
         vec![Attachment::toml("rig.toml", rf.text.clone()), Attachment::toml("experiment.toml", exp.text.clone())];
     let (speed, recorded_as, seed, backend) = match kind {

@@ -19,6 +19,8 @@ pub mod comedi;
 pub mod hardware;
 pub mod sim;
 
+use model::Channel;
+
 /// What a backend offers.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Capabilities {
@@ -161,14 +163,28 @@ pub enum Family {
 }
 
 impl Family {
-    /// The reserved channel names this bench has sensors for (a rig may fit fewer).
-    pub fn channels(self) -> &'static [&'static str] {
+    /// The reserved channels this bench has sensors for (a rig may fit fewer).
+    pub fn channels(self) -> &'static [Channel] {
+        use Channel::*;
         match self {
-            Family::Deha => &["p_A", "p_B", "p_C", "p_D", "p_1", "p_2", "p_3", "p_S", "p_T", "x", "F_L", "n_p"],
-            Family::Friction => &["p_A", "p_B", "p_C", "p_D", "x"],
-            Family::Flow => &["p_v1", "p_v2", "q_m"],
-            Family::Timing => &["p_v1"],
-            Family::Leakage => &["p_1", "p_2", "p_3", "q_m", "p_T", "n_p"],
+            Family::Deha => &[
+                ChamberA,
+                ChamberB,
+                ChamberC,
+                ChamberD,
+                PumpOutlet1,
+                PumpOutlet2,
+                PumpOutlet3,
+                PumpLine,
+                Tank,
+                Position,
+                LoadForce,
+                PumpSpeed,
+            ],
+            Family::Friction => &[ChamberA, ChamberB, ChamberC, ChamberD, Position],
+            Family::Flow => &[ValvePort1, ValvePort2, FlowMeter],
+            Family::Timing => &[ValvePort1],
+            Family::Leakage => &[PumpOutlet1, PumpOutlet2, PumpOutlet3, FlowMeter, Tank, PumpSpeed],
         }
     }
 }

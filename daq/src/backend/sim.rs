@@ -23,6 +23,7 @@ use model::components::transmitter::FirstOrderLag;
 use model::rig::ReliefParams;
 use model::rig::Valve;
 use model::solver::SolverOptions;
+use model::Channel;
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal, Uniform};
@@ -63,24 +64,26 @@ enum Source {
 }
 
 impl Source {
-    fn of(name: &str) -> Option<Source> {
-        Some(match name {
-            "p_A" => Source::Chamber(0),
-            "p_B" => Source::Chamber(1),
-            "p_C" => Source::Chamber(2),
-            "p_D" => Source::Chamber(3),
-            "p_1" => Source::PumpOutlet(0),
-            "p_2" => Source::PumpOutlet(1),
-            "p_3" => Source::PumpOutlet(2),
-            "p_S" => Source::PumpLine,
-            "p_T" => Source::Tank,
-            "x" => Source::Position,
-            "F_L" => Source::Load,
-            "n_p" => Source::PumpSpeed,
-            "p_v1" => Source::ValvePort1,
-            "p_v2" => Source::ValvePort2,
-            "q_m" => Source::FlowMeter,
-            _ => return None,
+    /// What a reserved channel measures on the simulated benches; `None` for the
+    /// load cylinder's pressures, which no simulated bench has.
+    fn of(channel: Channel) -> Option<Source> {
+        Some(match channel {
+            Channel::ChamberA => Source::Chamber(0),
+            Channel::ChamberB => Source::Chamber(1),
+            Channel::ChamberC => Source::Chamber(2),
+            Channel::ChamberD => Source::Chamber(3),
+            Channel::PumpOutlet1 => Source::PumpOutlet(0),
+            Channel::PumpOutlet2 => Source::PumpOutlet(1),
+            Channel::PumpOutlet3 => Source::PumpOutlet(2),
+            Channel::PumpLine => Source::PumpLine,
+            Channel::Tank => Source::Tank,
+            Channel::Position => Source::Position,
+            Channel::LoadForce => Source::Load,
+            Channel::PumpSpeed => Source::PumpSpeed,
+            Channel::ValvePort1 => Source::ValvePort1,
+            Channel::ValvePort2 => Source::ValvePort2,
+            Channel::FlowMeter => Source::FlowMeter,
+            Channel::LoadChamber1 | Channel::LoadChamber2 => return None,
         })
     }
 
@@ -255,10 +258,12 @@ impl SimBackend {
         // Only the instruments of this bench configuration are in the scan (the
         // identification benches' p_v1, p_v2, q_m are not fitted to the DEHA).
         for m in &vr.sensors {
-            if !family.channels().contains(&m.spec.name.as_str()) {
+            let channel = Channel::from_name(&m.spec.name);
+            if !channel.is_some_and(|c| family.channels().contains(&c)) {
                 continue;
             }
-            let src = Source::of(&m.spec.name)
+            let src = channel
+                .and_then(Source::of)
                 .ok_or_else(|| BackendError::UnsupportedChannel { backend: "sim", channel: m.spec.name.clone() })?;
             sources.push(src);
             chains.push(SensorChain::new(m.clone(), &mut rng)?);

@@ -11,6 +11,7 @@ use crate::backend::Configuration;
 use crate::data;
 use config::experiment::FrictionMapExperiment;
 use model::rig::Chamber;
+use model::Channel;
 use model::Rig;
 use recording as rec;
 
@@ -86,12 +87,12 @@ impl Program for FrictionMapProgram {
         0.5 * (self.s.travel.0 + self.s.travel.1)
     }
 
-    fn required_channels(&self) -> &'static [&'static str] {
-        &["x"]
+    fn required_channels(&self) -> &'static [Channel] {
+        &[Channel::Position]
     }
 
     fn bind(&mut self, channels: &[String]) -> Result<(), String> {
-        self.x.bind(channels, "x")
+        self.x.bind(channels, Channel::Position)
     }
 
     fn planned_duration(&self) -> f64 {

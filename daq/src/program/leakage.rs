@@ -7,6 +7,7 @@ use super::timeline::{Step, TimelineProgram};
 use crate::backend::Configuration;
 use crate::data;
 use config::experiment::PumpLeakageExperiment;
+use model::Channel;
 use model::{Rig, Valve};
 use recording as rec;
 
@@ -40,5 +41,5 @@ pub fn pump_leakage(s: &PumpLeakageExperiment, rig: &Rig) -> TimelineProgram {
             ));
         }
     }
-    TimelineProgram::new(steps, Configuration::PumpLeakage { pump: 0 }, &["q_m"])
+    TimelineProgram::new(steps, Configuration::PumpLeakage { pump: 0 }, &[Channel::FlowMeter])
 }

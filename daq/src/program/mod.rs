@@ -6,6 +6,7 @@
 //! (FORMAT.md). The loop enforces safety whatever a program asks for.
 
 use crate::backend::{Apparatus, Configuration};
+use model::Channel;
 use recording::{self as rec, EventKind};
 
 mod flow;
@@ -53,7 +54,7 @@ pub trait Program: Send {
         0.1
     }
     /// Channels the program reads; [`Program::bind`] resolves them.
-    fn required_channels(&self) -> &'static [&'static str];
+    fn required_channels(&self) -> &'static [Channel];
     /// Resolve channel indices in the run's channel list.
     fn bind(&mut self, channels: &[String]) -> Result<(), String>;
     /// Expected duration [s] (progress display); the run ends when the program says
@@ -72,7 +73,8 @@ pub trait Program: Send {
 }
 
 /// Index of `name` in `channels`, or an error naming it.
-pub(crate) fn channel(channels: &[String], name: &str) -> Result<usize, String> {
+pub(crate) fn channel(channels: &[String], channel: Channel) -> Result<usize, String> {
+    let name = channel.name();
     channels.iter().position(|c| c == name).ok_or_else(|| format!("no sensor channel {name:?} in this run"))
 }
 
@@ -89,8 +91,8 @@ impl HeldChannel {
     pub(crate) const UNBOUND: HeldChannel = HeldChannel { index: 0, last: f64::NAN };
 
     /// Binds to channel `name` of the scan.
-    pub(crate) fn bind(&mut self, channels: &[String], name: &str) -> Result<(), String> {
-        self.index = channel(channels, name)?;
+    pub(crate) fn bind(&mut self, channels: &[String], channel: Channel) -> Result<(), String> {
+        self.index = self::channel(channels, channel)?;
         Ok(())
     }
 

@@ -5,6 +5,7 @@ use super::{HeldChannel, Output, Program};
 use crate::backend::Configuration;
 use model::controller::Controller;
 use model::experiment::Profile;
+use model::Channel;
 use recording as rec;
 
 /// The position experiment.
@@ -34,12 +35,12 @@ impl Program for PositionProgram {
         self.reference.initial
     }
 
-    fn required_channels(&self) -> &'static [&'static str] {
-        &["x"]
+    fn required_channels(&self) -> &'static [Channel] {
+        &[Channel::Position]
     }
 
     fn bind(&mut self, channels: &[String]) -> Result<(), String> {
-        self.x.bind(channels, "x")
+        self.x.bind(channels, Channel::Position)
     }
 
     fn planned_duration(&self) -> f64 {

@@ -5,6 +5,7 @@
 
 use super::Output;
 use crate::backend::{Apparatus, Configuration};
+use model::Channel;
 use recording as rec;
 use serde_json::{Map, Value};
 
@@ -130,13 +131,13 @@ impl Timeline {
 pub struct TimelineProgram {
     timeline: Timeline,
     first: Configuration,
-    required: &'static [&'static str],
+    required: &'static [Channel],
 }
 
 impl TimelineProgram {
     /// Plays `steps`; starts plumbed as the first step's configuration, else
     /// `fallback`; `required` channels must be in the run.
-    pub fn new(steps: Vec<Step>, fallback: Configuration, required: &'static [&'static str]) -> TimelineProgram {
+    pub fn new(steps: Vec<Step>, fallback: Configuration, required: &'static [Channel]) -> TimelineProgram {
         let timeline = Timeline::new(steps);
         let first = timeline.first_configuration().unwrap_or(fallback);
         TimelineProgram { timeline, first, required }
@@ -148,12 +149,12 @@ impl super::Program for TimelineProgram {
         self.first
     }
 
-    fn required_channels(&self) -> &'static [&'static str] {
+    fn required_channels(&self) -> &'static [Channel] {
         self.required
     }
 
     fn bind(&mut self, channels: &[String]) -> Result<(), String> {
-        self.required.iter().try_for_each(|c| super::channel(channels, c).map(|_| ()))
+        self.required.iter().try_for_each(|c| super::channel(channels, *c).map(|_| ()))
     }
 
     fn planned_duration(&self) -> f64 {

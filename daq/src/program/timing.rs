@@ -8,6 +8,7 @@ use super::timeline::{Step, TimelineProgram};
 use crate::backend::Configuration;
 use crate::data;
 use config::experiment::ValveTimingExperiment;
+use model::Channel;
 use model::Valve;
 use recording as rec;
 
@@ -43,6 +44,6 @@ pub fn valve_timing(s: &ValveTimingExperiment) -> TimelineProgram {
     TimelineProgram::new(
         steps,
         Configuration::ValveTiming { valve: Valve::PA, flow: s.flow, bypass_pressure: s.bypass_pressure },
-        &["p_v1"],
+        &[Channel::ValvePort1],
     )
 }

@@ -11,6 +11,7 @@ use crate::data;
 use config::experiment::VelocityOpenLoopExperiment;
 use model::controller::Controller;
 use model::velocity_set::VelocitySet;
+use model::Channel;
 use recording as rec;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -103,12 +104,12 @@ impl Program for VelocityOpenLoopProgram {
         }
     }
 
-    fn required_channels(&self) -> &'static [&'static str] {
-        &["x"]
+    fn required_channels(&self) -> &'static [Channel] {
+        &[Channel::Position]
     }
 
     fn bind(&mut self, channels: &[String]) -> Result<(), String> {
-        self.x.bind(channels, "x")
+        self.x.bind(channels, Channel::Position)
     }
 
     fn planned_duration(&self) -> f64 {
