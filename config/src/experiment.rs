@@ -25,21 +25,18 @@
 //! Quantities are unit strings ([`crate::units`]) or bare SI numbers. Unknown keys are
 //! errors; errors name the file, the line and the key.
 
-use crate::rigfile::reader::{dotted, Source};
-use crate::units::{self, Kind};
+use crate::reader::{read_file, Rule, Section, Source};
+use crate::units::Kind;
+use crate::FileError;
 use model::experiment::{ClosedLoopConfig, Profile, Segment};
 use model::rig::{ControllerParams, Edge, UnitDelays, Valve};
 use model::solver::SolverOptions;
 use model::Rig;
 use std::path::{Path, PathBuf};
-use toml_edit::{Item, TableLike, Value};
 
 /// The experiment kinds FORMAT.md/DESIGN.md know of.
 pub const KINDS: [&str; 6] =
     ["position", "velocity-open-loop", "friction-map", "flow-coefficient", "valve-timing", "pump-leakage"];
-
-/// An error in an experiment file (`file:line: key k: message`).
-pub type ExperimentError = crate::file_error::KeyError;
 
 /// Controller overrides of an experiment (`[controller]`); `None` = the rig's.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -267,519 +264,225 @@ impl Experiment {
 }
 
 /// Reads and parses an experiment file.
-pub fn load(path: &Path) -> Result<Experiment, ExperimentError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ExperimentError {
-        file: path.to_path_buf(),
-        line: 0,
-        key: String::new(),
-        message: format!("cannot read the experiment file: {e}"),
-    })?;
-    parse(&text, path)
+pub fn load(path: &Path) -> Result<Experiment, FileError> {
+    parse(&read_file(path, "experiment file")?, path)
 }
 
+/// The top-level keys of an experiment of kind `kind` (one of [`KINDS`]).
+fn keys_of(kind: &str) -> &'static [&'static str] {
+    match kind {
+        "position" => &[
+            "kind",
+            "name",
+            "duration",
+            "initial",
+            "reference",
+            "load",
+            "tank_pressure",
+            "friction_sigma2",
+            "controller",
+        ],
+        "velocity-open-loop" => &["kind", "name", "indices", "hold", "travel", "rest", "tank_pressure", "controller"],
+        "friction-map" => &["kind", "name", "p_AC", "drive", "hold", "travel", "return_drive", "supply_k"],
+        "flow-coefficient" => &["kind", "name", "valves", "directions", "flows", "hold", "rest"],
+        "valve-timing" => {
+            &["kind", "name", "valves", "flow", "bypass_pressure", "cycles", "on_time", "off_time", "settle"]
+        }
+        _ => &["kind", "name", "pumps", "pressures", "hold", "rest"],
+    }
+}
+
+/// The keys of `[controller]`.
+const CONTROLLER_KEYS: [&str; 9] = ["K_p", "K_i", "K_d", "K_v", "dT_min", "t_dsl", "t_dsl_edge", "t_dsp", "t_dsp_edge"];
+
+/// The shapes of a profile segment (`[[reference]]`, `[[load]]`).
+const SHAPES: [&str; 4] = ["hold", "step", "ramp", "sine"];
+
 /// Parses an experiment file's text (`path` for messages).
-pub fn parse(text: &str, path: &Path) -> Result<Experiment, ExperimentError> {
-    let src = Src::new(path, text);
-    let doc = toml_edit::Document::parse(text).map_err(|e| {
-        let line = e.span().map(|s| src.line(s.start)).unwrap_or(0);
-        src.err(line, "", format!("not valid TOML: {}", e.message()))
-    })?;
-    let root = doc.as_table();
-    let kind = match root.get("kind") {
-        None => return Err(src.err(0, "kind", format!("missing; expected one of: {}", KINDS.join(", ")))),
-        Some(item) => src.string(root, item, "kind")?,
-    };
-    match kind.as_str() {
-        "position" => {}
-        k if KINDS.contains(&k) => {
-            let name = src.string(root, src.require(root, "", "name", "a string")?, "name")?;
-            let kind = src.sequence(root, k)?;
-            return Ok(Experiment { name, kind, path: path.to_path_buf(), text: text.to_string() });
-        }
-        k => {
-            return Err(src.err(
-                src.key_line(root, "kind"),
-                "kind",
-                format!("unknown experiment kind {k:?}; expected one of: {}", KINDS.join(", ")),
-            ))
-        }
-    }
-    src.check_keys(
-        root,
-        "",
-        &["kind", "name", "duration", "initial", "reference", "load", "tank_pressure", "friction_sigma2", "controller"],
-    )?;
-    let name = src.string(root, src.require(root, "", "name", "a string")?, "name")?;
-    let duration = src
-        .quantity(root, "", "duration", Kind::Time)?
-        .ok_or_else(|| src.missing(root, "duration", "a time, e.g. \"70 s\""))?;
-    if duration <= 0.0 {
-        return Err(src.err(src.key_line(root, "duration"), "duration", "expected a positive time".into()));
-    }
-    let initial =
-        src.table(root, "", "initial")?.ok_or_else(|| src.missing(root, "initial", "a table [initial] with x"))?;
-    src.check_keys(initial, "initial", &["x"])?;
-    let x0 = src
-        .quantity(initial, "initial", "x", Kind::Length)?
-        .ok_or_else(|| src.missing(initial, "initial.x", "a length, e.g. \"50 mm\""))?;
-    let reference =
-        Profile { initial: x0, segments: src.segments(root, "reference", Kind::Length)?.unwrap_or_default() };
-    let load = Profile { initial: 0.0, segments: src.segments(root, "load", Kind::Force)?.unwrap_or_default() };
-    let tank_pressure = src.quantity(root, "", "tank_pressure", Kind::Pressure)?;
-    let friction_sigma2 = src.quantity(root, "", "friction_sigma2", Kind::Damping)?;
-    let controller = match src.table(root, "", "controller")? {
-        None => ControllerOverrides::default(),
-        Some(c) => src.controller(c)?,
-    };
-    Ok(Experiment {
-        name,
-        kind: ExperimentKind::Position(PositionExperiment {
-            duration,
-            reference,
-            load,
-            tank_pressure,
-            friction_sigma2,
-            controller,
-        }),
-        path: path.to_path_buf(),
-        text: text.to_string(),
+pub fn parse(text: &str, path: &Path) -> Result<Experiment, FileError> {
+    let src = Source::new(path, text);
+    let doc = src.document()?;
+    let mut every: Vec<&str> = KINDS.iter().flat_map(|k| keys_of(k).iter().copied()).collect();
+    every.sort_unstable();
+    every.dedup();
+    let root = Section::root(&src, doc.as_table(), &every)?;
+    let kinds: Vec<(&str, &str)> = KINDS.iter().map(|k| (*k, *k)).collect();
+    let kind = root
+        .name_opt("kind", "experiment kind", &kinds)?
+        .ok_or_else(|| root.missing("kind", format!("one of: {}", KINDS.join(", "))))?;
+    root.check_keys(keys_of(kind))?;
+    let name = root.string_opt("name", "a string")?.ok_or_else(|| root.missing("name", "a string"))?;
+    let kind = if kind == "position" { ExperimentKind::Position(position(&root)?) } else { sequence(&root, kind)? };
+    Ok(Experiment { name, kind, path: path.to_path_buf(), text: text.to_string() })
+}
+
+/// The settings of a `position` experiment.
+fn position(root: &Section<'_>) -> Result<PositionExperiment, FileError> {
+    let duration = root.quantity("duration", Kind::Time, Rule::Positive)?;
+    let x0 = root.section("initial", &["x"])?.quantity("x", Kind::Length, Rule::Any)?;
+    Ok(PositionExperiment {
+        duration,
+        reference: Profile { initial: x0, segments: segments(root, "reference", Kind::Length)? },
+        load: Profile { initial: 0.0, segments: segments(root, "load", Kind::Force)? },
+        tank_pressure: root.quantity_opt("tank_pressure", Kind::Pressure, Rule::Any)?,
+        friction_sigma2: root.quantity_opt("friction_sigma2", Kind::Damping, Rule::Any)?,
+        controller: controller(root)?,
     })
 }
 
-struct Src<'a> {
-    path: &'a Path,
-    text: &'a str,
-    /// The rig-file reader's line index.
-    lines: Source<'a>,
+/// The optional `[controller]` overrides.
+fn controller(root: &Section<'_>) -> Result<ControllerOverrides, FileError> {
+    let Some(c) = root.section_opt("controller", &CONTROLLER_KEYS)? else { return Ok(ControllerOverrides::default()) };
+    let edges = [("opening", Edge::Opening), ("closing", Edge::Closing)];
+    let delay = |d: &str, e: &str| -> Result<Option<UnitDelays>, FileError> {
+        match c.quantity_opt(d, Kind::Time, Rule::Any)? {
+            None if c.has(e) => {
+                Err(c.non_physical(e, format!("an edge only together with {} (the delay it applies to)", c.key(d))))
+            }
+            None => Ok(None),
+            Some(v) => Ok(Some(UnitDelays::on_edge(v, c.choice(e, &edges)?))),
+        }
+    };
+    let q = |k: &str, kind: Kind| c.quantity_opt(k, kind, Rule::Any);
+    Ok(ControllerOverrides {
+        k_p: q("K_p", Kind::Dimensionless)?,
+        k_i: q("K_i", Kind::Rate)?,
+        k_d: q("K_d", Kind::Time)?,
+        k_v: q("K_v", Kind::Rate)?,
+        dt_min: q("dT_min", Kind::Time)?,
+        lcu_delay: delay("t_dsl", "t_dsl_edge")?,
+        pump_delay: delay("t_dsp", "t_dsp_edge")?,
+    })
 }
 
-impl<'a> Src<'a> {
-    fn new(path: &'a Path, text: &'a str) -> Src<'a> {
-        Src { path, text, lines: Source::new(path, text) }
-    }
-
-    fn line(&self, offset: usize) -> usize {
-        self.lines.line(offset)
-    }
-
-    fn err(&self, line: usize, key: &str, message: String) -> ExperimentError {
-        ExperimentError { file: self.path.to_path_buf(), line, key: key.to_string(), message }
-    }
-
-    fn key_line(&self, t: &dyn TableLike, k: &str) -> usize {
-        t.get_key_value(k).and_then(|(key, _)| key.span()).map(|s| self.line(s.start)).unwrap_or(0)
-    }
-
-    fn table_line(&self, t: &dyn TableLike) -> usize {
-        t.iter().filter_map(|(k, _)| t.get_key_value(k)?.0.span()).map(|s| self.line(s.start)).min().unwrap_or(0)
-    }
-
-    fn missing(&self, t: &dyn TableLike, key: &str, expected: &str) -> ExperimentError {
-        self.err(self.table_line(t), key, format!("missing; expected {expected}"))
-    }
-
-    fn require<'d>(
-        &self,
-        t: &'d dyn TableLike,
-        parent: &str,
-        k: &str,
-        expected: &str,
-    ) -> Result<&'d Item, ExperimentError> {
-        t.get(k).ok_or_else(|| self.missing(t, &dotted(parent, k), expected))
-    }
-
-    fn raw(&self, v: &Value) -> String {
-        v.span().and_then(|s| self.text.get(s)).map(|s| s.trim().to_string()).unwrap_or_else(|| v.to_string())
-    }
-
-    fn check_keys(&self, t: &dyn TableLike, parent: &str, allowed: &[&str]) -> Result<(), ExperimentError> {
-        for (k, _) in t.iter() {
-            if !allowed.contains(&k) {
-                return Err(self.err(
-                    self.key_line(t, k),
-                    &dotted(parent, k),
-                    format!("unknown key; expected one of: {}", allowed.join(", ")),
-                ));
-            }
-        }
-        Ok(())
-    }
-
-    fn string(&self, t: &dyn TableLike, item: &Item, key: &str) -> Result<String, ExperimentError> {
-        match item.as_str() {
-            Some(s) => Ok(s.to_string()),
-            None => {
-                Err(self.err(self.key_line(t, key.rsplit('.').next().unwrap_or(key)), key, "expected a string".into()))
-            }
-        }
-    }
-
-    fn table<'d>(
-        &self,
-        t: &'d dyn TableLike,
-        parent: &str,
-        k: &str,
-    ) -> Result<Option<&'d dyn TableLike>, ExperimentError> {
-        match t.get(k) {
-            None => Ok(None),
-            Some(item) => item
-                .as_table_like()
-                .map(Some)
-                .ok_or_else(|| self.err(self.key_line(t, k), &dotted(parent, k), "expected a table".into())),
-        }
-    }
-
-    /// A quantity: a unit string or a bare SI number.
-    fn quantity(&self, t: &dyn TableLike, parent: &str, k: &str, kind: Kind) -> Result<Option<f64>, ExperimentError> {
-        let Some(item) = t.get(k) else { return Ok(None) };
-        let key = dotted(parent, k);
-        let line = self.key_line(t, k);
-        let bad = |got: String| {
-            self.err(line, &key, format!("expected {} (e.g. {}), got {got}", kind.expectation(), kind.example()))
-        };
-        let v = match item.as_value() {
-            Some(Value::Float(f)) => *f.value(),
-            Some(Value::Integer(i)) => *i.value() as f64,
-            Some(Value::String(s)) => {
-                units::parse_as(s.value(), kind).map_err(|e| self.err(line, &key, e.to_string()))?
-            }
-            Some(v) => return Err(bad(self.raw(v))),
-            None => return Err(bad("a table".into())),
-        };
-        if !v.is_finite() {
-            return Err(bad(format!("{v}")));
-        }
-        Ok(Some(v))
-    }
-
-    fn need(&self, t: &dyn TableLike, parent: &str, k: &str, kind: Kind) -> Result<f64, ExperimentError> {
-        self.quantity(t, parent, k, kind)?.ok_or_else(|| {
-            self.missing(t, &dotted(parent, k), &format!("{} (e.g. {})", kind.expectation(), kind.example()))
-        })
-    }
-
-    /// A list of quantities (`k = ["10 bar", "20 bar"]`); `None` when absent.
-    fn quantities(&self, t: &dyn TableLike, k: &str, kind: Kind) -> Result<Option<Vec<f64>>, ExperimentError> {
-        let Some(item) = t.get(k) else { return Ok(None) };
-        let line = self.key_line(t, k);
-        let expected = format!("a list of {} (e.g. [{}])", kind.expectation(), kind.example());
-        let arr = item.as_array().ok_or_else(|| self.err(line, k, format!("expected {expected}")))?;
-        let mut out = Vec::with_capacity(arr.len());
-        for (i, v) in arr.iter().enumerate() {
-            let key = format!("{k}[{i}]");
-            let x = match v {
-                Value::Float(f) => *f.value(),
-                Value::Integer(n) => *n.value() as f64,
-                Value::String(s) => {
-                    units::parse_as(s.value(), kind).map_err(|e| self.err(line, &key, e.to_string()))?
-                }
-                other => return Err(self.err(line, &key, format!("expected {expected}, got {}", self.raw(other)))),
-            };
-            if !x.is_finite() {
-                return Err(self.err(line, &key, format!("expected a finite value, got {x}")));
-            }
-            out.push(x);
-        }
-        if out.is_empty() {
-            return Err(self.err(line, k, format!("expected {expected}, got an empty list")));
-        }
-        Ok(Some(out))
-    }
-
-    /// A list of strings; `None` when absent.
-    fn strings(&self, t: &dyn TableLike, k: &str) -> Result<Option<Vec<(String, usize)>>, ExperimentError> {
-        let Some(item) = t.get(k) else { return Ok(None) };
-        let line = self.key_line(t, k);
-        let arr = item.as_array().ok_or_else(|| self.err(line, k, "expected a list of strings".into()))?;
-        let mut out = Vec::new();
-        for (i, v) in arr.iter().enumerate() {
-            let s = v.as_str().ok_or_else(|| self.err(line, &format!("{k}[{i}]"), "expected a string".into()))?;
-            out.push((s.to_string(), i));
-        }
-        if out.is_empty() {
-            return Err(self.err(line, k, "expected a non-empty list".into()));
-        }
-        Ok(Some(out))
-    }
-
-    /// A list of whole numbers within `lo..=hi`; `None` when absent.
-    fn integers(&self, t: &dyn TableLike, k: &str, lo: i64, hi: i64) -> Result<Option<Vec<i64>>, ExperimentError> {
-        let Some(item) = t.get(k) else { return Ok(None) };
-        let line = self.key_line(t, k);
-        let expected = format!("a list of whole numbers {lo}..{hi}");
-        let arr = item.as_array().ok_or_else(|| self.err(line, k, format!("expected {expected}")))?;
-        let mut out = Vec::new();
-        for (i, v) in arr.iter().enumerate() {
-            match v.as_integer() {
-                Some(n) if (lo..=hi).contains(&n) => out.push(n),
-                _ => {
-                    return Err(self.err(
-                        line,
-                        &format!("{k}[{i}]"),
-                        format!("expected {expected}, got {}", self.raw(v)),
-                    ))
-                }
-            }
-        }
-        if out.is_empty() {
-            return Err(self.err(line, k, format!("expected {expected}, got an empty list")));
-        }
-        Ok(Some(out))
-    }
-
-    /// A positive quantity with a default.
-    fn positive_or(&self, t: &dyn TableLike, k: &str, kind: Kind, default: f64) -> Result<f64, ExperimentError> {
-        let v = self.quantity(t, "", k, kind)?.unwrap_or(default);
-        if v <= 0.0 {
-            return Err(self.err(self.key_line(t, k), k, format!("expected a positive {}", kind.expectation())));
-        }
-        Ok(v)
-    }
-
-    /// `travel = [x_low, x_high]` with a default.
-    fn travel(&self, t: &dyn TableLike) -> Result<(f64, f64), ExperimentError> {
-        match self.quantities(t, "travel", Kind::Length)? {
-            None => Ok((0.02, 0.18)),
-            Some(v) if v.len() == 2 && v[0] < v[1] && v[0] >= 0.0 => Ok((v[0], v[1])),
-            Some(_) => Err(self.err(
-                self.key_line(t, "travel"),
-                "travel",
-                "expected two lengths [x_low, x_high] with 0 <= x_low < x_high, e.g. [\"20 mm\", \"180 mm\"]".into(),
-            )),
-        }
-    }
-
-    /// `valves = ["V_PA", ...]`.
-    fn valves(&self, t: &dyn TableLike) -> Result<Vec<Valve>, ExperimentError> {
-        let names: Vec<&str> = Valve::ALL.iter().map(|v| v.name()).collect();
-        let list = self
-            .strings(t, "valves")?
-            .ok_or_else(|| self.missing(t, "valves", &format!("a list of valve names (of {})", names.join(", "))))?;
-        list.iter()
-            .map(|(n, i)| {
-                Valve::from_name(n).ok_or_else(|| {
-                    self.err(
-                        self.key_line(t, "valves"),
-                        &format!("valves[{i}]"),
-                        format!("unknown valve {n:?}; expected one of {}", names.join(", ")),
-                    )
-                })
-            })
-            .collect()
-    }
-
-    /// The settings of the kinds other than `position`.
-    fn sequence(&self, root: &dyn TableLike, kind: &str) -> Result<ExperimentKind, ExperimentError> {
-        let keys: &[&str] = match kind {
-            "velocity-open-loop" => {
-                &["kind", "name", "indices", "hold", "travel", "rest", "tank_pressure", "controller"]
-            }
-            "friction-map" => &["kind", "name", "p_AC", "drive", "hold", "travel", "return_drive", "supply_k"],
-            "flow-coefficient" => &["kind", "name", "valves", "directions", "flows", "hold", "rest"],
-            "valve-timing" => {
-                &["kind", "name", "valves", "flow", "bypass_pressure", "cycles", "on_time", "off_time", "settle"]
-            }
-            _ => &["kind", "name", "pumps", "pressures", "hold", "rest"],
-        };
-        self.check_keys(root, "", keys)?;
-        Ok(match kind {
-            "velocity-open-loop" => ExperimentKind::VelocityOpenLoop(VelocityOpenLoopExperiment {
-                indices: self.integers(root, "indices", 0, 1000)?.map(|v| v.iter().map(|&i| i as usize).collect()),
-                hold: self.positive_or(root, "hold", Kind::Time, 2.0)?,
-                travel: self.travel(root)?,
-                rest: self.positive_or(root, "rest", Kind::Time, 0.3)?,
-                tank_pressure: self.quantity(root, "", "tank_pressure", Kind::Pressure)?,
-                controller: match self.table(root, "", "controller")? {
-                    None => ControllerOverrides::default(),
-                    Some(c) => self.controller(c)?,
-                },
-            }),
-            "friction-map" => {
-                let drive = self.quantities(root, "drive", Kind::Force)?.ok_or_else(|| {
-                    self.missing(root, "drive", "a list of driving forces, e.g. [\"150 N\", \"300 N\"]")
-                })?;
-                if let Some(i) = drive.iter().position(|&f| f <= 0.0) {
-                    return Err(self.err(
-                        self.key_line(root, "drive"),
-                        &format!("drive[{i}]"),
-                        "expected a positive force".into(),
-                    ));
-                }
-                ExperimentKind::FrictionMap(FrictionMapExperiment {
-                    p_ac: self.need(root, "", "p_AC", Kind::Pressure)?,
-                    drive,
-                    hold: self.positive_or(root, "hold", Kind::Time, 2.0)?,
-                    travel: self.travel(root)?,
-                    return_drive: self.positive_or(root, "return_drive", Kind::Force, 800.0)?,
-                    supply_k: self.positive_or(root, "supply_k", Kind::OrificeCoefficient, 2e-7)?,
-                })
-            }
-            "flow-coefficient" => {
-                let directions = match self.strings(root, "directions")? {
-                    None => vec![true, false],
-                    Some(list) => list
-                        .iter()
-                        .map(|(d, i)| match d.as_str() {
-                            "12" => Ok(true),
-                            "21" => Ok(false),
-                            _ => Err(self.err(
-                                self.key_line(root, "directions"),
-                                &format!("directions[{i}]"),
-                                format!("expected \"12\" or \"21\", got {d:?}"),
-                            )),
-                        })
-                        .collect::<Result<_, _>>()?,
-                };
-                let flows = self
-                    .quantities(root, "flows", Kind::Flow)?
-                    .ok_or_else(|| self.missing(root, "flows", "a list of flows, e.g. [\"5 L/min\", \"10 L/min\"]"))?;
-                if let Some(i) = flows.iter().position(|&q| q <= 0.0) {
-                    return Err(self.err(
-                        self.key_line(root, "flows"),
-                        &format!("flows[{i}]"),
-                        "expected a positive flow".into(),
-                    ));
-                }
-                ExperimentKind::FlowCoefficient(FlowCoefficientExperiment {
-                    valves: self.valves(root)?,
-                    directions,
-                    flows,
-                    hold: self.positive_or(root, "hold", Kind::Time, 1.0)?,
-                    rest: self.positive_or(root, "rest", Kind::Time, 0.2)?,
-                })
-            }
-            "valve-timing" => {
-                let cycles = match self.quantity(root, "", "cycles", Kind::Dimensionless)? {
-                    None => 5,
-                    Some(n) if n >= 1.0 && n.fract() == 0.0 && n <= 1000.0 => n as usize,
-                    Some(_) => {
-                        return Err(self.err(
-                            self.key_line(root, "cycles"),
-                            "cycles",
-                            "expected a whole number 1..1000".into(),
-                        ))
-                    }
-                };
-                ExperimentKind::ValveTiming(ValveTimingExperiment {
-                    valves: self.valves(root)?,
-                    flow: self.positive_or(root, "flow", Kind::Flow, 0.7 * 20.0 / 60_000.0)?,
-                    bypass_pressure: self.positive_or(root, "bypass_pressure", Kind::Pressure, 40e5)?,
-                    cycles,
-                    on_time: self.positive_or(root, "on_time", Kind::Time, 0.2)?,
-                    off_time: self.positive_or(root, "off_time", Kind::Time, 0.2)?,
-                    settle: self.positive_or(root, "settle", Kind::Time, 0.3)?,
-                })
-            }
-            _ => {
-                let pressures = self.quantities(root, "pressures", Kind::Pressure)?.ok_or_else(|| {
-                    self.missing(root, "pressures", "a list of pressure settings, e.g. [\"20 bar\", \"60 bar\"]")
-                })?;
-                ExperimentKind::PumpLeakage(PumpLeakageExperiment {
-                    pumps: self
-                        .integers(root, "pumps", 1, 3)?
-                        .map(|v| v.iter().map(|&p| p as usize - 1).collect())
-                        .unwrap_or_else(|| vec![0, 1, 2]),
-                    pressures,
-                    hold: self.positive_or(root, "hold", Kind::Time, 1.0)?,
-                    rest: self.positive_or(root, "rest", Kind::Time, 0.5)?,
-                })
-            }
-        })
-    }
-
-    fn segments(&self, root: &dyn TableLike, k: &str, value: Kind) -> Result<Option<Vec<Segment>>, ExperimentError> {
-        let Some(item) = root.get(k) else { return Ok(None) };
-        let Some(arr) = item.as_array_of_tables() else {
-            return Err(self.err(self.key_line(root, k), k, "expected an array of tables [[...]]".into()));
-        };
-        let mut out = Vec::with_capacity(arr.len());
-        for (i, t) in arr.iter().enumerate() {
-            let parent = format!("{k}[{i}]");
-            let shapes = ["hold", "step", "ramp", "sine"];
-            self.check_keys(t, &parent, &shapes)?;
-            let mut it = t.iter();
-            let (Some((shape, _)), None) = (it.next(), it.next()) else {
-                return Err(self.err(
-                    self.table_line(t),
-                    &parent,
-                    "expected exactly one segment: hold = {duration}, step = {to}, ramp = {to, duration} or sine = {amplitude, frequency, duration}".into(),
-                ));
-            };
-            let sp = format!("{parent}.{shape}");
-            let s = self.table(t, &parent, shape)?.expect("present");
-            let seg = match shape {
-                "hold" => {
-                    self.check_keys(s, &sp, &["duration"])?;
-                    Segment::Hold { duration: self.need(s, &sp, "duration", Kind::Time)? }
-                }
-                "step" => {
-                    self.check_keys(s, &sp, &["to"])?;
-                    Segment::Step { to: self.need(s, &sp, "to", value)? }
-                }
+/// The segments of a profile `[[k]]` (absent: none); `value` is the kind of the
+/// profile's values (`to`, `amplitude`).
+fn segments(root: &Section<'_>, k: &str, value: Kind) -> Result<Vec<Segment>, FileError> {
+    root.entries(k, &SHAPES)?
+        .iter()
+        .map(|e| {
+            let shape = e.only_key(
+                "exactly one segment: hold = {duration}, step = {to}, ramp = {to, duration} or sine = {amplitude, frequency, duration}",
+            )?;
+            let duration = |s: &Section<'_>| s.quantity("duration", Kind::Time, Rule::NonNegative);
+            Ok(match shape {
+                "hold" => Segment::Hold { duration: duration(&e.section(shape, &["duration"])?)? },
+                "step" => Segment::Step { to: e.section(shape, &["to"])?.quantity("to", value, Rule::Any)? },
                 "ramp" => {
-                    self.check_keys(s, &sp, &["to", "duration"])?;
-                    Segment::Ramp {
-                        to: self.need(s, &sp, "to", value)?,
-                        duration: self.need(s, &sp, "duration", Kind::Time)?,
-                    }
+                    let s = e.section(shape, &["to", "duration"])?;
+                    Segment::Ramp { to: s.quantity("to", value, Rule::Any)?, duration: duration(&s)? }
                 }
                 _ => {
-                    self.check_keys(s, &sp, &["amplitude", "frequency", "duration"])?;
+                    let s = e.section(shape, &["amplitude", "frequency", "duration"])?;
                     Segment::Sine {
-                        amplitude: self.need(s, &sp, "amplitude", value)?,
-                        frequency: self.need(s, &sp, "frequency", Kind::RotationalSpeed)?,
-                        duration: self.need(s, &sp, "duration", Kind::Time)?,
+                        amplitude: s.quantity("amplitude", value, Rule::Any)?,
+                        frequency: s.quantity("frequency", Kind::RotationalSpeed, Rule::Any)?,
+                        duration: duration(&s)?,
                     }
                 }
-            };
-            if let Segment::Hold { duration } | Segment::Ramp { duration, .. } | Segment::Sine { duration, .. } = seg {
-                if duration < 0.0 {
-                    return Err(self.err(
-                        self.key_line(s, "duration"),
-                        &format!("{sp}.duration"),
-                        "expected a non-negative time".into(),
-                    ));
-                }
-            }
-            out.push(seg);
-        }
-        Ok(Some(out))
-    }
-
-    fn edge(&self, t: &dyn TableLike, k: &str) -> Result<Edge, ExperimentError> {
-        let key = format!("controller.{k}");
-        match t.get(k) {
-            None => Err(self.missing(t, &key, "\"opening\" or \"closing\"")),
-            Some(item) => match item.as_str() {
-                Some("opening") => Ok(Edge::Opening),
-                Some("closing") => Ok(Edge::Closing),
-                _ => Err(self.err(self.key_line(t, k), &key, "expected \"opening\" or \"closing\"".into())),
-            },
-        }
-    }
-
-    fn controller(&self, c: &dyn TableLike) -> Result<ControllerOverrides, ExperimentError> {
-        let p = "controller";
-        self.check_keys(c, p, &["K_p", "K_i", "K_d", "K_v", "dT_min", "t_dsl", "t_dsl_edge", "t_dsp", "t_dsp_edge"])?;
-        let delay = |d: &str, e: &str| -> Result<Option<UnitDelays>, ExperimentError> {
-            match self.quantity(c, p, d, Kind::Time)? {
-                None if c.contains_key(e) => {
-                    Err(self.err(self.key_line(c, e), &format!("{p}.{e}"), format!("given without {p}.{d}")))
-                }
-                None => Ok(None),
-                Some(v) => Ok(Some(UnitDelays::on_edge(v, self.edge(c, e)?))),
-            }
-        };
-        Ok(ControllerOverrides {
-            k_p: self.quantity(c, p, "K_p", Kind::Dimensionless)?,
-            k_i: self.quantity(c, p, "K_i", Kind::Rate)?,
-            k_d: self.quantity(c, p, "K_d", Kind::Time)?,
-            k_v: self.quantity(c, p, "K_v", Kind::Rate)?,
-            dt_min: self.quantity(c, p, "dT_min", Kind::Time)?,
-            lcu_delay: delay("t_dsl", "t_dsl_edge")?,
-            pump_delay: delay("t_dsp", "t_dsp_edge")?,
+            })
         })
+        .collect()
+}
+
+/// An optional positive quantity with a default.
+fn positive_or(root: &Section<'_>, k: &str, kind: Kind, default: f64) -> Result<f64, FileError> {
+    Ok(root.quantity_opt(k, kind, Rule::Positive)?.unwrap_or(default))
+}
+
+/// `travel = [x_low, x_high]` with a default.
+fn travel(root: &Section<'_>) -> Result<(f64, f64), FileError> {
+    match root.quantities_opt("travel", Kind::Length, Rule::Any)? {
+        None => Ok((0.02, 0.18)),
+        Some(v) if v.len() == 2 && v[0] < v[1] && v[0] >= 0.0 => Ok((v[0], v[1])),
+        Some(_) => Err(root.non_physical(
+            "travel",
+            "two lengths [x_low, x_high] with 0 <= x_low < x_high, e.g. [\"20 mm\", \"180 mm\"]",
+        )),
     }
+}
+
+/// `valves = ["V_PA", ...]`, required.
+fn valves(root: &Section<'_>) -> Result<Vec<Valve>, FileError> {
+    let names: Vec<(&str, Valve)> = Valve::ALL.iter().map(|v| (v.name(), *v)).collect();
+    root.names_opt("valves", "valve", &names)?.ok_or_else(|| {
+        let list: Vec<&str> = names.iter().map(|(n, _)| *n).collect();
+        root.missing("valves", format!("a list of valve names (of {})", list.join(", ")))
+    })
+}
+
+/// The settings of the kinds other than `position`.
+fn sequence(root: &Section<'_>, kind: &str) -> Result<ExperimentKind, FileError> {
+    Ok(match kind {
+        "velocity-open-loop" => ExperimentKind::VelocityOpenLoop(VelocityOpenLoopExperiment {
+            indices: root
+                .integers_opt("indices", 0..=1000, "a list of whole numbers 0..1000")?
+                .map(|v| v.iter().map(|&i| i as usize).collect()),
+            hold: positive_or(root, "hold", Kind::Time, 2.0)?,
+            travel: travel(root)?,
+            rest: positive_or(root, "rest", Kind::Time, 0.3)?,
+            tank_pressure: root.quantity_opt("tank_pressure", Kind::Pressure, Rule::Any)?,
+            controller: controller(root)?,
+        }),
+        "friction-map" => {
+            let drive = root
+                .quantities_opt("drive", Kind::Force, Rule::Positive)?
+                .ok_or_else(|| root.missing("drive", "a list of driving forces, e.g. [\"150 N\", \"300 N\"]"))?;
+            ExperimentKind::FrictionMap(FrictionMapExperiment {
+                p_ac: root.quantity("p_AC", Kind::Pressure, Rule::Any)?,
+                drive,
+                hold: positive_or(root, "hold", Kind::Time, 2.0)?,
+                travel: travel(root)?,
+                return_drive: positive_or(root, "return_drive", Kind::Force, 800.0)?,
+                supply_k: positive_or(root, "supply_k", Kind::OrificeCoefficient, 2e-7)?,
+            })
+        }
+        "flow-coefficient" => {
+            let directions = root
+                .names_opt("directions", "direction", &[("12", true), ("21", false)])?
+                .unwrap_or_else(|| vec![true, false]);
+            let flows = root
+                .quantities_opt("flows", Kind::Flow, Rule::Positive)?
+                .ok_or_else(|| root.missing("flows", "a list of flows, e.g. [\"5 L/min\", \"10 L/min\"]"))?;
+            ExperimentKind::FlowCoefficient(FlowCoefficientExperiment {
+                valves: valves(root)?,
+                directions,
+                flows,
+                hold: positive_or(root, "hold", Kind::Time, 1.0)?,
+                rest: positive_or(root, "rest", Kind::Time, 0.2)?,
+            })
+        }
+        "valve-timing" => {
+            let cycles = match root.quantity_opt("cycles", Kind::Dimensionless, Rule::Any)? {
+                None => 5,
+                Some(n) if n >= 1.0 && n.fract() == 0.0 && n <= 1000.0 => n as usize,
+                Some(_) => return Err(root.non_physical("cycles", "a whole number 1..1000")),
+            };
+            ExperimentKind::ValveTiming(ValveTimingExperiment {
+                valves: valves(root)?,
+                flow: positive_or(root, "flow", Kind::Flow, 0.7 * 20.0 / 60_000.0)?,
+                bypass_pressure: positive_or(root, "bypass_pressure", Kind::Pressure, 40e5)?,
+                cycles,
+                on_time: positive_or(root, "on_time", Kind::Time, 0.2)?,
+                off_time: positive_or(root, "off_time", Kind::Time, 0.2)?,
+                settle: positive_or(root, "settle", Kind::Time, 0.3)?,
+            })
+        }
+        _ => {
+            let pressures = root.quantities_opt("pressures", Kind::Pressure, Rule::Any)?.ok_or_else(|| {
+                root.missing("pressures", "a list of pressure settings, e.g. [\"20 bar\", \"60 bar\"]")
+            })?;
+            ExperimentKind::PumpLeakage(PumpLeakageExperiment {
+                pumps: root
+                    .integers_opt("pumps", 1..=3, "a list of whole numbers 1..3")?
+                    .map(|v| v.iter().map(|&p| p as usize - 1).collect())
+                    .unwrap_or_else(|| vec![0, 1, 2]),
+                pressures,
+                hold: positive_or(root, "hold", Kind::Time, 1.0)?,
+                rest: positive_or(root, "rest", Kind::Time, 0.5)?,
+            })
+        }
+    })
 }
 
 #[cfg(test)]
@@ -855,7 +558,8 @@ mod tests {
         let text =
             "kind = \"position\"\nname = \"x\"\nduration = \"1 s\"\n[initial]\nx = \"10 mm\"\n[controller]\nK_q = 1\n";
         let e = parse(text, Path::new("e.toml")).unwrap_err();
-        assert_eq!((e.line, e.key.as_str()), (7, "controller.K_q"), "{e}");
+        let at = e.location().unwrap();
+        assert_eq!((at.line, at.key.as_str()), (7, "controller.K_q"), "{e}");
         assert!(e.to_string().starts_with("e.toml:7: key controller.K_q: unknown key"), "{e}");
     }
 
@@ -896,6 +600,6 @@ mod tests {
         assert!(matches!(p.reference.segments[0], Segment::Sine { frequency, .. } if close(frequency, 0.5)));
         let bad = text.replace("\"0.5 Hz\"", "\"0.5 bar\"");
         let e = parse(&bad, Path::new("e.toml")).unwrap_err();
-        assert_eq!(e.key, "reference[0].sine.frequency", "{e}");
+        assert_eq!(e.location().unwrap().key, "reference[0].sine.frequency", "{e}");
     }
 }

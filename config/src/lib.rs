@@ -1,18 +1,24 @@
 //! # config — the files a lab writes to describe its bench and its runs
 //!
-//! Every file here follows the same rules, read by one reader ([`rigfile::reader`]):
+//! Every file here follows the same rules, read by one reader ([`reader`]):
 //! quantities are unit strings ("15.44 cm^2", "210 bar") or bare SI numbers, an
-//! unknown key is an error, and every error names `file:line: key`.
+//! unknown key is an error, and every error is one [`FileError`] naming
+//! `file:line: key`.
 //!
 //! - [`units`]: unit strings at the file edges → SI.
+//! - [`reader`]: the span-aware TOML reader every format below (and the design
+//!   tool's and the validator's files) is read with.
 //! - [`rigfile`]: rig files: parse, validate, convert into [`model::Rig`].
 //! - [`virtual_rig`]: virtual rigs (truth rig + sensor models) for the `sim` backend.
-//! - [`experiment`]: experiment files; [`file_error`]: their file:line:key errors.
+//! - [`experiment`]: experiment files.
 //!
 //! The recording format lives in its own crate, `recording`.
 
+mod error;
 pub mod experiment;
-pub mod file_error;
+pub mod reader;
 pub mod rigfile;
 pub mod units;
 pub mod virtual_rig;
+
+pub use error::{FileError, Location};

@@ -17,11 +17,11 @@
 //! Electrical ("raw") values are in the units the acquisition hardware reports:
 //! **mA** for 4–20 mA transmitters, **V** for 0–10 V ones.
 
-use crate::rigfile::reader::{dotted, Source};
-use crate::rigfile::{self, Location, RigError, RigFile, SensorSpec, Signal};
-use crate::units::{self, Kind};
+use crate::reader::{read_file, Rule, Section, Source};
+use crate::rigfile::{self, RigFile, SensorSpec, Signal};
+use crate::units::Kind;
+use crate::FileError;
 use std::path::{Path, PathBuf};
-use toml_edit::{Item, TableLike, Value};
 
 /// A sinusoidal interference on a sensor signal.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -116,71 +116,6 @@ impl VirtualRig {
     }
 }
 
-/// Why a virtual rig was rejected.
-#[derive(Debug, thiserror::Error)]
-pub enum VirtualRigError {
-    /// The truth rig file is not a valid rig file.
-    #[error("{0}")]
-    Rig(#[from] RigError),
-    /// The sensor-model file could not be read.
-    #[error("{}: cannot read the sensor-model file: {source}", path.display())]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The I/O error.
-        #[source]
-        source: std::io::Error,
-    },
-    /// The sensor-model file is not valid TOML.
-    #[error("{at}: not valid TOML: {message}")]
-    Syntax {
-        /// Where the parser stopped.
-        at: Box<Location>,
-        /// The TOML parser's message.
-        message: String,
-    },
-    /// A required key or table is absent.
-    #[error("{at}: missing; expected {expected}")]
-    Missing {
-        /// The table lacking it and the missing key.
-        at: Box<Location>,
-        /// What the key should hold.
-        expected: String,
-    },
-    /// A key the sensor-model format does not define.
-    #[error("{at}: unknown key; expected one of: {allowed}")]
-    Unknown {
-        /// The unknown key.
-        at: Box<Location>,
-        /// The keys allowed there.
-        allowed: String,
-    },
-    /// A value of the wrong type, unit or range.
-    #[error("{at}: expected {expected}, got {got}")]
-    Invalid {
-        /// The offending key.
-        at: Box<Location>,
-        /// What the key should hold.
-        expected: String,
-        /// The value as written.
-        got: String,
-    },
-}
-
-impl VirtualRigError {
-    /// File, line and key of the error (`None` for an I/O error).
-    pub fn location(&self) -> Option<&Location> {
-        match self {
-            VirtualRigError::Rig(e) => e.location(),
-            VirtualRigError::Io { .. } => None,
-            VirtualRigError::Syntax { at, .. }
-            | VirtualRigError::Missing { at, .. }
-            | VirtualRigError::Unknown { at, .. }
-            | VirtualRigError::Invalid { at, .. } => Some(at),
-        }
-    }
-}
-
 /// The sensor-model file belonging to a truth rig file: `<name>.toml` →
 /// `<name>.sensors.toml` in the same directory.
 pub fn sensors_path(truth: &Path) -> PathBuf {
@@ -190,62 +125,64 @@ pub fn sensors_path(truth: &Path) -> PathBuf {
 
 /// Read a virtual rig: the truth rig file at `path` and its sensor models at
 /// [`sensors_path`]`(path)`.
-pub fn load(path: &Path) -> Result<VirtualRig, VirtualRigError> {
+pub fn load(path: &Path) -> Result<VirtualRig, FileError> {
     let truth = rigfile::load(path)?;
     let spath = sensors_path(path);
-    let text = std::fs::read_to_string(&spath).map_err(|source| VirtualRigError::Io { path: spath.clone(), source })?;
+    let text = read_file(&spath, "sensor-model file")?;
     let sensors = parse_sensors(&text, &spath, &truth)?;
     Ok(VirtualRig { truth, sensors })
 }
 
-/// Parse sensor-model text for a truth rig; `path` names the file in errors.
-pub fn parse_sensors(text: &str, path: &Path, truth: &RigFile) -> Result<Vec<SensorModel>, VirtualRigError> {
-    let src = Src::new(path, text);
-    let doc = toml_edit::Document::parse(text).map_err(|e| {
-        let line = e.span().map(|s| src.line(s.start)).unwrap_or(1);
-        VirtualRigError::Syntax { at: src.at(line, ""), message: e.message().trim().to_string() }
-    })?;
-    let root = doc.as_table();
-    src.check_keys(root, "", &["interference", "sensors"])?;
+/// The keys of one `[sensors.<name>]` table.
+const SENSOR_KEYS: [&str; 5] = ["noise", "mains", "inverter", "adc_bits", "response_time"];
 
-    let inter = src.table(root, "", "interference", &["mains", "inverter"])?;
-    let f_mains = src.quantity(inter, "interference", "mains", Kind::RotationalSpeed)?;
-    let f_inv = src.quantity(inter, "interference", "inverter", Kind::RotationalSpeed)?;
+/// What `adc_bits` holds.
+const ADC_BITS: &str = "ADC resolution in bits, an integer 1..=32 (e.g. 16)";
+
+/// Parse sensor-model text for a truth rig; `path` names the file in errors.
+pub fn parse_sensors(text: &str, path: &Path, truth: &RigFile) -> Result<Vec<SensorModel>, FileError> {
+    let src = Source::new(path, text);
+    let doc = src.document()?;
+    let root = Section::root(&src, doc.as_table(), &["interference", "sensors"])?;
+
+    let inter = root.section("interference", &["mains", "inverter"])?;
+    let frequency = |k: &str| {
+        inter
+            .quantity(k, Kind::RotationalSpeed, Rule::NonNegative)
+            .map_err(|e| e.expecting("a frequency (e.g. \"50 Hz\")"))
+    };
+    let f_mains = frequency("mains")?;
+    let f_inv = frequency("inverter")?;
 
     let names: Vec<&str> = truth.sensors.iter().map(|s| s.name.as_str()).collect();
-    let all = src.table(root, "", "sensors", &names)?;
-    const KEYS: [&str; 5] = ["noise", "mains", "inverter", "adc_bits", "response_time"];
+    let all = root.section("sensors", &names)?;
     let mut out = Vec::new();
     for spec in &truth.sensors {
-        let key = format!("sensors.{}", spec.name);
-        let t = match all.get(&spec.name) {
-            Some(_) => src.table(all, "sensors", &spec.name, &KEYS)?,
-            None => {
-                return Err(VirtualRigError::Missing {
-                    at: src.at(src.key_line(root, "sensors"), key.clone()),
-                    expected: format!(
-                        "a table [{key}] with keys {} (every sensor of the truth rig needs a model)",
-                        KEYS.join(", ")
-                    ),
-                })
-            }
-        };
-        let signal = spec.signal.ok_or_else(|| VirtualRigError::Invalid {
-            at: src.at(src.key_line(all, &spec.name), key.clone()),
+        let t = all.section_opt(&spec.name, &SENSOR_KEYS)?.ok_or_else(|| {
+            all.missing(
+                &spec.name,
+                format!(
+                    "a table [{}] with keys {} (every sensor of the truth rig needs a model)",
+                    all.key(&spec.name),
+                    SENSOR_KEYS.join(", ")
+                ),
+            )
+        })?;
+        let signal = spec.signal.ok_or_else(|| FileError::Invalid {
+            at: all.at(&spec.name),
             expected: format!(
                 "a sensor whose signal is given in the truth rig {} (a simulated sensor needs \"4-20 mA\" or \"0-10 V\")",
                 truth.path.display()
             ),
             got: format!("sensor {:?} without signal", spec.name),
+            note: None,
         })?;
-        let noise = src.quantity(t, &key, "noise", spec.quantity)?;
-        let mains = src.quantity(t, &key, "mains", spec.quantity)?;
-        let inverter = src.quantity(t, &key, "inverter", spec.quantity)?;
-        let response_time = match src.quantity_opt(t, &key, "response_time", Kind::Time)? {
+        let q = |k: &str| t.quantity(k, spec.quantity, Rule::NonNegative);
+        let (noise, mains, inverter) = (q("noise")?, q("mains")?, q("inverter")?);
+        let response_time = match t.quantity_opt("response_time", Kind::Time, Rule::NonNegative)? {
             Some(r) => r,
             None => spec.response_time.unwrap_or(0.0),
         };
-        let adc_bits = src.bits(t, &key, "adc_bits")?;
         out.push(SensorModel {
             spec: spec.clone(),
             signal,
@@ -253,144 +190,10 @@ pub fn parse_sensors(text: &str, path: &Path, truth: &RigFile) -> Result<Vec<Sen
             noise,
             mains: Tone { frequency: f_mains, amplitude: mains },
             inverter: Tone { frequency: f_inv, amplitude: inverter },
-            adc_bits,
+            adc_bits: t.integer("adc_bits", 1..=32, ADC_BITS)? as u32,
         });
     }
     Ok(out)
-}
-
-/// What a key of `kind` should hold, for messages (frequencies are read as
-/// cycles per second, [`Kind::RotationalSpeed`], so that `"50 Hz"` is 50).
-fn expectation(kind: Kind) -> String {
-    match kind {
-        Kind::RotationalSpeed => "a frequency (e.g. \"50 Hz\")".into(),
-        k => k.expectation(),
-    }
-}
-
-/// Sensor-model file text with a line index (the rig-file reader's), for error
-/// locations.
-struct Src<'t> {
-    lines: Source<'t>,
-    text: &'t str,
-}
-
-impl<'t> Src<'t> {
-    fn new(path: &'t Path, text: &'t str) -> Src<'t> {
-        Src { lines: Source::new(path, text), text }
-    }
-
-    fn line(&self, offset: usize) -> usize {
-        self.lines.line(offset)
-    }
-
-    fn at(&self, line: usize, key: impl Into<String>) -> Box<Location> {
-        self.lines.at(line, key)
-    }
-
-    fn key_line(&self, t: &dyn TableLike, k: &str) -> usize {
-        t.get_key_value(k).and_then(|(key, _)| key.span()).map(|s| self.line(s.start)).unwrap_or(1)
-    }
-
-    fn raw(&self, v: &Value) -> String {
-        v.span().and_then(|s| self.text.get(s)).map(|s| s.trim().to_string()).unwrap_or_else(|| v.to_string())
-    }
-
-    fn check_keys(&self, t: &dyn TableLike, parent: &str, allowed: &[&str]) -> Result<(), VirtualRigError> {
-        for (k, _) in t.iter() {
-            if !allowed.contains(&k) {
-                return Err(VirtualRigError::Unknown {
-                    at: self.at(self.key_line(t, k), dotted(parent, k)),
-                    allowed: allowed.join(", "),
-                });
-            }
-        }
-        Ok(())
-    }
-
-    /// A required sub-table, its keys checked.
-    fn table<'d>(
-        &self,
-        t: &'d dyn TableLike,
-        parent: &str,
-        k: &str,
-        allowed: &[&str],
-    ) -> Result<&'d dyn TableLike, VirtualRigError> {
-        let key = dotted(parent, k);
-        match t.get(k) {
-            None => Err(VirtualRigError::Missing { at: self.at(1, key.clone()), expected: format!("a table [{key}]") }),
-            Some(item) => match item.as_table_like() {
-                Some(sub) => {
-                    self.check_keys(sub, &key, allowed)?;
-                    Ok(sub)
-                }
-                None => Err(VirtualRigError::Invalid {
-                    at: self.at(self.key_line(t, k), key.clone()),
-                    expected: format!("a table [{key}]"),
-                    got: match item {
-                        Item::Value(v) => self.raw(v),
-                        _ => "an array of tables".into(),
-                    },
-                }),
-            },
-        }
-    }
-
-    fn quantity_opt(
-        &self,
-        t: &dyn TableLike,
-        parent: &str,
-        k: &str,
-        kind: Kind,
-    ) -> Result<Option<f64>, VirtualRigError> {
-        let key = dotted(parent, k);
-        let Some(item) = t.get(k) else { return Ok(None) };
-        let at = || self.at(self.key_line(t, k), key.clone());
-        let bad =
-            |got: String| VirtualRigError::Invalid { at: at(), expected: format!("{} >= 0", expectation(kind)), got };
-        let Item::Value(v) = item else { return Err(bad("a table".into())) };
-        let x = match v {
-            Value::Integer(i) => *i.value() as f64,
-            Value::Float(f) => *f.value(),
-            Value::String(s) => units::parse_as(s.value(), kind).map_err(|_| bad(self.raw(v)))?,
-            _ => return Err(bad(self.raw(v))),
-        };
-        if !x.is_finite() || x < 0.0 {
-            return Err(bad(self.raw(v)));
-        }
-        Ok(Some(x))
-    }
-
-    fn quantity(&self, t: &dyn TableLike, parent: &str, k: &str, kind: Kind) -> Result<f64, VirtualRigError> {
-        self.quantity_opt(t, parent, k, kind)?.ok_or_else(|| VirtualRigError::Missing {
-            at: self.at(self.table_line(t), dotted(parent, k)),
-            expected: expectation(kind),
-        })
-    }
-
-    /// Line of a table: its first key's line (1 if empty).
-    fn table_line(&self, t: &dyn TableLike) -> usize {
-        t.iter().filter_map(|(k, _)| t.get_key_value(k)?.0.span()).map(|s| self.line(s.start)).min().unwrap_or(1)
-    }
-
-    fn bits(&self, t: &dyn TableLike, parent: &str, k: &str) -> Result<u32, VirtualRigError> {
-        let key = dotted(parent, k);
-        match t.get(k) {
-            None => Err(VirtualRigError::Missing {
-                at: self.at(self.table_line(t), key),
-                expected: "ADC resolution in bits, an integer 1..=32 (e.g. 16)".into(),
-            }),
-            Some(Item::Value(Value::Integer(i))) if (1..=32).contains(i.value()) => Ok(*i.value() as u32),
-            Some(item) => Err(VirtualRigError::Invalid {
-                at: self.at(self.key_line(t, k), key),
-                expected: "ADC resolution in bits, an integer 1..=32 (e.g. 16)".into(),
-                got: match item {
-                    Item::Value(v) => self.raw(v),
-                    _ => "a table".into(),
-                },
-            }),
-        }
-    }
 }
 
 #[cfg(test)]
@@ -407,7 +210,7 @@ mod tests {
         rigfile::load(&repo_file("rigs/virtual/ufsc-deha.toml")).unwrap()
     }
 
-    fn err(text: &str) -> VirtualRigError {
+    fn err(text: &str) -> FileError {
         parse_sensors(text, Path::new("v.sensors.toml"), &truth()).expect_err("must be rejected")
     }
 
@@ -477,7 +280,7 @@ mod tests {
 
         let t = SENSORS.replacen("adc_bits = 16", "adc_bitz = 16", 1);
         let e = err(&t);
-        assert!(matches!(e, VirtualRigError::Unknown { .. }), "{e}");
+        assert!(matches!(e, FileError::Unknown { .. }), "{e}");
         assert_eq!(e.location().unwrap().key, "sensors.p_A.adc_bitz");
 
         let t = SENSORS.replacen("[sensors.p_B]", "[sensors.p_L1]", 1);
@@ -486,7 +289,7 @@ mod tests {
 
         let t = SENSORS.replacen("noise = \"0.05 bar\"\n", "", 1);
         let e = err(&t);
-        assert!(matches!(e, VirtualRigError::Missing { .. }), "{e}");
+        assert!(matches!(e, FileError::Missing { .. }), "{e}");
         assert_eq!(e.location().unwrap().key, "sensors.p_A.noise");
 
         let t = SENSORS.replacen("adc_bits = 16", "adc_bits = 0", 1);
@@ -498,7 +301,7 @@ mod tests {
         assert!(e.to_string().contains("a frequency"), "{e}");
 
         let e = err("[interference\n");
-        assert!(matches!(e, VirtualRigError::Syntax { .. }), "{e}");
+        assert!(matches!(e, FileError::Syntax { .. }), "{e}");
     }
 
     #[test]
@@ -515,7 +318,7 @@ mod tests {
         let p = dir.path().join("t.toml");
         std::fs::copy(repo_file("rigs/virtual/ufsc-deha.toml"), &p).unwrap();
         let e = load(&p).unwrap_err();
-        assert!(matches!(e, VirtualRigError::Io { .. }), "{e}");
+        assert!(matches!(e, FileError::Io { .. }), "{e}");
         assert!(e.to_string().contains("t.sensors.toml"), "{e}");
     }
 }

@@ -3,7 +3,7 @@
 //! bench; the binary prints one paragraph and exits 2 for bad input, 1 for a failed
 //! run (verification, writing outputs).
 
-use config::rigfile::RigError;
+use config::FileError;
 use std::path::PathBuf;
 
 /// Why a design could not be made or reported.
@@ -12,7 +12,7 @@ pub enum DesignError {
     /// A requirements, target or rig file is malformed, or asks for what no design
     /// can meet (`file:line: key k: …`).
     #[error(transparent)]
-    File(#[from] RigError),
+    File(#[from] FileError),
     /// A command-line value is malformed (`--load`, `--speed`, `--target`).
     #[error("{option}: {message}")]
     Argument {

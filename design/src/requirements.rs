@@ -1,7 +1,7 @@
 //! Requirements files (MODEL.md §9): what an actuator must do, in the rig-file style —
 //! unit strings or bare SI numbers, unknown keys are errors, every error names the
-//! file, the line and the key. Read with the bench's own rig-file reader
-//! ([`config::rigfile::reader`]), so the rules cannot drift apart.
+//! file, the line and the key. Read with the bench's one file reader
+//! ([`config::reader`]), so the rules cannot drift apart.
 //!
 //! ```toml
 //! name = "case-study"
@@ -19,9 +19,9 @@
 
 use crate::error::Result;
 use crate::target::TargetSpec;
-use config::rigfile::reader::{quantity_value, Rule, Section, Source};
-use config::rigfile::{Location, RigError};
+use config::reader::{quantity_value, read_file, Rule, Section, Source};
 use config::units::Kind;
+use config::{FileError, Location};
 use model::velocity_set::velocity_count;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -90,7 +90,7 @@ pub struct Requirements {
 impl Requirements {
     /// Reads and checks a requirements file.
     pub fn load(path: &Path) -> Result<Requirements> {
-        let text = std::fs::read_to_string(path).map_err(|source| RigError::Io { path: path.to_path_buf(), source })?;
+        let text = read_file(path, "requirements file")?;
         Requirements::parse(&text, path)
     }
 
@@ -98,17 +98,14 @@ impl Requirements {
     /// anchors a relative target file).
     pub fn parse(text: &str, path: &Path) -> Result<Requirements> {
         let src = Source::new(path, text);
-        let doc = toml_edit::Document::parse(text).map_err(|e| {
-            let line = e.span().map(|s| src.line(s.start)).unwrap_or(1);
-            RigError::Syntax { at: src.at(line, ""), message: e.message().trim().to_string() }
-        })?;
+        let doc = src.document()?;
         let root = Section::root(&src, doc.as_table(), ROOT_KEYS)?;
         let name = root.string_opt("name", "the design's name, e.g. \"case-study\"")?.unwrap_or_else(|| {
             path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "design".into())
         });
         let req = root.section("requirements", REQ_KEYS)?;
         let mut written = HashMap::new();
-        let mut q = |k: &'static str, kind: Kind, rule: Rule| -> std::result::Result<f64, RigError> {
+        let mut q = |k: &'static str, kind: Kind, rule: Rule| -> std::result::Result<f64, FileError> {
             let v = req.quantity(k, kind, rule)?;
             written.insert(k, Written { at: req.at(k), raw: req.raw(k) });
             Ok(v)
@@ -192,12 +189,12 @@ impl Requirements {
         Ok(r)
     }
 
-    fn fail(&self, key: &'static str, requirement: String) -> RigError {
+    fn fail(&self, key: &'static str, requirement: String) -> FileError {
         let w = self.written.get(key).cloned().unwrap_or_else(|| Written {
             at: Box::new(Location { file: self.path.clone(), line: 0, key: format!("requirements.{key}") }),
             raw: String::new(),
         });
-        RigError::NonPhysical { at: w.at, requirement, got: w.raw }
+        FileError::NonPhysical { at: w.at, requirement, got: w.raw }
     }
 
     /// Checks that some design within the bounds can meet the requirements.
@@ -291,7 +288,7 @@ impl Requirements {
 }
 
 /// An optional `[lo, hi]` pair of quantities, lo < hi, both > 0.
-fn pair(s: &Section<'_>, k: &str, kind: Kind) -> std::result::Result<Option<(f64, f64)>, RigError> {
+fn pair(s: &Section<'_>, k: &str, kind: Kind) -> std::result::Result<Option<(f64, f64)>, FileError> {
     let expected = format!("two values [min, max], each {}", kind.expectation());
     let Some(a) = s.array_opt(k, &expected)? else { return Ok(None) };
     if a.len() != 2 {

@@ -4,9 +4,9 @@
 
 use crate::error::{DesignError, Result};
 use crate::requirements::VELOCITIES;
-use config::rigfile::reader::{quantity_value, Rule, Section, Source};
-use config::rigfile::RigError;
+use config::reader::{self, quantity_value, Rule, Section, Source};
 use config::units::Kind;
+use config::FileError;
 use std::path::{Path, PathBuf};
 
 /// Exponent of the `nonlinear` target unless the requirements give one.
@@ -30,7 +30,7 @@ pub enum TargetSpec {
 impl TargetSpec {
     /// The `[target]` section of a requirements file (a relative `file` is resolved
     /// against the requirements file's directory).
-    pub(crate) fn from_section(t: &Section<'_>, req_path: &Path) -> std::result::Result<TargetSpec, RigError> {
+    pub(crate) fn from_section(t: &Section<'_>, req_path: &Path) -> std::result::Result<TargetSpec, FileError> {
         let kind = t.choice_opt("kind", &[("linear", 0), ("nonlinear", 1), ("file", 2)])?.unwrap_or(0);
         let exponent = t.quantity_opt("exponent", Kind::Dimensionless, Rule::Positive)?;
         let file = t.string_opt("file", "the path of a target file")?;
@@ -94,17 +94,14 @@ impl TargetSpec {
 /// Reads a target file: `velocities = [...]`, `VELOCITIES` sorted values (unit
 /// strings or m/s), optional `name`.
 pub fn read_file(path: &Path) -> Result<Vec<f64>> {
-    let text = std::fs::read_to_string(path).map_err(|source| RigError::Io { path: path.to_path_buf(), source })?;
+    let text = reader::read_file(path, "target file")?;
     parse_file(&text, path)
 }
 
 /// Parses target-file text (`path` for messages).
 pub fn parse_file(text: &str, path: &Path) -> Result<Vec<f64>> {
     let src = Source::new(path, text);
-    let doc = toml_edit::Document::parse(text).map_err(|e| {
-        let line = e.span().map(|s| src.line(s.start)).unwrap_or(1);
-        RigError::Syntax { at: src.at(line, ""), message: e.message().trim().to_string() }
-    })?;
+    let doc = src.document()?;
     let root = Section::root(&src, doc.as_table(), &["name", "velocities"])?;
     let expected = format!("a list of {VELOCITIES} velocities sorted from slowest backward to fastest forward");
     let a = root.array_opt("velocities", &expected)?.ok_or_else(|| root.missing("velocities", expected.clone()))?;
@@ -115,7 +112,7 @@ pub fn parse_file(text: &str, path: &Path) -> Result<Vec<f64>> {
     for (i, item) in a.iter().enumerate() {
         let v = quantity_value(&src, root.element_at("velocities", i, item), item, Kind::Velocity, Rule::Any)?;
         if out.last().is_some_and(|&prev| v < prev) {
-            return Err(DesignError::from(RigError::NonPhysical {
+            return Err(DesignError::from(FileError::NonPhysical {
                 at: root.element_at("velocities", i, item),
                 requirement: "a velocity not below the previous one (the list must be sorted)".into(),
                 got: src.raw(item),

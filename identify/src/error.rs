@@ -12,7 +12,7 @@ pub enum IdentifyError {
     Recording(#[from] recording::RecordingError),
     /// The rig file (given with `--rig` or attached to the recording) is invalid.
     #[error(transparent)]
-    Rig(#[from] config::rigfile::RigError),
+    Rig(#[from] config::FileError),
     /// The input is readable but does not hold what the experiment needs (no phases
     /// of this experiment, a missing channel, a window with the rod at a stop, ...).
     #[error("{}: {field}: {detail}", file.display())]

@@ -41,12 +41,10 @@
 use crate::metrics::{FileResult, Violation};
 use crate::tube::Tube;
 use crate::SIGNALS;
-use config::units::{self, Kind};
+use config::reader::{read_file, Rule, Section, Source};
+use config::units::Kind;
+use config::FileError;
 use std::path::{Path, PathBuf};
-use toml_edit::{Item, TableLike, Value};
-
-/// An error in a thresholds file (`file:line: key k: message`).
-pub type ThresholdError = config::file_error::KeyError;
 
 /// Limits of one signal (SI; fit in %).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -159,42 +157,6 @@ fn signal_unit(name: &str) -> (Kind, Unit) {
     }
 }
 
-struct Src<'a> {
-    path: &'a Path,
-    lines: config::file_error::LineIndex,
-}
-
-impl Src<'_> {
-    fn line(&self, offset: usize) -> usize {
-        self.lines.line(offset)
-    }
-    fn err(&self, span: Option<std::ops::Range<usize>>, key: &str, message: impl Into<String>) -> ThresholdError {
-        ThresholdError {
-            file: self.path.to_path_buf(),
-            line: span.map(|s| self.line(s.start)).unwrap_or(0),
-            key: key.to_string(),
-            message: message.into(),
-        }
-    }
-}
-
-/// The quantity kind of a key (`None`: plain number only).
-fn key_kind(key: &str, signal_kind: Kind) -> Option<Option<Kind>> {
-    Some(match key {
-        "rmse_max" | "max_abs_max" | "tube_width" => Some(signal_kind),
-        "tube_time" => Some(Kind::Time),
-        "fit_min" | "tube_outside_max" => None,
-        "start_delay_diff_max" | "settling_time_diff_max" => Some(Kind::Time),
-        "overshoot_diff_max" | "steady_state_error_diff_max" | "steady_state_error_max" => Some(Kind::Length),
-        "switchings_rel_diff_max"
-        | "command_match_min"
-        | "eta_diff_max"
-        | "e_in_rel_diff_max"
-        | "e_out_rel_diff_max" => None,
-        _ => return None,
-    })
-}
-
 const SIGNAL_KEYS: [&str; 6] = ["rmse_max", "fit_min", "max_abs_max", "tube_outside_max", "tube_width", "tube_time"];
 const STEP_KEYS: [&str; 5] = [
     "start_delay_diff_max",
@@ -206,141 +168,70 @@ const STEP_KEYS: [&str; 5] = [
 const VALVE_KEYS: [&str; 2] = ["switchings_rel_diff_max", "command_match_min"];
 const ENERGY_KEYS: [&str; 3] = ["eta_diff_max", "e_in_rel_diff_max", "e_out_rel_diff_max"];
 
-/// Reads the keys of one table into (key, value) pairs, checking names, types and
-/// ranges.
-fn read_table(
-    src: &Src<'_>,
-    table: &dyn TableLike,
-    name: &str,
-    allowed: &[&str],
-    signal_kind: Kind,
-) -> Result<Vec<(String, f64)>, ThresholdError> {
-    let mut out = Vec::new();
-    for (k, item) in table.iter() {
-        let dotted = format!("{name}.{k}");
-        let span = table.key(k).and_then(|key| key.span()).or_else(|| item.span());
-        if !allowed.contains(&k) {
-            return Err(src.err(span, &dotted, format!("unknown key; expected one of {}", allowed.join(", "))));
-        }
-        let kind = key_kind(k, signal_kind).flatten();
-        let Item::Value(v) = item else {
-            return Err(src.err(span, &dotted, "expected a number or a quantity string, found a table"));
-        };
-        let value = match (v, kind) {
-            (Value::Integer(i), _) => *i.value() as f64,
-            (Value::Float(f), _) => *f.value(),
-            (Value::String(s), Some(kind)) => units::parse_as(s.value(), kind).map_err(|e| {
-                src.err(span.clone(), &dotted, format!("{e}; expected a {kind:?} such as a bare SI number"))
-            })?,
-            (Value::String(s), None) => {
-                return Err(src.err(span, &dotted, format!("{:?}: expected a plain number", s.value())))
-            }
-            _ => return Err(src.err(span, &dotted, "expected a number or a quantity string")),
-        };
-        if !value.is_finite() || value < 0.0 {
-            return Err(src.err(span, &dotted, format!("{value}: expected a finite value ≥ 0")));
-        }
-        out.push((k.to_string(), value));
-    }
-    Ok(out)
-}
-
-fn signal_limits(pairs: &[(String, f64)]) -> SignalLimits {
-    let mut l = SignalLimits::default();
-    for (k, v) in pairs {
-        let slot = match k.as_str() {
-            "rmse_max" => &mut l.rmse_max,
-            "fit_min" => &mut l.fit_min,
-            "max_abs_max" => &mut l.max_abs_max,
-            "tube_outside_max" => &mut l.tube_outside_max,
-            "tube_width" => &mut l.tube_width,
-            _ => &mut l.tube_time,
-        };
-        *slot = Some(*v);
-    }
-    l
+/// The limits of one signal's table; `kind` is the signal's quantity. Every limit is
+/// finite and ≥ 0; fit and fraction are bare numbers.
+fn signal_limits(s: &Section<'_>, kind: Kind) -> Result<SignalLimits, FileError> {
+    let q = |k: &str, kind: Kind| s.quantity_opt(k, kind, Rule::NonNegative);
+    let n = |k: &str| s.number_opt(k, Rule::NonNegative);
+    Ok(SignalLimits {
+        rmse_max: q("rmse_max", kind)?,
+        fit_min: n("fit_min")?,
+        max_abs_max: q("max_abs_max", kind)?,
+        tube_outside_max: n("tube_outside_max")?,
+        tube_width: q("tube_width", kind)?,
+        tube_time: q("tube_time", Kind::Time)?,
+    })
 }
 
 impl Thresholds {
     /// Reads a thresholds file.
-    pub fn load(path: &Path) -> Result<Thresholds, ThresholdError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ThresholdError {
-            file: path.to_path_buf(),
-            line: 0,
-            key: String::new(),
-            message: format!("cannot read the thresholds file: {e}"),
-        })?;
-        Self::parse(&text, path)
+    pub fn load(path: &Path) -> Result<Thresholds, FileError> {
+        Self::parse(&read_file(path, "thresholds file")?, path)
     }
 
     /// Parses a thresholds file's text (`path` for messages).
-    pub fn parse(text: &str, path: &Path) -> Result<Thresholds, ThresholdError> {
-        let src = Src { path, lines: config::file_error::LineIndex::new(text) };
-        let doc = toml_edit::Document::parse(text)
-            .map_err(|e| src.err(e.span(), "", format!("not valid TOML: {}", e.message().trim())))?;
+    pub fn parse(text: &str, path: &Path) -> Result<Thresholds, FileError> {
+        let src = Source::new(path, text);
+        let doc = src.document()?;
+        let tables: Vec<&str> = SIGNALS.iter().copied().chain(["pressures", "steps", "valves", "energy"]).collect();
+        let root = Section::root(&src, doc.as_table(), &tables)?;
         let mut t = Thresholds { file: Some(path.to_path_buf()), ..Thresholds::default() };
-        let mut own: Vec<(&'static str, SignalLimits)> = Vec::new();
-        let mut pressures = SignalLimits::default();
-        for (name, item) in doc.as_table().iter() {
-            let span = doc.as_table().key(name).and_then(|k| k.span()).or_else(|| item.span());
-            let Some(table) = item.as_table_like() else {
-                return Err(src.err(span, name, "expected a table such as [x] or [steps]"));
+        if let Some(s) = root.section_opt("steps", &STEP_KEYS)? {
+            let q = |k: &str, kind: Kind| s.quantity_opt(k, kind, Rule::NonNegative);
+            t.steps = StepLimits {
+                start_delay_diff_max: q("start_delay_diff_max", Kind::Time)?,
+                settling_time_diff_max: q("settling_time_diff_max", Kind::Time)?,
+                overshoot_diff_max: q("overshoot_diff_max", Kind::Length)?,
+                steady_state_error_diff_max: q("steady_state_error_diff_max", Kind::Length)?,
+                steady_state_error_max: q("steady_state_error_max", Kind::Length)?,
             };
-            match name {
-                "steps" => {
-                    for (k, v) in read_table(&src, table, name, &STEP_KEYS, Kind::Length)? {
-                        let s = &mut t.steps;
-                        *match k.as_str() {
-                            "start_delay_diff_max" => &mut s.start_delay_diff_max,
-                            "settling_time_diff_max" => &mut s.settling_time_diff_max,
-                            "overshoot_diff_max" => &mut s.overshoot_diff_max,
-                            "steady_state_error_diff_max" => &mut s.steady_state_error_diff_max,
-                            _ => &mut s.steady_state_error_max,
-                        } = Some(v);
-                    }
-                }
-                "valves" => {
-                    for (k, v) in read_table(&src, table, name, &VALVE_KEYS, Kind::Dimensionless)? {
-                        *match k.as_str() {
-                            "switchings_rel_diff_max" => &mut t.valves.switchings_rel_diff_max,
-                            _ => &mut t.valves.command_match_min,
-                        } = Some(v);
-                    }
-                }
-                "energy" => {
-                    for (k, v) in read_table(&src, table, name, &ENERGY_KEYS, Kind::Dimensionless)? {
-                        *match k.as_str() {
-                            "eta_diff_max" => &mut t.energy.eta_diff_max,
-                            "e_in_rel_diff_max" => &mut t.energy.e_in_rel_diff_max,
-                            _ => &mut t.energy.e_out_rel_diff_max,
-                        } = Some(v);
-                    }
-                }
-                "pressures" => pressures = signal_limits(&read_table(&src, table, name, &SIGNAL_KEYS, Kind::Pressure)?),
-                _ => {
-                    let Some(&sig) = SIGNALS.iter().find(|s| **s == name) else {
-                        return Err(src.err(
-                            span,
-                            name,
-                            format!(
-                                "unknown table; expected a signal ({}), pressures, steps, valves or energy",
-                                SIGNALS.join(", ")
-                            ),
-                        ));
-                    };
-                    let kind = signal_unit(sig).0;
-                    own.push((sig, signal_limits(&read_table(&src, table, name, &SIGNAL_KEYS, kind)?)));
-                }
-            }
         }
-        t.signals = SIGNALS
-            .iter()
-            .map(|&s| {
-                let base = if s == "x" { SignalLimits::default() } else { pressures };
-                let mine = own.iter().find(|(n, _)| *n == s).map(|(_, l)| *l).unwrap_or_default();
-                (s, base.overlay(mine))
-            })
-            .collect();
+        if let Some(s) = root.section_opt("valves", &VALVE_KEYS)? {
+            t.valves = ValveLimits {
+                switchings_rel_diff_max: s.number_opt("switchings_rel_diff_max", Rule::NonNegative)?,
+                command_match_min: s.number_opt("command_match_min", Rule::NonNegative)?,
+            };
+        }
+        if let Some(s) = root.section_opt("energy", &ENERGY_KEYS)? {
+            t.energy = EnergyLimits {
+                eta_diff_max: s.number_opt("eta_diff_max", Rule::NonNegative)?,
+                e_in_rel_diff_max: s.number_opt("e_in_rel_diff_max", Rule::NonNegative)?,
+                e_out_rel_diff_max: s.number_opt("e_out_rel_diff_max", Rule::NonNegative)?,
+            };
+        }
+        let pressures = match root.section_opt("pressures", &SIGNAL_KEYS)? {
+            Some(s) => signal_limits(&s, Kind::Pressure)?,
+            None => SignalLimits::default(),
+        };
+        t.signals = Vec::with_capacity(SIGNALS.len());
+        for sig in SIGNALS {
+            let base = if sig == "x" { SignalLimits::default() } else { pressures };
+            let mine = match root.section_opt(sig, &SIGNAL_KEYS)? {
+                Some(s) => signal_limits(&s, signal_unit(sig).0)?,
+                None => SignalLimits::default(),
+            };
+            t.signals.push((sig, base.overlay(mine)));
+        }
         Ok(t)
     }
 
@@ -501,7 +392,7 @@ impl Thresholds {
 mod tests {
     use super::*;
 
-    fn parse(text: &str) -> Result<Thresholds, ThresholdError> {
+    fn parse(text: &str) -> Result<Thresholds, FileError> {
         Thresholds::parse(text, Path::new("t.toml"))
     }
 
@@ -523,18 +414,27 @@ mod tests {
 
     #[test]
     fn errors_name_file_line_and_key() {
-        let e = parse("[x]\nfit_min = 80\nfit_mni = 3\n").unwrap_err();
-        assert_eq!((e.line, e.key.as_str()), (3, "x.fit_mni"), "{e}");
-        assert!(e.to_string().starts_with("t.toml:3: key x.fit_mni: unknown key"), "{e}");
-        let e = parse("\n[q]\nfit_min = 1\n").unwrap_err();
-        assert_eq!((e.line, e.key.as_str()), (2, "q"), "{e}");
-        let e = parse("[x]\nrmse_max = \"3 bar\"\n").unwrap_err();
-        assert_eq!((e.line, e.key.as_str()), (2, "x.rmse_max"), "{e}");
-        let e = parse("[x]\nfit_min = -1\n").unwrap_err();
-        assert_eq!(e.line, 2, "{e}");
-        let e = parse("[x]\nfit_min = nan\n").unwrap_err();
-        assert_eq!(e.line, 2, "{e}");
-        let e = parse("[x\n").unwrap_err();
-        assert_eq!(e.line, 1, "{e}");
+        let at = |text: &str| {
+            let e = parse(text).unwrap_err();
+            let l = e.location().unwrap_or_else(|| panic!("no location: {e}"));
+            (l.line, l.key.clone(), e.to_string())
+        };
+        let (line, key, msg) = at("[x]\nfit_min = 80\nfit_mni = 3\n");
+        assert_eq!((line, key.as_str()), (3, "x.fit_mni"), "{msg}");
+        assert!(msg.starts_with("t.toml:3: key x.fit_mni: unknown key"), "{msg}");
+        let (line, key, msg) = at("\n[q]\nfit_min = 1\n");
+        assert_eq!((line, key.as_str()), (2, "q"), "{msg}");
+        let (line, key, msg) = at("[x]\nrmse_max = \"3 bar\"\n");
+        assert_eq!((line, key.as_str()), (2, "x.rmse_max"), "{msg}");
+        assert_eq!(at("[x]\nfit_min = -1\n").0, 2);
+        assert_eq!(at("[x]\nfit_min = nan\n").0, 2);
+        assert_eq!(at("[x\n").0, 1);
+        // Fit and fractions are bare numbers: "80 %" is not silently 0.8.
+        let (line, key, msg) = at("[x]\nfit_min = \"80 %\"\n");
+        assert_eq!((line, key.as_str()), (2, "x.fit_min"), "{msg}");
+        let (_, key, _) = at("[energy]\neta_diff_max = \"0.1\"\n");
+        assert_eq!(key, "energy.eta_diff_max");
+        let (_, key, _) = at("x = 3\n");
+        assert_eq!(key, "x");
     }
 }

@@ -4,10 +4,10 @@
 //! (`Positive`, `Fraction`, …) reject values no physical rig can have; checks that
 //! involve several keys (regenerative areas, relief above tank pressure) follow.
 
-use super::error::{Location, RigError};
-use super::reader::{Rule, Section, Source};
 use super::sensors::{self, SensorSpec};
 use super::{BoosterSpec, SafetyLimits};
+use crate::error::{FileError, Location};
+use crate::reader::{Rule, Section, Source};
 use crate::units::Kind;
 use model::rig::{
     CheckValveParams, ControllerParams, Cylinder, DigitalPump, Fluid, Friction, LuGreSet, NodeVolumes, Pump,
@@ -72,7 +72,7 @@ pub(crate) struct Parts {
 }
 
 /// Read a whole rig file.
-pub(crate) fn rig_file(src: &Source<'_>, root: &Table) -> Result<Parts, RigError> {
+pub(crate) fn rig_file(src: &Source<'_>, root: &Table) -> Result<Parts, FileError> {
     let root = Section::root(src, root, ROOT_KEYS)?;
 
     let meta = root.section("rig", RIG_KEYS)?;
@@ -140,7 +140,7 @@ pub(crate) fn rig_file(src: &Source<'_>, root: &Table) -> Result<Parts, RigError
 }
 
 /// The `[fluid]` section of any rig file (the DEHA's, the SHA's, the EHA's).
-pub(super) fn fluid(root: &Section<'_>) -> Result<Fluid, RigError> {
+pub(super) fn fluid(root: &Section<'_>) -> Result<Fluid, FileError> {
     let s = root.section("fluid", FLUID_KEYS)?;
     let vapour_pressure = s.quantity("vapour_pressure", Kind::Pressure, Rule::Any)?;
     // Gauge pressure: between absolute vacuum (−1.01325 bar) and atmosphere.
@@ -155,7 +155,7 @@ pub(super) fn fluid(root: &Section<'_>) -> Result<Fluid, RigError> {
     })
 }
 
-fn cylinder(s: &Section<'_>) -> Result<Cylinder, RigError> {
+fn cylinder(s: &Section<'_>) -> Result<Cylinder, FileError> {
     let q = |k: &str, kind, rule| s.quantity(k, kind, rule);
     let areas = [
         q("A_A", Kind::Area, Rule::Positive)?,
@@ -200,7 +200,7 @@ fn cylinder(s: &Section<'_>) -> Result<Cylinder, RigError> {
 }
 
 /// The `[friction.positive]` and `[friction.negative]` LuGre sets of any rig file.
-pub(super) fn friction(root: &Section<'_>) -> Result<Friction, RigError> {
+pub(super) fn friction(root: &Section<'_>) -> Result<Friction, FileError> {
     let fr = root.section("friction", FRICTION_KEYS)?;
     Ok(Friction {
         positive: lugre(&fr.section("positive", LUGRE_KEYS)?)?,
@@ -208,7 +208,7 @@ pub(super) fn friction(root: &Section<'_>) -> Result<Friction, RigError> {
     })
 }
 
-fn lugre(s: &Section<'_>) -> Result<LuGreSet, RigError> {
+fn lugre(s: &Section<'_>) -> Result<LuGreSet, FileError> {
     Ok(LuGreSet {
         sigma0: s.quantity("sigma0", Kind::Stiffness, Rule::Positive)?,
         sigma1: s.quantity("sigma1", Kind::Damping, Rule::NonNegative)?,
@@ -220,7 +220,7 @@ fn lugre(s: &Section<'_>) -> Result<LuGreSet, RigError> {
     })
 }
 
-fn pumps(s: &Section<'_>) -> Result<DigitalPump, RigError> {
+fn pumps(s: &Section<'_>) -> Result<DigitalPump, FileError> {
     let speed = s.quantity("speed", Kind::RotationalSpeed, Rule::Positive)?;
     let suction = s.choice("suction", &[("tank", PumpSuction::Tank), ("atmosphere", PumpSuction::Atmosphere)])?;
     let entries = s.entries("pump", PUMP_KEYS)?;
@@ -228,7 +228,7 @@ fn pumps(s: &Section<'_>) -> Result<DigitalPump, RigError> {
         return Err(s.missing("pump", format!("{N_PUMPS} [[{}]] entries (displacement, leakage)", s.key("pump"))));
     }
     if entries.len() != N_PUMPS {
-        return Err(RigError::NonPhysical {
+        return Err(FileError::NonPhysical {
             at: s.at("pump"),
             requirement: format!("{N_PUMPS} [[{}]] entries (the pump valves are 1V1..1V{N_PUMPS})", s.key("pump")),
             got: format!("{} entries", entries.len()),
@@ -239,7 +239,7 @@ fn pumps(s: &Section<'_>) -> Result<DigitalPump, RigError> {
         let want = format!("P{}", i + 1);
         if let Some(n) = e.string_opt("name", &format!("\"{want}\" (pumps are P1, P2, … in file order)"))? {
             if n != want {
-                return Err(RigError::Invalid {
+                return Err(FileError::Invalid {
                     at: e.at("name"),
                     expected: format!("\"{want}\" (pumps are P1, P2, … in file order)"),
                     got: e.raw("name"),
@@ -254,7 +254,7 @@ fn pumps(s: &Section<'_>) -> Result<DigitalPump, RigError> {
     Ok(DigitalPump { pumps, speed, suction })
 }
 
-fn pump_leakage(e: &Section<'_>) -> Result<PumpLeakage, RigError> {
+fn pump_leakage(e: &Section<'_>) -> Result<PumpLeakage, FileError> {
     let table_expected = "a table of [pressure rise, leakage flow] pairs, e.g. [[\"10 bar\", \"0.1 L/min\"], [\"100 bar\", \"1 L/min\"]]";
     match (e.has("leakage_coefficient"), e.has("leakage_table")) {
         (false, false) => Err(e.missing(
@@ -270,7 +270,7 @@ fn pump_leakage(e: &Section<'_>) -> Result<PumpLeakage, RigError> {
             } else {
                 ("leakage_table", "leakage_coefficient")
             };
-            Err(RigError::Invalid {
+            Err(FileError::Invalid {
                 at: e.at(second),
                 expected: "exactly one of leakage_coefficient or leakage_table".into(),
                 got: format!("both ({first} is also given)"),
@@ -288,7 +288,7 @@ fn pump_leakage(e: &Section<'_>) -> Result<PumpLeakage, RigError> {
                 let pair = match v {
                     Value::Array(p) if p.len() == 2 => p,
                     _ => {
-                        return Err(RigError::Invalid {
+                        return Err(FileError::Invalid {
                             at,
                             expected: "a pair [pressure rise, leakage flow], e.g. [\"10 bar\", \"0.1 L/min\"]".into(),
                             got: e.src().raw(v),
@@ -296,14 +296,14 @@ fn pump_leakage(e: &Section<'_>) -> Result<PumpLeakage, RigError> {
                         })
                     }
                 };
-                let dp = super::reader::quantity_value(
+                let dp = crate::reader::quantity_value(
                     e.src(),
                     at.clone(),
                     pair.get(0).expect("len 2"),
                     Kind::Pressure,
                     Rule::NonNegative,
                 )?;
-                let q = super::reader::quantity_value(
+                let q = crate::reader::quantity_value(
                     e.src(),
                     at.clone(),
                     pair.get(1).expect("len 2"),
@@ -312,7 +312,7 @@ fn pump_leakage(e: &Section<'_>) -> Result<PumpLeakage, RigError> {
                 )?;
                 if let Some(&(prev, _)) = points.last() {
                     if dp <= prev {
-                        return Err(RigError::NonPhysical {
+                        return Err(FileError::NonPhysical {
                             at,
                             requirement: format!(
                                 "pressure rises in increasing order (above {})",
@@ -325,7 +325,7 @@ fn pump_leakage(e: &Section<'_>) -> Result<PumpLeakage, RigError> {
                 points.push((dp, q));
             }
             if points.len() < 2 {
-                return Err(RigError::NonPhysical {
+                return Err(FileError::NonPhysical {
                     at: e.at("leakage_table"),
                     requirement: "at least 2 points (linear interpolation)".into(),
                     got: e.raw("leakage_table"),
@@ -342,8 +342,8 @@ fn seat_valve(
     s: &Section<'_>,
     base: Option<&SeatValveParams>,
     normally_open: bool,
-) -> Result<SeatValveParams, RigError> {
-    let get = |k: &str, kind: Kind, rule: Rule, default: Option<f64>| -> Result<f64, RigError> {
+) -> Result<SeatValveParams, FileError> {
+    let get = |k: &str, kind: Kind, rule: Rule, default: Option<f64>| -> Result<f64, FileError> {
         match (s.quantity_opt(k, kind, rule)?, default) {
             (Some(v), _) => Ok(v),
             (None, Some(d)) => Ok(d),
@@ -378,7 +378,7 @@ fn rule_hint(rule: Rule) -> &'static str {
 }
 
 /// `[valves.lcu]`, `[valves.pump]` and per-valve overrides `[valves.V_PA]`, `[valves.1V2]`.
-fn valves(root: &Section<'_>) -> Result<[SeatValveParams; 11], RigError> {
+fn valves(root: &Section<'_>) -> Result<[SeatValveParams; 11], FileError> {
     let mut allowed: Vec<&str> = vec!["lcu", "pump"];
     allowed.extend(Valve::ALL.iter().map(|v| v.name()));
     let vs = root.section("valves", &allowed)?;
@@ -396,7 +396,7 @@ fn valves(root: &Section<'_>) -> Result<[SeatValveParams; 11], RigError> {
     Ok(out)
 }
 
-fn check_valve(s: &Section<'_>) -> Result<CheckValveParams, RigError> {
+fn check_valve(s: &Section<'_>) -> Result<CheckValveParams, FileError> {
     let k = s.quantity("k", Kind::OrificeCoefficient, Rule::Positive)?;
     let p_crack = s.quantity("p_crack", Kind::Pressure, Rule::NonNegative)?;
     let p_span = s.quantity("p_span", Kind::Pressure, Rule::Positive)?;
@@ -419,7 +419,7 @@ fn check_valve(s: &Section<'_>) -> Result<CheckValveParams, RigError> {
 /// `[safety]`, optional: without it the pump side trips 20 bar above the relief
 /// setting (the relief valves failed to hold), everything else at 1.5 × the relief
 /// setting, and the soft limits are 3 mm inside each end of the stroke.
-fn safety(s: Option<&Section<'_>>, relief: f64, stroke: f64) -> Result<SafetyLimits, RigError> {
+fn safety(s: Option<&Section<'_>>, relief: f64, stroke: f64) -> Result<SafetyLimits, FileError> {
     let mut l = SafetyLimits {
         pressure_limit: 1.5 * relief,
         pump_pressure_limit: relief + 20e5,
@@ -439,7 +439,7 @@ fn safety(s: Option<&Section<'_>>, relief: f64, stroke: f64) -> Result<SafetyLim
             .iter()
             .enumerate()
             .map(|(i, v)| {
-                super::reader::quantity_value(s.src(), s.element_at("soft_limits", i, v), v, Kind::Length, Rule::Any)
+                crate::reader::quantity_value(s.src(), s.element_at("soft_limits", i, v), v, Kind::Length, Rule::Any)
             })
             .collect::<Result<_, _>>()?;
         if v.len() != 2 || v[0] >= v[1] || v[0] < 0.0 || v[1] > stroke {
@@ -460,7 +460,7 @@ fn safety(s: Option<&Section<'_>>, relief: f64, stroke: f64) -> Result<SafetyLim
     Ok(l)
 }
 
-fn boosters(s: &Section<'_>) -> Result<BoosterSpec, RigError> {
+fn boosters(s: &Section<'_>) -> Result<BoosterSpec, FileError> {
     let b = BoosterSpec {
         v_peak: s.quantity("V_peak", Kind::Voltage, Rule::Positive)?,
         t_peak: s.quantity("t_peak", Kind::Time, Rule::NonNegative)?,
@@ -473,9 +473,9 @@ fn boosters(s: &Section<'_>) -> Result<BoosterSpec, RigError> {
     Ok(b)
 }
 
-fn controller(s: &Section<'_>) -> Result<ControllerParams, RigError> {
+fn controller(s: &Section<'_>) -> Result<ControllerParams, FileError> {
     let delay = s.section("delay", DELAY_UNITS)?;
-    let unit = |name: &str| -> Result<UnitDelays, RigError> {
+    let unit = |name: &str| -> Result<UnitDelays, FileError> {
         let u = delay.section(name, DELAY_KEYS)?;
         Ok(UnitDelays {
             opening: u.word_or_quantity("opening", "auto", Kind::Time, Rule::NonNegative)?,
@@ -496,8 +496,8 @@ fn controller(s: &Section<'_>) -> Result<ControllerParams, RigError> {
 }
 
 /// The error for a `virtual_twin` that names no file (checked only when a simulated run needs the twin).
-pub(crate) fn missing_twin(at: Box<Location>, twin: &Path) -> RigError {
-    RigError::Invalid {
+pub(crate) fn missing_twin(at: Box<Location>, twin: &Path) -> FileError {
+    FileError::Invalid {
         at,
         expected: "the path of an existing virtual-rig file, relative to this rig file".into(),
         got: format!("{:?}", twin.display().to_string()),

@@ -1,6 +1,6 @@
 //! Rig files of the comparison actuators of MODEL.md §8 (`rigs/sha.toml`,
 //! `rigs/eha.toml`), read with the rig files' reader ([`super::reader`]): unit strings,
-//! unknown keys are errors, every key required, `file:line: key` errors ([`RigError`]).
+//! unknown keys are errors, every key required, `file:line: key` errors ([`FileError`]).
 //!
 //! Sections: `[rig] name, kind = "sha" | "eha"`, `[fluid]`, `[cylinder]`, `[rod]`,
 //! `[friction.positive|negative]` as in a DEHA rig file; then per kind `[pump]`,
@@ -8,8 +8,8 @@
 //! rows), `[check_valves]` (EHA), `[relief]`, `[supply]` (SHA), `[tank]`, `[controller]`.
 
 use super::build;
-use super::error::RigError;
-use super::reader::{Rule, Section, Source};
+use crate::error::FileError;
+use crate::reader::{Rule, Section, Source};
 use crate::units::Kind;
 use model::rig::{
     CheckValveParams, Cylinder, EfficiencyMap, EhaControllerParams, EhaRig, Friction, MotorPumpParams, ReliefParams,
@@ -36,7 +36,7 @@ const EHA_ROOT: &[&str] =
     &["rig", "fluid", "cylinder", "rod", "friction", "pump", "check_valves", "relief", "tank", "controller"];
 const RIG_KEYS: &[&str] = &["name", "kind"];
 
-fn header(root: &Section<'_>, kind: &str) -> Result<String, RigError> {
+fn header(root: &Section<'_>, kind: &str) -> Result<String, FileError> {
     let meta = root.section("rig", RIG_KEYS)?;
     let name = meta.string("name", "the rig's name, e.g. \"sha\"")?;
     let k = meta.string("kind", "\"sha\" or \"eha\"")?;
@@ -46,12 +46,12 @@ fn header(root: &Section<'_>, kind: &str) -> Result<String, RigError> {
     Ok(name)
 }
 
-fn rod(root: &Section<'_>) -> Result<(f64, Friction), RigError> {
+fn rod(root: &Section<'_>) -> Result<(f64, Friction), FileError> {
     let mass = root.section("rod", &["mass"])?.quantity("mass", Kind::Mass, Rule::Positive)?;
     Ok((mass, build::friction(root)?))
 }
 
-fn relief(root: &Section<'_>, tank: f64) -> Result<ReliefParams, RigError> {
+fn relief(root: &Section<'_>, tank: f64) -> Result<ReliefParams, FileError> {
     let rs = root.section("relief", &["p_set", "k"])?;
     let r = ReliefParams {
         p_set: rs.quantity("p_set", Kind::Pressure, Rule::Positive)?,
@@ -63,23 +63,23 @@ fn relief(root: &Section<'_>, tank: f64) -> Result<ReliefParams, RigError> {
     Ok(r)
 }
 
-fn numbers(s: &Section<'_>, k: &str, kind: Kind, rule: Rule) -> Result<Vec<f64>, RigError> {
+fn numbers(s: &Section<'_>, k: &str, kind: Kind, rule: Rule) -> Result<Vec<f64>, FileError> {
     let a = s.array_opt(k, "an array of numbers")?.ok_or_else(|| s.missing(k, "an array of numbers"))?;
     let mut out = Vec::new();
     for (i, v) in a.iter().enumerate() {
-        out.push(super::reader::quantity_value(s.src(), s.element_at(k, i, v), v, kind, rule)?);
+        out.push(crate::reader::quantity_value(s.src(), s.element_at(k, i, v), v, kind, rule)?);
     }
     Ok(out)
 }
 
-fn increasing(s: &Section<'_>, k: &str, xs: &[f64]) -> Result<(), RigError> {
+fn increasing(s: &Section<'_>, k: &str, xs: &[f64]) -> Result<(), FileError> {
     if xs.len() < 2 || xs.windows(2).any(|w| w[1] <= w[0]) {
         return Err(s.non_physical(k, "at least two strictly increasing values"));
     }
     Ok(())
 }
 
-fn efficiency(s: &Section<'_>) -> Result<EfficiencyMap, RigError> {
+fn efficiency(s: &Section<'_>) -> Result<EfficiencyMap, FileError> {
     let pressures = numbers(s, "pressures", Kind::Pressure, Rule::NonNegative)?;
     increasing(s, "pressures", &pressures)?;
     let displacements = numbers(s, "displacements", Kind::Dimensionless, Rule::Fraction)?;
@@ -89,7 +89,7 @@ fn efficiency(s: &Section<'_>) -> Result<EfficiencyMap, RigError> {
     for (i, row) in rows.iter().enumerate() {
         let at = s.element_at("eta", i, row);
         let Value::Array(r) = row else {
-            return Err(RigError::Invalid {
+            return Err(FileError::Invalid {
                 at,
                 expected: "a row of efficiencies".into(),
                 got: s.src().raw(row),
@@ -98,9 +98,9 @@ fn efficiency(s: &Section<'_>) -> Result<EfficiencyMap, RigError> {
         };
         let mut vals = Vec::new();
         for v in r.iter() {
-            let e = super::reader::quantity_value(s.src(), at.clone(), v, Kind::Dimensionless, Rule::NonNegative)?;
+            let e = crate::reader::quantity_value(s.src(), at.clone(), v, Kind::Dimensionless, Rule::NonNegative)?;
             if e > 1.0 {
-                return Err(RigError::NonPhysical {
+                return Err(FileError::NonPhysical {
                     at,
                     requirement: "efficiencies in [0, 1]".into(),
                     got: s.src().raw(v),
@@ -109,7 +109,7 @@ fn efficiency(s: &Section<'_>) -> Result<EfficiencyMap, RigError> {
             vals.push(e);
         }
         if vals.len() != displacements.len() {
-            return Err(RigError::NonPhysical {
+            return Err(FileError::NonPhysical {
                 at,
                 requirement: format!("{} values, one per displacement", displacements.len()),
                 got: s.src().raw(row),
@@ -124,9 +124,9 @@ fn efficiency(s: &Section<'_>) -> Result<EfficiencyMap, RigError> {
 }
 
 /// Read and validate `rigs/sha.toml`-style text.
-pub fn parse_sha(text: &str, path: &Path) -> Result<ShaRig, RigError> {
+pub fn parse_sha(text: &str, path: &Path) -> Result<ShaRig, FileError> {
     let src = Source::new(path, text);
-    let doc = super::document(text, &src)?;
+    let doc = src.document()?;
     let root = Section::root(&src, doc.as_table(), SHA_ROOT)?;
     let name = header(&root, "sha")?;
     let fluid = build::fluid(&root)?;
@@ -188,9 +188,9 @@ pub fn parse_sha(text: &str, path: &Path) -> Result<ShaRig, RigError> {
 }
 
 /// Read and validate `rigs/eha.toml`-style text.
-pub fn parse_eha(text: &str, path: &Path) -> Result<EhaRig, RigError> {
+pub fn parse_eha(text: &str, path: &Path) -> Result<EhaRig, FileError> {
     let src = Source::new(path, text);
-    let doc = super::document(text, &src)?;
+    let doc = src.document()?;
     let root = Section::root(&src, doc.as_table(), EHA_ROOT)?;
     let name = header(&root, "eha")?;
     let fluid = build::fluid(&root)?;
@@ -232,13 +232,13 @@ pub fn parse_eha(text: &str, path: &Path) -> Result<EhaRig, RigError> {
 }
 
 /// Read and validate an SHA rig file.
-pub fn load_sha(path: &Path) -> Result<ShaRig, RigError> {
-    parse_sha(&super::read(path)?, path)
+pub fn load_sha(path: &Path) -> Result<ShaRig, FileError> {
+    parse_sha(&crate::reader::read_file(path, "rig file")?, path)
 }
 
 /// Read and validate an EHA rig file.
-pub fn load_eha(path: &Path) -> Result<EhaRig, RigError> {
-    parse_eha(&super::read(path)?, path)
+pub fn load_eha(path: &Path) -> Result<EhaRig, FileError> {
+    parse_eha(&crate::reader::read_file(path, "rig file")?, path)
 }
 
 #[cfg(test)]

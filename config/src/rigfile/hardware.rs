@@ -11,9 +11,9 @@
 //! A rig without the section (a virtual rig, a bench not wired yet) has `hardware =
 //! None`; the `hardware` backend refuses to start on it.
 
-use super::error::RigError;
-use super::reader::{Rule, Section};
 use super::sensors::{SensorSpec, Signal, SENSOR_NAMES};
+use crate::error::FileError;
+use crate::reader::{Rule, Section};
 use crate::units::Kind;
 use std::path::PathBuf;
 
@@ -117,7 +117,7 @@ pub struct HardwareMap {
     pub channels: Vec<ChannelMap>,
 }
 
-fn whole(s: &Section<'_>, k: &str, default: Option<u32>) -> Result<u32, RigError> {
+fn whole(s: &Section<'_>, k: &str, default: Option<u32>) -> Result<u32, FileError> {
     let v = match (s.quantity_opt(k, Kind::Dimensionless, Rule::NonNegative)?, default) {
         (Some(v), _) => v,
         (None, Some(d)) => return Ok(d),
@@ -129,7 +129,7 @@ fn whole(s: &Section<'_>, k: &str, default: Option<u32>) -> Result<u32, RigError
     Ok(v as u32)
 }
 
-fn channel(s: &Section<'_>, name: &str, sensor: &SensorSpec) -> Result<ChannelMap, RigError> {
+fn channel(s: &Section<'_>, name: &str, sensor: &SensorSpec) -> Result<ChannelMap, FileError> {
     let aref = s
         .choice_opt(
             "aref",
@@ -164,7 +164,7 @@ fn channel(s: &Section<'_>, name: &str, sensor: &SensorSpec) -> Result<ChannelMa
 
 /// Read `[hardware]` (absent → `None`); channel names must be `[[sensors]]` entries,
 /// and no two may share a card input.
-pub(crate) fn read(section: Option<&Section<'_>>, sensors: &[SensorSpec]) -> Result<Option<HardwareMap>, RigError> {
+pub(crate) fn read(section: Option<&Section<'_>>, sensors: &[SensorSpec]) -> Result<Option<HardwareMap>, FileError> {
     let Some(s) = section else { return Ok(None) };
     let comedi_device = s.string_opt("comedi_device", "a device path, e.g. \"/dev/comedi0\"")?;
     let can_interface = s.string_opt("can_interface", "a network interface name, e.g. \"can0\"")?;
@@ -229,7 +229,7 @@ mod tests {
         format!("{base}\n{extra}")
     }
 
-    fn parse(text: &str) -> Result<super::super::RigFile, RigError> {
+    fn parse(text: &str) -> Result<super::super::RigFile, FileError> {
         super::super::parse(text, Path::new("rig.toml"))
     }
 

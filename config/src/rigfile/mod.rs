@@ -12,25 +12,24 @@
 //!   NaN, infinity and non-physical values (zero area, c_d > 1, unsorted leakage
 //!   table, …) are errors;
 //! - every error names the file, the line and the dotted key and says what was
-//!   expected ([`RigError`]), and nothing panics on bad input.
+//!   expected ([`FileError`]), and nothing panics on bad input.
 //!
-//! Layout of the module: `reader` reads spanned TOML tables (units, rules, line
-//! numbers), `build` turns the sections into the model's structs, `sensors` reads the
-//! `[[sensors]]` list, `error` holds [`RigError`] and [`Location`].
+//! Layout of the module: the crate's [`crate::reader`] reads spanned TOML tables
+//! (units, rules, line numbers), `build` turns the sections into the model's structs,
+//! `sensors` reads the `[[sensors]]` list, `hardware` the `[hardware]` map.
 
 mod build;
 pub mod comparison;
-mod error;
 mod hardware;
-pub mod reader;
 mod sensors;
 #[cfg(test)]
 mod tests;
 
-pub use error::{Location, RigError};
 pub use hardware::{Aref, ChannelMap, HardwareMap, Input};
 pub use sensors::{SensorSpec, Signal, SENSOR_NAMES};
 
+use crate::error::{FileError, Location};
+use crate::reader;
 use std::path::{Path, PathBuf};
 
 /// A parsed and validated rig file.
@@ -75,11 +74,11 @@ impl RigFile {
     /// The virtual twin, for a simulated run that was given no other virtual rig: an
     /// error naming the key and the path tried if the file does not name one or the
     /// one it names does not exist.
-    pub fn require_virtual_twin(&self) -> Result<&Path, RigError> {
+    pub fn require_virtual_twin(&self) -> Result<&Path, FileError> {
         match (&self.virtual_twin, &self.virtual_twin_at) {
             (Some(twin), Some(at)) if !twin.is_file() => Err(build::missing_twin(at.clone(), twin)),
             (Some(twin), _) => Ok(twin),
-            (None, _) => Err(RigError::Missing {
+            (None, _) => Err(FileError::Missing {
                 at: Box::new(Location {
                     file: self.path.clone(),
                     line: self.rig_section_line(),
@@ -135,28 +134,15 @@ impl SafetyLimits {
 
 /// Read, parse and validate a rig file. The virtual twin is not looked for (see
 /// [`RigFile::require_virtual_twin`]).
-pub fn load(path: &Path) -> Result<RigFile, RigError> {
-    parse(&read(path)?, path)
-}
-
-/// The TOML document of a rig file's text; a syntax error names its line.
-fn document(text: &str, src: &reader::Source<'_>) -> Result<toml_edit::Document<String>, RigError> {
-    toml_edit::Document::parse(text.to_string()).map_err(|e| {
-        let line = e.span().map(|s| src.line(s.start)).unwrap_or(1);
-        RigError::Syntax { at: src.at(line, ""), message: e.message().trim().to_string() }
-    })
-}
-
-/// Reads a rig file's text; an I/O error names the file.
-fn read(path: &Path) -> Result<String, RigError> {
-    std::fs::read_to_string(path).map_err(|source| RigError::Io { path: path.to_path_buf(), source })
+pub fn load(path: &Path) -> Result<RigFile, FileError> {
+    parse(&reader::read_file(path, "rig file")?, path)
 }
 
 /// Parse and validate rig-file text; `path` names the file in errors and anchors
 /// the relative `virtual_twin` path. Touches no file.
-pub fn parse(text: &str, path: &Path) -> Result<RigFile, RigError> {
+pub fn parse(text: &str, path: &Path) -> Result<RigFile, FileError> {
     let src = reader::Source::new(path, text);
-    let doc = document(text, &src)?;
+    let doc = src.document()?;
     let parts = build::rig_file(&src, doc.as_table())?;
     let (virtual_twin, virtual_twin_at) = match parts.virtual_twin {
         Some((v, at)) => (Some(path.parent().unwrap_or(Path::new("")).join(v)), Some(at)),

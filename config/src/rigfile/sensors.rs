@@ -2,8 +2,8 @@
 //! over which range. Kept deliberately simple: the channel map (ADC channel,
 //! calibration) is a separate, later concern that refers to these names.
 
-use super::error::RigError;
-use super::reader::{Rule, Section};
+use crate::error::FileError;
+use crate::reader::{Rule, Section};
 use crate::units::Kind;
 use std::collections::HashMap;
 
@@ -79,7 +79,7 @@ pub struct SensorSpec {
 pub(crate) const SENSOR_KEYS: &[&str] = &["name", "transmitter", "min", "max", "signal", "response_time"];
 
 /// Read the `[[sensors]]` entries (already opened with [`SENSOR_KEYS`]).
-pub(crate) fn read(entries: &[Section<'_>]) -> Result<Vec<SensorSpec>, RigError> {
+pub(crate) fn read(entries: &[Section<'_>]) -> Result<Vec<SensorSpec>, FileError> {
     let names: Vec<String> = SENSOR_NAMES.iter().map(|(n, _)| format!("\"{n}\"")).collect();
     let name_choices: Vec<(&str, Kind)> = SENSOR_NAMES.to_vec();
     let mut seen: HashMap<String, usize> = HashMap::new();
@@ -90,7 +90,7 @@ pub(crate) fn read(entries: &[Section<'_>]) -> Result<Vec<SensorSpec>, RigError>
             .ok_or_else(|| e.missing("name", format!("a reserved sensor name (one of {})", names.join(", "))))?;
         let name = e.string("name", "a sensor name")?;
         if let Some(&first_line) = seen.get(&name) {
-            return Err(RigError::DuplicateSensor { at: e.at("name"), name, first_line });
+            return Err(FileError::DuplicateSensor { at: e.at("name"), name, first_line });
         }
         seen.insert(name.clone(), e.key_line("name"));
         let transmitter = e.string("transmitter", "the transmitter's make and model, e.g. \"IFM PU5401\"")?;

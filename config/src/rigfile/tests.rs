@@ -8,7 +8,7 @@ use model::Valve;
 const UFSC: &str = include_str!("../../../rigs/ufsc-deha.toml");
 const FILE: &str = "rigs/x.toml";
 
-fn parse_text(text: &str) -> Result<RigFile, RigError> {
+fn parse_text(text: &str) -> Result<RigFile, FileError> {
     parse(text, Path::new(FILE))
 }
 
@@ -25,7 +25,7 @@ fn line_of(text: &str, needle: &str) -> usize {
 }
 
 /// Parse `text`, expect an error, check its location and return its message.
-fn error_at(text: &str, line: usize, key: &str) -> (RigError, String) {
+fn error_at(text: &str, line: usize, key: &str) -> (FileError, String) {
     let e = parse_text(text).expect_err("must be rejected");
     let msg = e.to_string();
     let loc = e.location().unwrap_or_else(|| panic!("no location: {msg}"));
@@ -50,14 +50,14 @@ fn documented_rig_parses() {
 fn syntax_error_has_a_line() {
     let t = edited("A_B = \"11.02 cm^2\"", "A_B = \"11.02 cm^2");
     let (e, msg) = error_at(&t, line_of(&t, "A_B ="), "");
-    assert!(matches!(e, RigError::Syntax { .. }), "{msg}");
+    assert!(matches!(e, FileError::Syntax { .. }), "{msg}");
 }
 
 #[test]
 fn duplicate_key_is_a_syntax_error() {
     let t = edited("A_B = \"11.02 cm^2\"", "A_B = \"11.02 cm^2\"\nA_B = \"11 cm^2\"");
     let e = parse_text(&t).expect_err("duplicate key");
-    assert!(matches!(e, RigError::Syntax { .. }), "{e}");
+    assert!(matches!(e, FileError::Syntax { .. }), "{e}");
     assert!(e.to_string().starts_with(FILE), "{e}");
 }
 
@@ -66,7 +66,7 @@ fn unknown_keys_everywhere() {
     // In a section (a typo).
     let t = edited("A_D = \"13.44 cm^2\"", "A_D = \"13.44 cm^2\"\nA_E = \"1 cm^2\"");
     let (e, msg) = error_at(&t, line_of(&t, "A_E"), "cylinder.A_E");
-    assert!(matches!(e, RigError::Unknown { .. }));
+    assert!(matches!(e, FileError::Unknown { .. }));
     assert!(msg.contains("A_A, A_B"), "{msg}");
     // At the root.
     let t = format!("{UFSC}\n[extras]\nfoo = 1\n");
@@ -74,7 +74,7 @@ fn unknown_keys_everywhere() {
     // A misspelt section is reported as unknown, before the missing one.
     let t = edited("[friction.negative]", "[friction.negativ]");
     let (e, _) = error_at(&t, line_of(&t, "[friction.negativ]"), "friction.negativ");
-    assert!(matches!(e, RigError::Unknown { .. }));
+    assert!(matches!(e, FileError::Unknown { .. }));
     // In an array-of-tables entry.
     let t = edited("name = \"P2\"", "name = \"P2\"\ncolour = \"red\"");
     error_at(&t, line_of(&t, "colour"), "pumps.pump[1].colour");
@@ -94,7 +94,7 @@ fn unknown_keys_everywhere() {
 fn missing_keys_and_sections() {
     let t = edited("A_A = \"15.44 cm^2\"\n", "");
     let (e, msg) = error_at(&t, line_of(&t, "[cylinder]"), "cylinder.A_A");
-    assert!(matches!(e, RigError::Missing { .. }));
+    assert!(matches!(e, FileError::Missing { .. }));
     assert!(msg.contains("expected an area (e.g. \"15.44 cm^2\")"), "{msg}");
 
     let t = edited("[rod]\nmass = \"27 kg\"", "");
@@ -118,7 +118,7 @@ fn wrong_unit_names_both_dimensions() {
     let t = edited("A_A = \"15.44 cm^2\"", "A_A = \"210 bar\"");
     let line = line_of(&t, "A_A =");
     let (e, msg) = error_at(&t, line, "cylinder.A_A");
-    assert!(matches!(e, RigError::Invalid { .. }));
+    assert!(matches!(e, FileError::Invalid { .. }));
     assert_eq!(
         msg,
         format!(
@@ -155,7 +155,7 @@ fn unreadable_quantities() {
     for (value, note) in cases {
         let t = edited("A_A = \"15.44 cm^2\"", &format!("A_A = {value}"));
         let (e, msg) = error_at(&t, line_of(&t, "A_A ="), "cylinder.A_A");
-        assert!(matches!(e, RigError::Invalid { .. }), "{msg}");
+        assert!(matches!(e, FileError::Invalid { .. }), "{msg}");
         assert!(msg.contains("expected an area") && msg.contains(note), "{value}: {msg}");
         assert!(msg.contains(&format!("got {value}")), "{msg}");
     }
@@ -206,7 +206,7 @@ fn non_physical_values() {
         let t = edited(from, to);
         let first = to.lines().next().unwrap();
         let (e, msg) = error_at(&t, line_of(&t, first), key);
-        assert!(matches!(e, RigError::NonPhysical { .. }), "{msg}");
+        assert!(matches!(e, FileError::NonPhysical { .. }), "{msg}");
         assert!(msg.contains(requirement), "{key}: {msg}");
     }
 }
@@ -223,7 +223,7 @@ fn regenerating_area_must_leave_a_positive_area() {
     // FD pushes with A_A + A_C − A_D: A_D ≥ 22.51 cm² leaves none.
     let t = edited("A_D = \"13.44 cm^2\"", "A_D = \"23 cm^2\"");
     let (e, msg) = error_at(&t, line_of(&t, "A_D ="), "cylinder.A_D");
-    assert!(matches!(e, RigError::NonPhysical { .. }));
+    assert!(matches!(e, FileError::NonPhysical { .. }));
     assert!(msg.contains("A_A + A_C") && msg.contains("FD"), "{msg}");
 }
 
@@ -261,7 +261,7 @@ fn pump_leakage_exactly_one_form() {
     // Neither.
     let t = edited(coeff, &coeff.replace("leakage_coefficient = \"0 m^3/(s*Pa)\"", ""));
     let (e, _) = error_at(&t, line_of(&t, "name = \"P2\"") - 1, "pumps.pump[1].leakage_coefficient");
-    assert!(matches!(e, RigError::Missing { .. }));
+    assert!(matches!(e, FileError::Missing { .. }));
     // Unsorted, negative, too short, malformed.
     let table = |rows: &str| {
         edited(
@@ -271,7 +271,7 @@ fn pump_leakage_exactly_one_form() {
     };
     let t = table("  [\"50 bar\", \"0.5 L/min\"],\n  [\"10 bar\", \"0.1 L/min\"],");
     let (e, msg) = error_at(&t, line_of(&t, "  [\"10 bar\""), "pumps.pump[1].leakage_table[1]");
-    assert!(matches!(e, RigError::NonPhysical { .. }) && msg.contains("increasing"), "{msg}");
+    assert!(matches!(e, FileError::NonPhysical { .. }) && msg.contains("increasing"), "{msg}");
     let t = table("  [\"10 bar\", \"0.1 L/min\"],\n  [\"50 bar\", \"-0.5 L/min\"],");
     let (_, msg) = error_at(&t, line_of(&t, "  [\"50 bar\""), "pumps.pump[1].leakage_table[1]");
     assert!(msg.contains("a volume flow >= 0"), "{msg}");
@@ -333,7 +333,7 @@ fn dynamic_check_valve_needs_omega_and_zeta() {
     assert_eq!(rf.rig.pump_check.dynamic, Some((314.15, 0.7)));
     let t = edited("dynamic = false                    # ASSUMPTION: static", "dynamic = true");
     let (e, msg) = error_at(&t, line_of(&t, "[check_valves.anticavitation]"), "check_valves.anticavitation.omega");
-    assert!(matches!(e, RigError::Missing { .. }) && msg.contains("dynamic = true"), "{msg}");
+    assert!(matches!(e, FileError::Missing { .. }) && msg.contains("dynamic = true"), "{msg}");
     let t = edited("dynamic = false                    # ASSUMPTION: static", "dynamic = \"no\"");
     let (_, msg) = error_at(&t, line_of(&t, "dynamic = \"no\""), "check_valves.anticavitation.dynamic");
     assert!(msg.contains("true or false"), "{msg}");
@@ -357,7 +357,7 @@ fn controller_words_and_durations() {
 
     let t = edited("dT_min = \"auto\"", "dT_min = \"sometimes\"");
     let (e, msg) = error_at(&t, line_of(&t, "dT_min ="), "controller.dT_min");
-    assert!(matches!(e, RigError::Invalid { .. }));
+    assert!(matches!(e, FileError::Invalid { .. }));
     assert!(msg.contains("expected \"auto\" or a duration"), "{msg}");
     let t = edited("dT_v = \"static\"", "dT_v = \"auto\"");
     let (_, msg) = error_at(&t, line_of(&t, "dT_v ="), "controller.dT_v");
@@ -370,7 +370,7 @@ fn controller_words_and_durations() {
 fn sensors_names_duplicates_and_inline_form() {
     let t = edited("name = \"p_C\"", "name = \"p_B\"");
     let (e, msg) = error_at(&t, line_of(&t, "name = \"p_B\"\ntransmitter = \"IFM PU5401\"\nmin = \"0 bar\"\nmax = \"250 bar\"\nsignal = \"4-20 mA\"\nresponse_time = \"1 ms\"\n\n[[sensors]]\nname = \"p_D\""), "sensors[2].name");
-    assert!(matches!(e, RigError::DuplicateSensor { .. }));
+    assert!(matches!(e, FileError::DuplicateSensor { .. }));
     assert!(msg.contains(&format!("first defined at line {}", line_of(&t, "name = \"p_B\""))), "{msg}");
 
     let t = edited("name = \"p_C\"", "name = \"p_Q\"");
@@ -439,7 +439,7 @@ fn a_rig_without_a_twin_says_which_key_a_simulated_run_needs() {
 #[test]
 fn unreadable_file_is_an_io_error() {
     let e = load(Path::new("/nonexistent/rig.toml")).expect_err("no file");
-    assert!(matches!(e, RigError::Io { .. }));
+    assert!(matches!(e, FileError::Io { .. }));
     assert!(e.to_string().starts_with("/nonexistent/rig.toml: cannot read"), "{e}");
     assert!(e.location().is_none());
 }
@@ -447,6 +447,6 @@ fn unreadable_file_is_an_io_error() {
 #[test]
 fn empty_file_reports_the_first_missing_section() {
     let e = parse_text("").expect_err("empty");
-    assert!(matches!(e, RigError::Missing { .. }), "{e}");
+    assert!(matches!(e, FileError::Missing { .. }), "{e}");
     assert_eq!(e.location().unwrap().key, "rig");
 }
