@@ -11,6 +11,8 @@
 //! - [`rigfile`]: rig files: parse, validate, convert into [`model::Rig`].
 //! - [`virtual_rig`]: virtual rigs (truth rig + sensor models) for the `sim` backend.
 //! - [`experiment`]: experiment files.
+//! - [`rigwrite`]: editing rig files in place (the identification and design tools'
+//!   `--write-rig`), checked as rig files before they are written.
 //!
 //! The recording format lives in its own crate, `recording`.
 
@@ -18,6 +20,7 @@ mod error;
 pub mod experiment;
 pub mod reader;
 pub mod rigfile;
+pub mod rigwrite;
 pub mod units;
 pub mod virtual_rig;
 

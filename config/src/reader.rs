@@ -14,7 +14,7 @@ use crate::error::{FileError, Location};
 use crate::units::{self, Kind, UnitError};
 use std::ops::{Range, RangeInclusive};
 use std::path::Path;
-use toml_edit::{Array, Document, Item, TableLike, Value};
+use toml_edit::{Array, Document, Item, TableLike, TomlError, Value};
 
 /// Byte offset → 1-based line of a text: the parser reports spans, people read lines.
 #[derive(Debug, Clone)]
@@ -68,10 +68,14 @@ impl<'t> Source<'t> {
     /// The TOML document of the text; a syntax error (including a key defined twice)
     /// names its line.
     pub fn document(&self) -> Result<Document<&'t str>, FileError> {
-        Document::parse(self.text).map_err(|e| {
-            let line = e.span().map(|s| self.line(s.start)).unwrap_or(1);
-            FileError::Syntax { at: self.at(line, ""), message: e.message().trim().to_string() }
-        })
+        Document::parse(self.text).map_err(|e| self.syntax(&e))
+    }
+
+    /// The error of a TOML parser's failure on this text, at its line (for an
+    /// editable `DocumentMut` parsed by a writer).
+    pub fn syntax(&self, e: &TomlError) -> FileError {
+        let line = e.span().map(|s| self.line(s.start)).unwrap_or(1);
+        FileError::Syntax { at: self.at(line, ""), message: e.message().trim().to_string() }
     }
 
     /// 1-based line of a byte offset.

@@ -27,7 +27,11 @@ pub enum IdentifyError {
     /// The data was valid but the fit did not give a usable result.
     #[error("fit failed: {0}")]
     Fit(String),
-    /// Writing an output (plot, rig file) failed.
+    /// The rig file given with `--write-rig` was not updated: the edited file would
+    /// not be valid, or it could not be written.
+    #[error(transparent)]
+    WriteRig(#[from] config::rigwrite::SaveError),
+    /// Writing an output (a plot) failed.
     #[error("{}: {detail}", file.display())]
     Output {
         /// File concerned.

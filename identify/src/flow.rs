@@ -14,8 +14,8 @@
 use crate::error::{IdentifyError, Result};
 use crate::input::{label, phase_valve, window, Dataset};
 use crate::plot::{fit_grid, Labels, Panel, Series};
-use crate::rigwrite::{sig, Change, RigEdit};
 use crate::stats::{fit_line, steady_part, wls, Steady};
+use config::rigwrite::{sig, Change, RigEdit};
 use model::rig::Valve;
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
@@ -322,6 +322,6 @@ impl crate::Report for Report {
                 }
             }
         }
-        e.save()
+        Ok(e.save()?)
     }
 }

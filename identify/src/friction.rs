@@ -15,8 +15,8 @@ use crate::error::{IdentifyError, Result};
 use crate::fit::{fit, FitResult, Transform};
 use crate::input::{label, window, Dataset};
 use crate::plot::{fit_plot, Labels, Series};
-use crate::rigwrite::{quantity, Change, RigEdit};
 use crate::stats::{fit_line, steady_part, Steady};
+use config::rigwrite::{quantity, Change, RigEdit};
 use serde_json::{json, Value};
 use std::path::Path;
 
@@ -504,10 +504,10 @@ impl crate::Report for Report {
                 e.set(
                     &t,
                     "alpha",
-                    toml_edit::Value::from(crate::rigwrite::sig(f.alpha, 5).parse::<f64>().unwrap_or(f.alpha)),
+                    toml_edit::Value::from(config::rigwrite::sig(f.alpha, 5).parse::<f64>().unwrap_or(f.alpha)),
                 );
             }
         }
-        e.save()
+        Ok(e.save()?)
     }
 }

@@ -13,8 +13,8 @@
 use crate::error::{IdentifyError, Result};
 use crate::input::{label, window, Dataset};
 use crate::plot::{fit_plot, Labels, Series};
-use crate::rigwrite::{quantity, sig, Change, RigEdit};
 use crate::stats::{fit_line, steady_part, wls, Steady};
+use config::rigwrite::{quantity, sig, Change, RigEdit};
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -340,6 +340,6 @@ impl crate::Report for Report {
                 );
             }
         }
-        e.save()
+        Ok(e.save()?)
     }
 }

@@ -5,7 +5,7 @@
 //! [`leakage`] (pump leakage), [`timing`] (valve response times) — each reading the
 //! measurement windows its `phase_start` events announce, reducing each to steady
 //! levels or edge times ([`stats`]), fitting ([`fit`]) and reporting, plotting
-//! ([`plot`]) and writing back into a rig file ([`rigwrite`]). The tools rely only
+//! ([`plot`]) and writing back into a rig file ([`config::rigwrite`]). The tools rely only
 //! on what FORMAT.md guarantees (topics, fields, phase events and their `data`),
 //! never on window lengths, order or settle times of this project's sequences: the
 //! transient at the start of each window is found from the data. Rig constants
@@ -46,11 +46,11 @@ pub mod friction;
 pub mod input;
 pub mod leakage;
 pub mod plot;
-pub mod rigwrite;
 pub mod stats;
 pub mod timing;
 pub mod timing_match;
 
+use config::rigwrite::Change;
 use std::path::Path;
 
 /// A write-back's progress: `(items done, items in all, item under way)`.
@@ -68,9 +68,9 @@ pub trait Report {
     fn plot(&self, path: &Path) -> error::Result<()>;
     /// Writes the identified values into the rig file `path` (comments and layout
     /// kept), calling `progress` as it goes; returns what changed.
-    fn write_rig_reporting(&self, path: &Path, progress: &mut Progress<'_>) -> error::Result<Vec<rigwrite::Change>>;
+    fn write_rig_reporting(&self, path: &Path, progress: &mut Progress<'_>) -> error::Result<Vec<Change>>;
     /// [`Report::write_rig_reporting`] without progress.
-    fn write_rig(&self, path: &Path) -> error::Result<Vec<rigwrite::Change>> {
+    fn write_rig(&self, path: &Path) -> error::Result<Vec<Change>> {
         self.write_rig_reporting(path, &mut |_, _, _| {})
     }
 }

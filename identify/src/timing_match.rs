@@ -15,9 +15,9 @@
 //! t_SCR as measured (the rig file's published, pressure-based times).
 
 use crate::error::{IdentifyError, Result};
-use crate::rigwrite::{quantity, Change, RigEdit};
 use crate::stats::median;
 use crate::timing::Report;
+use config::rigwrite::{quantity, Change, RigEdit};
 use model::circuits::timing_bench::{TimingBench, TimingBenchSetup};
 use model::components::transmitter::FirstOrderLag;
 use model::rig::{ReliefParams, Rig, Valve};
@@ -359,7 +359,7 @@ pub fn write_rig_reporting(
     if e.changes().is_empty() {
         return Err(IdentifyError::Fit(format!("no valve edge could be matched: {}", skipped.join("; "))));
     }
-    e.save()
+    Ok(e.save()?)
 }
 
 /// The valve-timing report: its analysis (JSON, text, plot) from [`crate::timing`],
