@@ -12,7 +12,7 @@ pub enum IdentifyError {
     Recording(#[from] recording::RecordingError),
     /// The rig file (given with `--rig` or attached to the recording) is invalid.
     #[error(transparent)]
-    Rig(#[from] config::rigfile::RigError),
+    Rig(#[from] config::FileError),
     /// The input is readable but does not hold what the experiment needs (no phases
     /// of this experiment, a missing channel, a window with the rod at a stop, ...).
     #[error("{}: {field}: {detail}", file.display())]
@@ -27,7 +27,11 @@ pub enum IdentifyError {
     /// The data was valid but the fit did not give a usable result.
     #[error("fit failed: {0}")]
     Fit(String),
-    /// Writing an output (plot, rig file) failed.
+    /// The rig file given with `--write-rig` was not updated: the edited file would
+    /// not be valid, or it could not be written.
+    #[error(transparent)]
+    WriteRig(#[from] config::rigwrite::SaveError),
+    /// Writing an output (a plot) failed.
     #[error("{}: {detail}", file.display())]
     Output {
         /// File concerned.

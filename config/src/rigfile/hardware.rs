@@ -11,10 +11,11 @@
 //! A rig without the section (a virtual rig, a bench not wired yet) has `hardware =
 //! None`; the `hardware` backend refuses to start on it.
 
-use super::error::RigError;
-use super::reader::{Rule, Section};
-use super::sensors::{SensorSpec, Signal, SENSOR_NAMES};
+use super::sensors::{SensorSpec, Signal};
+use crate::error::FileError;
+use crate::reader::{Rule, Section};
 use crate::units::Kind;
+use model::Channel;
 use std::path::PathBuf;
 
 /// Keys of `[hardware]`.
@@ -117,7 +118,7 @@ pub struct HardwareMap {
     pub channels: Vec<ChannelMap>,
 }
 
-fn whole(s: &Section<'_>, k: &str, default: Option<u32>) -> Result<u32, RigError> {
+fn whole(s: &Section<'_>, k: &str, default: Option<u32>) -> Result<u32, FileError> {
     let v = match (s.quantity_opt(k, Kind::Dimensionless, Rule::NonNegative)?, default) {
         (Some(v), _) => v,
         (None, Some(d)) => return Ok(d),
@@ -129,7 +130,7 @@ fn whole(s: &Section<'_>, k: &str, default: Option<u32>) -> Result<u32, RigError
     Ok(v as u32)
 }
 
-fn channel(s: &Section<'_>, name: &str, sensor: &SensorSpec) -> Result<ChannelMap, RigError> {
+fn channel(s: &Section<'_>, name: &str, sensor: &SensorSpec) -> Result<ChannelMap, FileError> {
     let aref = s
         .choice_opt(
             "aref",
@@ -164,7 +165,7 @@ fn channel(s: &Section<'_>, name: &str, sensor: &SensorSpec) -> Result<ChannelMa
 
 /// Read `[hardware]` (absent → `None`); channel names must be `[[sensors]]` entries,
 /// and no two may share a card input.
-pub(crate) fn read(section: Option<&Section<'_>>, sensors: &[SensorSpec]) -> Result<Option<HardwareMap>, RigError> {
+pub(crate) fn read(section: Option<&Section<'_>>, sensors: &[SensorSpec]) -> Result<Option<HardwareMap>, FileError> {
     let Some(s) = section else { return Ok(None) };
     let comedi_device = s.string_opt("comedi_device", "a device path, e.g. \"/dev/comedi0\"")?;
     let can_interface = s.string_opt("can_interface", "a network interface name, e.g. \"can0\"")?;
@@ -175,7 +176,7 @@ pub(crate) fn read(section: Option<&Section<'_>>, sensors: &[SensorSpec]) -> Res
     if !(0.001..=0.255).contains(&watchdog) {
         return Err(s.non_physical("watchdog", "a time from 1 ms to 255 ms (the boards' frame field)"));
     }
-    let names: Vec<&str> = SENSOR_NAMES.iter().map(|(n, _)| *n).collect();
+    let names: Vec<&str> = Channel::ALL.map(Channel::name).to_vec();
     let mut channels = Vec::new();
     if let Some(cs) = s.section_opt("channels", &names)? {
         let mut found: Vec<(usize, &str)> = names.iter().filter(|n| cs.has(n)).map(|n| (cs.key_line(n), *n)).collect();
@@ -229,7 +230,7 @@ mod tests {
         format!("{base}\n{extra}")
     }
 
-    fn parse(text: &str) -> Result<super::super::RigFile, RigError> {
+    fn parse(text: &str) -> Result<super::super::RigFile, FileError> {
         super::super::parse(text, Path::new("rig.toml"))
     }
 

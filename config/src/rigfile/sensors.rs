@@ -2,31 +2,23 @@
 //! over which range. Kept deliberately simple: the channel map (ADC channel,
 //! calibration) is a separate, later concern that refers to these names.
 
-use super::error::RigError;
-use super::reader::{Rule, Section};
+use crate::error::FileError;
+use crate::reader::{Rule, Section};
 use crate::units::Kind;
+use model::channel::{Channel, Quantity};
 use std::collections::HashMap;
 
-/// The reserved sensor names of FORMAT.md (`deha.Sensors`), with what each measures.
-pub const SENSOR_NAMES: [(&str, Kind); 17] = [
-    ("p_A", Kind::Pressure),
-    ("p_B", Kind::Pressure),
-    ("p_C", Kind::Pressure),
-    ("p_D", Kind::Pressure),
-    ("p_1", Kind::Pressure),
-    ("p_2", Kind::Pressure),
-    ("p_3", Kind::Pressure),
-    ("p_S", Kind::Pressure),
-    ("p_T", Kind::Pressure),
-    ("p_L1", Kind::Pressure),
-    ("p_L2", Kind::Pressure),
-    ("x", Kind::Length),
-    ("F_L", Kind::Force),
-    ("q_m", Kind::Flow),
-    ("p_v1", Kind::Pressure),
-    ("p_v2", Kind::Pressure),
-    ("n_p", Kind::RotationalSpeed),
-];
+/// What a reserved channel's values are, as a unit-string kind (its `min` and `max`
+/// are read as that kind).
+pub fn channel_kind(channel: Channel) -> Kind {
+    match channel.quantity() {
+        Quantity::Pressure => Kind::Pressure,
+        Quantity::Position => Kind::Length,
+        Quantity::Force => Kind::Force,
+        Quantity::Flow => Kind::Flow,
+        Quantity::RotationalSpeed => Kind::RotationalSpeed,
+    }
+}
 
 /// Electrical output of a transmitter.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -58,7 +50,7 @@ impl Signal {
 /// One transmitter of the bench.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SensorSpec {
-    /// Reserved channel name (one of [`SENSOR_NAMES`]): the field name in recordings.
+    /// Reserved channel name ([`Channel::name`]): the field name in recordings.
     pub name: String,
     /// What it measures (follows from the name; fixes the unit of `min`/`max`).
     pub quantity: Kind,
@@ -79,9 +71,9 @@ pub struct SensorSpec {
 pub(crate) const SENSOR_KEYS: &[&str] = &["name", "transmitter", "min", "max", "signal", "response_time"];
 
 /// Read the `[[sensors]]` entries (already opened with [`SENSOR_KEYS`]).
-pub(crate) fn read(entries: &[Section<'_>]) -> Result<Vec<SensorSpec>, RigError> {
-    let names: Vec<String> = SENSOR_NAMES.iter().map(|(n, _)| format!("\"{n}\"")).collect();
-    let name_choices: Vec<(&str, Kind)> = SENSOR_NAMES.to_vec();
+pub(crate) fn read(entries: &[Section<'_>]) -> Result<Vec<SensorSpec>, FileError> {
+    let names: Vec<String> = Channel::ALL.iter().map(|c| format!("\"{c}\"")).collect();
+    let name_choices: Vec<(&str, Kind)> = Channel::ALL.iter().map(|&c| (c.name(), channel_kind(c))).collect();
     let mut seen: HashMap<String, usize> = HashMap::new();
     let mut out = Vec::new();
     for e in entries {
@@ -90,7 +82,7 @@ pub(crate) fn read(entries: &[Section<'_>]) -> Result<Vec<SensorSpec>, RigError>
             .ok_or_else(|| e.missing("name", format!("a reserved sensor name (one of {})", names.join(", "))))?;
         let name = e.string("name", "a sensor name")?;
         if let Some(&first_line) = seen.get(&name) {
-            return Err(RigError::DuplicateSensor { at: e.at("name"), name, first_line });
+            return Err(FileError::DuplicateSensor { at: e.at("name"), name, first_line });
         }
         seen.insert(name.clone(), e.key_line("name"));
         let transmitter = e.string("transmitter", "the transmitter's make and model, e.g. \"IFM PU5401\"")?;
