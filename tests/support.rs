@@ -150,8 +150,17 @@ impl Daemon {
     }
 
     /// Open file descriptors of the daemon (Linux `/proc`).
+    /// Open file descriptors of the daemon once it has settled: the fewest seen over
+    /// 200 ms. The connection of the request that just returned may still be closing
+    /// in the daemon's socket task for a moment; a leak stays open.
     pub fn open_fds(&self) -> usize {
-        std::fs::read_dir(format!("/proc/{}/fd", self.pid())).expect("/proc/PID/fd").count()
+        let count = || std::fs::read_dir(format!("/proc/{}/fd", self.pid())).expect("/proc/PID/fd").count();
+        let mut fewest = count();
+        for _ in 0..10 {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+            fewest = fewest.min(count());
+        }
+        fewest
     }
 }
 

@@ -27,8 +27,10 @@ pub fn valve_timing(s: &ValveTimingExperiment) -> TimelineProgram {
         // The window opens 50 ms before the first edge (baseline) and closes at the
         // end of the last de-energised period.
         let mut lead = off(0.05);
-        lead.opens =
-            Some(("valve-timing", data! { "experiment": "valve-timing", "valve": valve.name(), "pressure": Channel::ValvePort1.name() }));
+        lead.opens = Some((
+            "valve-timing",
+            data! { "experiment": "valve-timing", "valve": valve.name(), "pressure": Channel::ValvePort1.name() },
+        ));
         steps.push(lead);
         for _ in 0..s.cycles {
             let mut on = Step::new(s.on_time);
