@@ -1,7 +1,8 @@
 //! One run of an experiment, from a plain description to a closed recording.
 //!
-//! `daq run`, the daemon behind `daq serve` and the `loaded_run` benchmark all start
-//! runs here, so a run is assembled one way whoever asks for it:
+//! `daq run`, the daemon behind `daq serve`, the `loaded_run` benchmark and the
+//! CAN-path tests ([`prepare_wrapped`]) all start runs here, so a run is assembled one
+//! way whoever asks for it:
 //!
 //! 1. [`prepare`] reads the rig and experiment files of a [`RunSpec`], builds the
 //!    experiment's [`Program`], opens the chosen backend (the virtual rig plumbed as
@@ -284,6 +285,7 @@ fn sim_bench(
     program: &dyn Program,
     virtual_rig: Option<&Path>,
     seed: u64,
+    wrap: SimWrapper<'_>,
 ) -> Result<Bench, SessionError> {
     let vr_path = match virtual_rig {
         Some(p) => p.to_path_buf(),
@@ -295,19 +297,20 @@ fn sim_bench(
     let mut vr = config::virtual_rig::load(&vr_path).map_err(input)?;
     let plant = sim_backend(exp, &mut vr, seed, program)
         .map_err(|e| SessionError::Input(format!("{}: {e}", vr_path.display())))?;
+    let sim_channels = plant.capabilities().channels.clone();
     // Calibrate with the rig file's transmitter ranges; a channel the rig file leaves
     // without an output signal uses the virtual rig's (the transmitter actually fitted).
-    let sensors = plant
-        .capabilities()
-        .channels
+    let sensors = sim_channels
         .iter()
         .filter_map(|c| match rf.sensor(c) {
             Some(s) if s.signal.is_some() => Some(s.clone()),
             _ => vr.truth.sensor(c).cloned(),
         })
         .collect();
+    let plant =
+        wrap(plant).map_err(|e| SessionError::Failed(format!("cannot open the bench around the virtual rig: {e}")))?;
     Ok(Bench {
-        plant: Box::new(plant),
+        plant,
         fitted_in: vr_path.clone(),
         sensors,
         kind: BenchKind::Sim { seed, virtual_rig: vr_path, text: vr.truth.text.clone() },
@@ -484,12 +487,23 @@ fn assemble(
 /// Parses and checks everything a run needs, opens its backend and creates its
 /// recording: after this only the run itself can fail.
 pub fn prepare(spec: &RunSpec) -> Result<Prepared, SessionError> {
+    prepare_wrapped(spec, &mut |sim| Ok(Box::new(sim)))
+}
+
+/// What [`prepare_wrapped`] puts around the sim backend.
+pub type SimWrapper<'a> = &'a mut dyn FnMut(SimBackend) -> std::io::Result<Box<dyn Plant + Send>>;
+
+/// [`prepare`], with the sim backend handed to `wrap` before the run is assembled
+/// around it: a plant that reaches the virtual rig another way (its valve commands
+/// through the CAN booster protocol and an emulated board, with a fault injected) runs
+/// exactly as `daq run` runs the sim backend. Ignored for the hardware backend.
+pub fn prepare_wrapped(spec: &RunSpec, wrap: SimWrapper<'_>) -> Result<Prepared, SessionError> {
     let rf: RigFile = config::rigfile::load(&spec.rig).map_err(input)?;
     let exp = experiment::load(&spec.experiment).map_err(input)?;
     let program = build_program(&exp, &rf.rig, &spec.experiment)?;
     let bench = match &spec.backend {
         BackendChoice::Sim { virtual_rig, seed } => {
-            sim_bench(&rf, &exp, program.as_ref(), virtual_rig.as_deref(), *seed)?
+            sim_bench(&rf, &exp, program.as_ref(), virtual_rig.as_deref(), *seed, wrap)?
         }
         BackendChoice::Hardware => hardware_bench(spec, &rf, &exp, program.as_ref())?,
     };

@@ -462,45 +462,40 @@ fn a_silent_board_fails_the_run() {
 
 #[test]
 fn configuration_mismatch_is_a_trip_in_the_loop_and_the_recording() {
-    use daq::program::{PositionProgram, Program};
-    use daq::runner::{self, Channels, RunControl, RunOptions, Safety, Speed};
-    use model::experiment::Profile;
-    use recording::{Attachment, EventKind, Recording, RecordingWriter};
-    let (rf, vr) = (rig(), twin());
-    let mut emu = Emulator::bench();
-    emu.board_mut(0).unwrap().inject(Fault::Supply(20.0));
-    let mut b = CanSimBackend::with_emulator(SimBackend::new(vr, 1, 0.1, 0.0).unwrap(), settings(), emu).unwrap();
-    let channels = b.capabilities().channels.clone();
-    let mut p = PositionProgram::new(
-        Profile::constant(0.1),
-        Profile::constant(0.0),
-        0.5,
-        Controller::new(&rf.rig, &rf.rig.controller),
-    );
-    p.bind(&channels).unwrap();
-    let ch = Channels {
-        calibration: ScanCalibration::new(&channels, &vr.truth.sensors).unwrap(),
-        pressure_limits: vec![None; channels.len()],
-        position: channels.iter().position(|c| c == "x"),
-    };
+    use daq::backend::Plant;
+    use daq::runner::{RunControl, Speed};
+    use daq::session::{self, BackendChoice, RunSpec};
+    use recording::{EventKind, Recording};
+    use std::sync::atomic::AtomicBool;
+    use std::sync::Arc;
     let dir = tempfile::tempdir().unwrap();
+    let experiment = dir.path().join("mismatch.toml");
+    std::fs::write(
+        &experiment,
+        "kind = \"position\"\nname = \"mismatch\"\nduration = \"0.5 s\"\n[initial]\nx = \"100 mm\"\n\
+         [[reference]]\nhold = { duration = \"0.5 s\" }\n",
+    )
+    .unwrap();
     let out = dir.path().join("mismatch.mcap");
-    let meta = recording::RunMetadata {
-        operator: "t".into(),
-        started_utc: recording::rfc3339_from_unix_ns(0),
-        host: "t".into(),
-        software: recording::Software { name: "daq".into(), version: "0".into(), git: "-".into() },
-        backend: recording::Backend::Sim,
-        seed: Some(1),
-        experiment: "mismatch".into(),
-        rig: "ufsc-deha".into(),
-        extra: Default::default(),
+    let spec = RunSpec {
+        rig: root().join("rigs/ufsc-deha.toml"),
+        experiment,
+        backend: BackendChoice::Sim { virtual_rig: None, seed: 1 },
+        out: out.clone(),
+        speed: Speed::Max,
+        pressure_limit: None,
     };
-    let mut w =
-        RecordingWriter::create(&out, &meta, &[Attachment::toml("rig.toml", rf.text.clone())], &channels).unwrap();
-    let opts = RunOptions { speed: Speed::Max, safety: Safety::from_rig(&rf.safety) };
-    let report = runner::run(&mut b, &mut p, &ch, &opts, &mut w, &RunControl::default(), Vec::new());
-    w.finish().unwrap();
+    // The run as `daq run` assembles it, its valve commands through a board whose
+    // supply reads 20 V where 24 V is configured.
+    let prepared = session::prepare_wrapped(&spec, &mut |sim| {
+        let mut emu = Emulator::bench();
+        emu.board_mut(0).unwrap().inject(Fault::Supply(20.0));
+        Ok(Box::new(CanSimBackend::with_emulator(sim, settings(), emu)?) as Box<dyn Plant + Send>)
+    })
+    .unwrap();
+    let summary =
+        session::execute(prepared, &Arc::new(RunControl::default()), &AtomicBool::new(false), |_| {}).unwrap();
+    let report = summary.report;
     assert_eq!(report.trips.len(), 1, "{:?}", report.trips);
     assert_eq!(report.trips[0].name, "backend_failure");
     assert!(report.trips[0].detail.contains("configuration mismatch"), "{}", report.trips[0].detail);
