@@ -29,19 +29,17 @@ fn main() {
     let rig = pos.rig(&rf.rig);
     let cfg = pos.config(&rig);
 
-    let t0 = Instant::now();
-    let result = model::experiment::run_closed_loop(&rig, &cfg).expect("model run");
-    let model_s = t0.elapsed().as_secs_f64();
-    std::hint::black_box(&result);
+    let model_s = median_of_3(|| {
+        std::hint::black_box(model::experiment::run_closed_loop(&rig, &cfg).expect("model run"));
+    });
 
     let twin_path = rf.require_virtual_twin().expect("the documented rig names its virtual twin");
     let twin = config::virtual_rig::load(twin_path).expect("virtual twin");
     let twin_rig = pos.rig(&twin.truth.rig);
     let twin_cfg = pos.config(&twin_rig);
-    let t0 = Instant::now();
-    let result = model::experiment::run_closed_loop(&twin_rig, &twin_cfg).expect("model run on the twin");
-    let twin_s = t0.elapsed().as_secs_f64();
-    std::hint::black_box(&result);
+    let twin_s = median_of_3(|| {
+        std::hint::black_box(model::experiment::run_closed_loop(&twin_rig, &twin_cfg).expect("model run on the twin"));
+    });
 
     let dir = std::env::temp_dir().join(format!("daq-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
@@ -70,25 +68,40 @@ fn main() {
     let daq_s = runs[runs.len() / 2];
     let duration = cfg.duration;
     println!(
-        "model alone, documented rig (baseline): {model_s:.3} s for {duration} s simulated ({:.0}x real time)",
+        "model alone, documented rig (baseline, median of 3): {model_s:.3} s for {duration} s simulated ({:.0}x real time)",
         duration / model_s
     );
     println!(
-        "model alone, the virtual twin the daemon simulates (baseline): {twin_s:.3} s ({:.0}x real time)",
+        "model alone, the virtual twin the daemon simulates (baseline, median of 3): {twin_s:.3} s ({:.0}x real time)",
         duration / twin_s
     );
     println!(
         "daq run --speed max, in process (median of {}): {daq_s:.3} s ({:.0}x real time), {:.2}x the documented-rig model, \
-         {:.2}x the twin's model; target < 2 s: {}",
+         {:.2}x the twin's model; targets < 2 s: {}, at most 1.5x the twin's model: {}",
         runs.len(),
         duration / daq_s,
         daq_s / model_s,
         daq_s / twin_s,
-        if daq_s < 2.0 { "met" } else { "NOT met" }
+        if daq_s < 2.0 { "met" } else { "NOT met" },
+        if daq_s <= 1.5 * twin_s { "met" } else { "NOT met" }
     );
     println!(
         "{{\"model_s\":{model_s:.4},\"twin_model_s\":{twin_s:.4},\"daq_s\":{daq_s:.4},\"ratio\":{:.3},\"twin_ratio\":{:.3},\"simulated_s\":{duration}}}",
         daq_s / model_s,
         daq_s / twin_s
     );
+}
+
+/// Wall time of `f`, the median of three runs (as for the daemon: one slow run on a
+/// shared machine does not decide the ratio).
+fn median_of_3(mut f: impl FnMut()) -> f64 {
+    let mut t: Vec<f64> = (0..3)
+        .map(|_| {
+            let t0 = Instant::now();
+            f();
+            t0.elapsed().as_secs_f64()
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[1]
 }
