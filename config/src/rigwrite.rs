@@ -9,7 +9,7 @@
 //! write-back never leaves a rig file the daemon refuses, nor half a file. Which keys
 //! to set is the tools' business; this module only edits, checks and writes.
 
-use crate::reader::{read_file, Source};
+use crate::reader::{dotted, read_file, Source};
 use crate::rigfile::{self, RigFile};
 use crate::FileError;
 use std::path::{Path, PathBuf};
@@ -236,15 +236,6 @@ impl RigEdit {
         write_atomically(&self.path, &self.text())
             .map_err(|source| SaveError::Write { path: self.path.clone(), source })?;
         Ok(self.changes)
-    }
-}
-
-/// Dotted key of `k` in the table `table` (`""` for the root).
-fn dotted(table: &str, k: &str) -> String {
-    if table.is_empty() {
-        k.to_string()
-    } else {
-        format!("{table}.{k}")
     }
 }
 
