@@ -1,5 +1,5 @@
 //! CRC-8/AUTOSAR (polynomial 0x2F, init 0xFF, final XOR 0xFF), the end-to-end checksum
-//! of the command, control and status frames.
+//! of the command, control, status, edge and clock frames.
 //!
 //! CAN's own CRC-15 protects a frame on the wire; this one protects it end to end
 //! (a stale transmit buffer, a firmware bug that copies the wrong bytes, a frame

@@ -17,7 +17,22 @@
 //! - peak and hold on boosted outputs: switch-on applies V_PEAK for t_PEAK, then
 //!   V_HOLD; switch-off applies −V_PEAK for t_REV, then nothing. Outputs outside the
 //!   boost mask are plain switches (supply rail on or off);
-//! - a status frame every [`STATUS_PERIOD`] and at once on a change of state.
+//! - a status frame every [`STATUS_PERIOD`] and at once on a change of state (the
+//!   periodic schedule is not moved by the on-change frames, so it stays periodic
+//!   while outputs switch);
+//! - an [`Edge`] frame at once whenever the energised state of an output changes
+//!   (switch-on, switch-off by command, watchdog, disarm, configuration or short
+//!   circuit; not peak → hold or reverse → off), stamped with the board time of the
+//!   change and the counter of the last accepted command;
+//! - a [`Clock`] frame with every periodic status once a command has been accepted
+//!   since the last `Arm`: that command's counter and the board time it arrived at.
+//!
+//! Board time: each board has its own clock, `board time = offset + now · (1 + drift)`
+//! ([`Board::set_clock`], default offset 0 and drift 0), so the master's clock fit can
+//! be tested against a known offset and drift. `now` is the true time; the board only
+//! knows its clock, and stamps in whole microseconds, wrapping at 2³² µs
+//! ([`Board::time_us`]). The board time of a command's receipt is the `now` passed to
+//! [`Emulator::handle_frame`].
 //!
 //! Fault injection ([`Fault`]) covers what the daemon must detect: coil faults (open
 //! coil, short circuit), a board that goes silent, a board whose supply cannot give
@@ -25,7 +40,7 @@
 
 use crate::bus::{BusError, CanBus, Frame};
 use crate::protocol::{
-    counter_advances, decode, outputs_of, BoardState, Config, ControlOp, Message, Status, ID_COMMAND,
+    counter_advances, decode, outputs_of, BoardState, Clock, Config, ControlOp, Edge, Message, Status, ID_COMMAND,
     OUTPUTS_PER_BOARD, STATUS_PERIOD, VALVES,
 };
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -73,6 +88,15 @@ impl Phase {
 /// Default supply rail of a board [V].
 pub const DEFAULT_SUPPLY: f64 = 24.0;
 
+/// Largest board-clock offset [`Board::set_clock`] accepts [s] (≈ 31.7 years): keeps
+/// the clock's nanosecond arithmetic exact and far from overflow; the stamps wrap
+/// every 71.6 min anyway, so a larger offset would test nothing new.
+pub const MAX_CLOCK_OFFSET: f64 = 1e9;
+
+/// Largest magnitude of a board-clock drift [`Board::set_clock`] accepts (a fraction):
+/// ±50 % keeps the clock running forward; real crystals are within ±10⁻⁴.
+pub const MAX_CLOCK_DRIFT: f64 = 0.5;
+
 /// One emulated booster board.
 #[derive(Debug, Clone)]
 pub struct Board {
@@ -90,6 +114,9 @@ pub struct Board {
     supply: f64,
     next_status: Duration,
     dirty: bool,
+    clock_offset: f64,
+    clock_drift: f64,
+    received_us: Option<u32>,
 }
 
 impl Board {
@@ -110,6 +137,9 @@ impl Board {
             supply: DEFAULT_SUPPLY,
             next_status: Duration::ZERO,
             dirty: true,
+            clock_offset: 0.0,
+            clock_drift: 0.0,
+            received_us: None,
         }
     }
 
@@ -179,11 +209,46 @@ impl Board {
         self.supply = DEFAULT_SUPPLY;
     }
 
-    /// A power cycle: configuration and state lost, outputs off.
+    /// A power cycle: configuration and state lost, outputs off. The supply and the
+    /// clock's offset and drift are the hardware's and stay (a real board's clock
+    /// restarts at power-up; the master restarts its clock fit when it re-arms).
     pub fn power_cycle(&mut self) {
-        let (index, supply) = (self.index, self.supply);
+        let (index, supply, offset, drift) = (self.index, self.supply, self.clock_offset, self.clock_drift);
         *self = Board::new(index);
         self.supply = supply;
+        self.set_clock(offset, drift);
+    }
+
+    /// Set the board's clock: `board time = offset_s + now · (1 + drift)`, `offset_s`
+    /// in seconds, `drift` a fraction (150e-6 = 150 ppm fast), so tests can give the
+    /// master a board whose clock disagrees with its own by a known offset and drift.
+    /// The offset is clamped to `0 ..= MAX_CLOCK_OFFSET`, the drift to
+    /// `±MAX_CLOCK_DRIFT`; a non-finite value leaves that parameter as it was.
+    pub fn set_clock(&mut self, offset_s: f64, drift: f64) {
+        if offset_s.is_finite() {
+            self.clock_offset = offset_s.clamp(0.0, MAX_CLOCK_OFFSET);
+        }
+        if drift.is_finite() {
+            self.clock_drift = drift.clamp(-MAX_CLOCK_DRIFT, MAX_CLOCK_DRIFT);
+        }
+    }
+
+    /// The board's clock reading at the true time `now` in whole microseconds, wrapped
+    /// to u32: what the board stamps into EDGE and CLOCK frames (so a test can predict
+    /// them). `floor((offset + now · (1 + drift)) · 10⁶) mod 2³²`, computed in integer
+    /// nanoseconds (offset and drift term each rounded to the nanosecond) so that a
+    /// decimal offset such as 12.345 s floors as written, not a float ulp below.
+    pub fn time_us(&self, now: Duration) -> u32 {
+        let now_ns = now.as_nanos();
+        let offset_ns = (self.clock_offset * 1e9).round() as u128;
+        let drift_ns = (now_ns as f64 * self.clock_drift).round();
+        // |drift| ≤ 0.5, so the drift term never takes more than half of `now` away.
+        let drifted = if drift_ns >= 0.0 {
+            now_ns.saturating_add(drift_ns as u128)
+        } else {
+            now_ns.saturating_sub((-drift_ns) as u128)
+        };
+        (offset_ns.saturating_add(drifted) / 1000) as u32
     }
 
     fn status(&self) -> Status {
@@ -215,9 +280,11 @@ impl Board {
         }
     }
 
-    /// Drive the outputs to `bits` at `now` (peak-and-hold transitions, coil faults).
-    fn drive(&mut self, bits: u8, now: Duration) {
+    /// Drive the outputs to `bits` at `now` (peak-and-hold transitions, coil faults);
+    /// an output whose energised state changes is reported at once by an EDGE frame.
+    fn drive(&mut self, bits: u8, now: Duration, out: &mut Vec<Frame>) {
         let Some(c) = self.config else { return };
+        let before = self.outputs();
         let n = outputs_of(usize::from(self.index));
         for o in 0..OUTPUTS_PER_BOARD {
             let b = 1u8 << o;
@@ -243,6 +310,22 @@ impl Board {
                 self.dirty = true;
             }
         }
+        let changed = before ^ self.outputs();
+        if changed != 0 {
+            let edge = Edge {
+                board: self.index,
+                outputs: self.outputs(),
+                changed,
+                time_us: self.time_us(now),
+                counter: self.last_counter.unwrap_or(0),
+            };
+            self.transmit(edge.encode(), out);
+        }
+    }
+
+    /// The clock pair of the last command accepted since arming, if any.
+    fn clock(&self) -> Option<Clock> {
+        Some(Clock { board: self.index, counter: self.last_counter?, received_us: self.received_us? })
     }
 
     fn handle(&mut self, msg: &Message, now: Duration, out: &mut Vec<Frame>) {
@@ -250,7 +333,7 @@ impl Board {
             Message::Config { board, config } if board == self.index => {
                 let v_peak = config.v_peak.min((self.supply * 100.0).round().clamp(0.0, 65535.0) as u16);
                 let applied = Config { v_peak, v_hold: config.v_hold.min(v_peak), ..config };
-                self.drive(0, now);
+                self.drive(0, now, out);
                 self.config = Some(applied);
                 self.set_state(BoardState::Disarmed);
                 self.transmit(applied.encode_ack(self.index), out);
@@ -259,12 +342,13 @@ impl Board {
                 match op {
                     ControlOp::Arm if self.config.is_some() => {
                         self.last_counter = None;
+                        self.received_us = None;
                         self.last_valid = now;
                         self.set_state(BoardState::Armed);
                     }
                     ControlOp::Arm => {}
                     ControlOp::Disarm => {
-                        self.drive(0, now);
+                        self.drive(0, now, out);
                         if self.config.is_some() {
                             self.set_state(BoardState::Disarmed);
                         }
@@ -277,8 +361,9 @@ impl Board {
                 let fresh = self.last_counter.is_none_or(|last| counter_advances(last, cmd.counter));
                 if fresh {
                     self.last_counter = Some(cmd.counter);
+                    self.received_us = Some(self.time_us(now));
                     self.last_valid = now;
-                    self.drive(cmd.board_bits(usize::from(self.index)), now);
+                    self.drive(cmd.board_bits(usize::from(self.index)), now, out);
                 } else {
                     self.rejected = self.rejected.saturating_add(1);
                 }
@@ -296,7 +381,7 @@ impl Board {
     fn tick(&mut self, now: Duration, out: &mut Vec<Frame>) {
         if let (BoardState::Armed, Some(c)) = (self.state, self.config) {
             if now.saturating_sub(self.last_valid) > c.watchdog() {
-                self.drive(0, now);
+                self.drive(0, now, out);
                 self.set_state(BoardState::WatchdogTripped);
             }
         }
@@ -307,10 +392,16 @@ impl Board {
                 other => other,
             };
         }
-        if self.dirty || now >= self.next_status {
+        let periodic = now >= self.next_status;
+        if periodic || self.dirty {
             self.dirty = false;
-            self.next_status = now + STATUS_PERIOD;
             self.transmit(self.status().encode(), out);
+        }
+        if periodic {
+            self.next_status = now + STATUS_PERIOD;
+            if let Some(clock) = self.clock() {
+                self.transmit(clock.encode(), out);
+            }
         }
     }
 
@@ -466,7 +557,7 @@ fn serve(bus: &dyn CanBus, emulator: &Mutex<Emulator>, stop: &AtomicBool) -> Res
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::protocol::{encode_control, Command, ID_STATUS};
+    use crate::protocol::{encode_control, unwrap_time_us, Command, ID_STATUS};
 
     const MS: Duration = Duration::from_millis(1);
 
@@ -476,14 +567,37 @@ mod tests {
 
     /// Configured and armed emulator of the bench, at t = 0.
     fn armed() -> Emulator {
+        armed_at(Duration::ZERO)
+    }
+
+    /// Configured and armed emulator of the bench, at `now`.
+    fn armed_at(now: Duration) -> Emulator {
         let mut e = Emulator::bench();
         let mut out = Vec::new();
-        e.handle_frame(&config(0xFF).encode(0), Duration::ZERO, &mut out);
-        e.handle_frame(&config(0x00).encode(1), Duration::ZERO, &mut out);
-        e.handle_frame(&encode_control(0, ControlOp::Arm), Duration::ZERO, &mut out);
-        e.handle_frame(&encode_control(1, ControlOp::Arm), Duration::ZERO, &mut out);
+        e.handle_frame(&config(0xFF).encode(0), now, &mut out);
+        e.handle_frame(&config(0x00).encode(1), now, &mut out);
+        e.handle_frame(&encode_control(0, ControlOp::Arm), now, &mut out);
+        e.handle_frame(&encode_control(1, ControlOp::Arm), now, &mut out);
         assert!(e.boards().iter().all(|b| b.state() == BoardState::Armed));
         e
+    }
+
+    fn edges(out: &[Frame]) -> Vec<Edge> {
+        out.iter()
+            .filter_map(|f| match decode(f) {
+                Ok(Message::Edge(e)) => Some(e),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn clocks(out: &[Frame]) -> Vec<Clock> {
+        out.iter()
+            .filter_map(|f| match decode(f) {
+                Ok(Message::Clock(c)) => Some(c),
+                _ => None,
+            })
+            .collect()
     }
 
     fn statuses(out: &[Frame]) -> Vec<Status> {
@@ -666,5 +780,171 @@ mod tests {
         e.board_mut(0).unwrap().inject(Fault::OpenCoil(200));
         e.board_mut(0).unwrap().inject(Fault::Supply(f64::NAN));
         e.tick(2 * MS, &mut out);
+    }
+
+    #[test]
+    fn edge_is_stamped_in_board_time_with_the_commands_counter() {
+        let mut e = armed_at(3490 * MS);
+        e.board_mut(0).unwrap().set_clock(12.345, 200e-6);
+        let mut out = Vec::new();
+        e.tick(3495 * MS, &mut out);
+        assert_eq!(statuses(&out).len(), 2, "periodic status");
+        assert!(edges(&out).is_empty());
+        assert!(clocks(&out).is_empty(), "no command accepted since arming yet");
+        // Output 2 of board 0 switched on by the command with counter 7, at 3.5 s.
+        let out = send(&mut e, 0b100, 7, 3500 * MS);
+        // (12.345 + 3.5 · 1.0002) s = 15.8457 s.
+        let edge = Edge { board: 0, outputs: 0b100, changed: 0b100, time_us: 15_845_700, counter: 7 };
+        assert_eq!(edges(&out), vec![edge], "one edge, board 1 did not change");
+        assert!(clocks(&out).is_empty(), "no clock with the on-change status");
+        assert_eq!(statuses(&out).len(), 1);
+        // The same valves again: no edge.
+        let out = send(&mut e, 0b100, 8, 3501 * MS);
+        assert!(edges(&out).is_empty());
+        assert!(out.is_empty(), "nothing due at 3.501 s: {out:?}");
+        // The next periodic status brings the clock pair of the last accepted command:
+        // (12.345 + 3.501 · 1.0002) s = 15.8467002 s → 15 846 700 µs (floored).
+        let mut out = Vec::new();
+        e.tick(3505 * MS, &mut out);
+        assert_eq!(statuses(&out).len(), 2);
+        assert_eq!(
+            clocks(&out),
+            vec![
+                Clock { board: 0, counter: 8, received_us: 15_846_700 },
+                Clock { board: 1, counter: 8, received_us: 3_501_000 },
+            ]
+        );
+        assert_eq!(e.boards()[0].time_us(3501 * MS), 15_846_700);
+    }
+
+    #[test]
+    fn clock_comes_every_status_period_while_outputs_switch() {
+        let mut e = armed();
+        let mut clock_times = Vec::new();
+        for k in 1..=40u8 {
+            // Output 0 of board 0 toggles on every command, every millisecond.
+            let now = u32::from(k) * MS;
+            let out = send(&mut e, u16::from(k % 2), k, now);
+            assert_eq!(edges(&out).len(), 1, "at {now:?}");
+            if !clocks(&out).is_empty() {
+                clock_times.push(now);
+            }
+        }
+        assert_eq!(clock_times, vec![MS, 11 * MS, 21 * MS, 31 * MS], "on-change statuses do not move the period");
+    }
+
+    #[test]
+    fn watchdog_switch_off_sends_an_edge() {
+        let mut e = armed();
+        send(&mut e, 0b1001, 1, MS);
+        let out = send(&mut e, 0b1001 | (1 << 9), 2, 2 * MS);
+        assert_eq!(edges(&out), vec![Edge { board: 1, outputs: 0b10, changed: 0b10, time_us: 2000, counter: 2 }]);
+        let mut out = Vec::new();
+        e.tick(22 * MS, &mut out);
+        assert!(edges(&out).is_empty(), "20 ms is not yet beyond the timeout");
+        e.tick(22 * MS + Duration::from_micros(1), &mut out);
+        assert_eq!(
+            edges(&out),
+            vec![
+                Edge { board: 0, outputs: 0, changed: 0b1001, time_us: 22_001, counter: 2 },
+                Edge { board: 1, outputs: 0, changed: 0b10, time_us: 22_001, counter: 2 },
+            ]
+        );
+        // Tripped with the outputs already off: no more edges.
+        let mut out = Vec::new();
+        e.tick(40 * MS, &mut out);
+        assert!(edges(&out).is_empty());
+    }
+
+    #[test]
+    fn phase_changes_send_no_edge() {
+        let mut e = armed();
+        let out = send(&mut e, 0b1, 1, 10 * MS);
+        assert_eq!(edges(&out).len(), 1, "switch-on");
+        assert_eq!(e.boards()[0].phase(0), Phase::Peak(19 * MS));
+        let out = send(&mut e, 0b1, 2, 19 * MS);
+        assert_eq!(e.boards()[0].phase(0), Phase::Hold);
+        assert!(edges(&out).is_empty(), "peak → hold is no edge");
+        let out = send(&mut e, 0, 3, 30 * MS);
+        assert_eq!(e.boards()[0].phase(0), Phase::Reverse(39 * MS));
+        assert_eq!(edges(&out), vec![Edge { board: 0, outputs: 0, changed: 0b1, time_us: 30_000, counter: 3 }]);
+        let out = send(&mut e, 0, 4, 39 * MS);
+        assert_eq!(e.boards()[0].phase(0), Phase::Off);
+        assert!(edges(&out).is_empty(), "reverse → off is no edge");
+    }
+
+    #[test]
+    fn board_time_wraps_at_2_pow_32_us() {
+        let mut e = armed();
+        e.board_mut(0).unwrap().set_clock(4294.9, 0.0);
+        let mut times = Vec::new();
+        for k in 1..=6u8 {
+            // On from 50 ms, off at 100 ms, a command every 10 ms for the watchdog.
+            let on = if k < 6 { 1 } else { 0 };
+            let out = send(&mut e, on, k, (40 + 10 * u32::from(k)) * MS);
+            times.extend(edges(&out).iter().map(|e| e.time_us));
+        }
+        // 4294.95 s = 4 294 950 000 µs; 4295.0 s = 4 295 000 000 µs − 2³² = 32 704 µs.
+        assert_eq!(times, vec![4_294_950_000, 32_704]);
+        assert_eq!(times[1].wrapping_sub(times[0]), 50_000, "50 ms apart across the wrap");
+        assert_eq!(unwrap_time_us(u64::from(times[0]), times[1]), 4_295_000_000);
+        let mut out = Vec::new();
+        e.tick(110 * MS, &mut out);
+        assert_eq!(clocks(&out)[0], Clock { board: 0, counter: 6, received_us: 32_704 });
+    }
+
+    #[test]
+    fn every_switch_off_sends_an_edge() {
+        let mut e = armed();
+        send(&mut e, 0b11, 1, MS);
+        // Short circuit: switched off at the next command, which still asks for it on.
+        e.board_mut(0).unwrap().inject(Fault::ShortCircuit(1));
+        let out = send(&mut e, 0b11, 2, 2 * MS);
+        assert_eq!(edges(&out), vec![Edge { board: 0, outputs: 0b01, changed: 0b10, time_us: 2000, counter: 2 }]);
+        // Disarm.
+        let mut out = Vec::new();
+        e.handle_frame(&encode_control(0, ControlOp::Disarm), 3 * MS, &mut out);
+        assert_eq!(edges(&out), vec![Edge { board: 0, outputs: 0, changed: 0b01, time_us: 3000, counter: 2 }]);
+        // A new configuration switches the outputs off too.
+        let out = send(&mut e, 1 << 8, 3, 4 * MS);
+        assert_eq!(edges(&out), vec![Edge { board: 1, outputs: 1, changed: 1, time_us: 4000, counter: 3 }]);
+        let mut out = Vec::new();
+        e.handle_frame(&config(0).encode(1), 5 * MS, &mut out);
+        assert_eq!(edges(&out), vec![Edge { board: 1, outputs: 0, changed: 1, time_us: 5000, counter: 3 }]);
+        // Re-arming forgets the clock pair until the next accepted command; disarmed,
+        // board 0 keeps its last pair (it ignored command 3).
+        e.handle_frame(&encode_control(1, ControlOp::Arm), 6 * MS, &mut out);
+        let mut out = Vec::new();
+        e.tick(20 * MS, &mut out);
+        assert_eq!(clocks(&out), vec![Clock { board: 0, counter: 2, received_us: 2000 }], "board 1 re-armed");
+    }
+
+    #[test]
+    fn set_clock_clamps_and_ignores_nonsense() {
+        let mut b = Board::new(0);
+        assert_eq!(b.time_us(Duration::from_millis(2500)), 2_500_000, "default: the true time");
+        b.set_clock(-3.0, 2.0);
+        assert_eq!(b.time_us(2000 * MS), 3_000_000, "offset 0, drift +50 %");
+        b.set_clock(f64::NAN, f64::INFINITY);
+        assert_eq!(b.time_us(2000 * MS), 3_000_000, "non-finite values leave the clock as it was");
+        b.set_clock(1e300, -1e300);
+        // Offset 10⁹ s, drift −50 %: (10¹⁵ + 10⁶) µs mod 2³².
+        assert_eq!(b.time_us(2000 * MS), ((1_000_000_000_000_000u64 + 1_000_000) % (1 << 32)) as u32);
+        let _ = b.time_us(Duration::MAX);
+        b.set_clock(1.5, 100e-6);
+        b.power_cycle();
+        assert_eq!(b.time_us(1000 * MS), 2_500_100, "the clock is the hardware's: kept over a power cycle");
+    }
+
+    #[test]
+    fn silent_board_sends_no_edge_or_clock() {
+        let mut e = armed();
+        e.board_mut(0).unwrap().inject(Fault::Silent);
+        let mut out = send(&mut e, 0b1 | (1 << 8), 1, MS);
+        e.tick(20 * MS, &mut out);
+        assert!(out.iter().all(|f| f.id() & 0xF == 1), "only board 1 talks: {out:?}");
+        assert_eq!(edges(&out).len(), 1);
+        assert_eq!(clocks(&out).len(), 2, "at 1 ms and 20 ms");
+        assert!(e.valves()[0], "a silent board still drives its outputs");
     }
 }

@@ -6,10 +6,13 @@
 //! drift apart; `booster/PROTOCOL.md` documents it for the board firmware.
 //!
 //! - [`protocol`]: frame identifiers and layouts, encode/decode, the end-to-end CRC and
-//!   the bus-load arithmetic;
+//!   the bus-load arithmetic; the EDGE and CLOCK frames that stamp output changes and
+//!   command receipts in board time, so the master can map the boards' clocks onto
+//!   its own and time valve switching without the bus and scheduling delays;
 //! - [`emulator`]: a board's side of the protocol (state machine, peak-and-hold timing,
-//!   watchdog, fault injection), driven by explicit time so tests are deterministic,
-//!   plus a thread that serves it on a bus in real time;
+//!   watchdog, fault injection, a board clock with settable offset and drift), driven
+//!   by explicit time so tests are deterministic, plus a thread that serves it on a bus
+//!   in real time;
 //! - [`bus`]: the [`bus::CanBus`] interface with its implementations: a SocketCAN
 //!   socket (a kernel interface, or one end of a Unix `SOCK_SEQPACKET` pair carrying
 //!   real `can_frame` datagrams through the `socketcan` crate) and an in-process bus.

@@ -5,6 +5,16 @@
 //! fields are little endian. Board `b` (0-based) drives the global valve bits
 //! `8b .. 8b + 7` (`deha.Command` order, [`VALVES`] bits in all): board 0 the eight LCU
 //! valves (peak and hold), board 1 the three pump valves (plain switches).
+//!
+//! Timing: each board runs its own free-running microsecond clock ("board time", a
+//! wrapping u32, [`BOARD_CLOCK_WRAP`]). An [`Edge`] says when, in board time, an
+//! output switched; a [`Clock`] says when, in board time, the last accepted command
+//! arrived. The master keeps the send time of each counter on its own clock, so every
+//! CLOCK gives a (send time, board receive time) pair whose difference is the bus and
+//! scheduling delay (≥ 0) plus the clock offset; the lower envelope of those pairs is
+//! the board clock's offset and drift, which maps an EDGE's board time onto the
+//! master's time base. A solenoid delay measured from the mapped edge time excludes
+//! the bus and scheduling delays (PROTOCOL.md, "Board time").
 
 use crate::bus::Frame;
 use crate::crc::frame_crc;
@@ -32,6 +42,15 @@ pub const ID_CONFIG: u16 = 0x100;
 pub const ID_CONFIG_ACK: u16 = 0x180;
 /// Status, board `b` → master at `ID_STATUS + b`, every [`STATUS_PERIOD`] and on change.
 pub const ID_STATUS: u16 = 0x200;
+/// Output edge, board `b` → master at `ID_EDGE + b`, at once whenever the energised
+/// state of an output changes: when it happened in board time, so the master need not
+/// rely on when the frame arrives. Ranked below STATUS: the frame carries its own time
+/// stamp, so losing arbitration delays it without making it wrong.
+pub const ID_EDGE: u16 = 0x280;
+/// Clock pair, board `b` → master at `ID_CLOCK + b`, with every periodic status: the
+/// board time at which the last accepted command arrived, for the master's fit of the
+/// board clock. Lowest priority: like EDGE it is time-stamped on the board.
+pub const ID_CLOCK: u16 = 0x300;
 
 /// Period of the command frame (the loop's tick).
 pub const COMMAND_PERIOD: Duration = Duration::from_millis(1);
@@ -53,6 +72,30 @@ pub const CONTROL_LEN: usize = 3;
 pub const CONFIG_LEN: usize = 8;
 /// Data length of the status frame.
 pub const STATUS_LEN: usize = 8;
+/// Data length of the edge frame.
+pub const EDGE_LEN: usize = 8;
+/// Data length of the clock frame.
+pub const CLOCK_LEN: usize = 6;
+
+/// Period of the boards' time stamps: board time is a u32 count of microseconds, so it
+/// wraps every 2³² µs ≈ 71.6 min ([`unwrap_time_us`] undoes the wrap).
+pub const BOARD_CLOCK_WRAP: Duration = Duration::from_micros(1 << 32);
+
+/// Board time `raw` (u32 µs, wrapping) placed on the unwrapped 64-bit timeline of
+/// `reference` (a board time already unwrapped, e.g. the previous stamp): the value
+/// congruent to `raw` modulo 2³² that is nearest to `reference`. The master needs this
+/// because the board's stamps wrap every [`BOARD_CLOCK_WRAP`]; the answer is right as
+/// long as the two times are less than half a wrap (≈ 35.8 min) apart, which CLOCK
+/// frames every [`STATUS_PERIOD`] guarantee. Where the nearest value is out of the
+/// u64 range (below zero; beyond 584 000 years) the next one inside is returned.
+pub fn unwrap_time_us(reference: u64, raw: u32) -> u64 {
+    let diff = i64::from(raw.wrapping_sub(reference as u32) as i32);
+    match reference.checked_add_signed(diff) {
+        Some(t) => t,
+        None if diff < 0 => reference.wrapping_add_signed(diff).wrapping_add(1 << 32),
+        None => reference.wrapping_add_signed(diff).wrapping_sub(1 << 32),
+    }
+}
 
 /// True if `new` is a valid successor of the last accepted counter `last`.
 pub fn counter_advances(last: u8, new: u8) -> bool {
@@ -88,7 +131,8 @@ pub enum DecodeError {
         got: u8,
     },
     /// A field holds a value the protocol does not define (reserved bits set, unknown
-    /// control operation or board state, wrong control key).
+    /// control operation or board state, wrong control key, an edge that changed
+    /// nothing).
     #[error("identifier 0x{id:03X}: {what}")]
     Invalid {
         /// The identifier.
@@ -392,6 +436,59 @@ impl Status {
     }
 }
 
+/// An output edge: the energised state of some outputs changed at `time_us`.
+///
+/// Sent at once on every switch-on and switch-off (by command, watchdog, disarm,
+/// configuration or short circuit), not on the peak → hold or reverse → off phase
+/// changes (the output stays energised, resp. off). One frame covers every output that
+/// changed at the same moment, so a command causes at most one edge per board.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Edge {
+    /// The board.
+    pub board: u8,
+    /// Outputs energised after the change (same meaning as [`Status::outputs`]).
+    pub outputs: u8,
+    /// Outputs that changed (bit per output; never zero in a valid frame).
+    pub changed: u8,
+    /// Board time of the change [µs], wrapping ([`BOARD_CLOCK_WRAP`]).
+    pub time_us: u32,
+    /// Counter of the last accepted command at the time of the change; for a change a
+    /// command caused, that command's counter (so the master can tell which command it
+    /// answered). 0 if none was accepted since arming, as in [`Status::counter`].
+    pub counter: u8,
+}
+
+impl Edge {
+    /// The frame: `[outputs, changed, time_us (4 bytes LE), counter, crc]`.
+    pub fn encode(&self) -> Frame {
+        let [t0, t1, t2, t3] = self.time_us.to_le_bytes();
+        with_crc(ID_EDGE + u16::from(self.board), [self.outputs, self.changed, t0, t1, t2, t3, self.counter, 0])
+    }
+}
+
+/// A clock pair: the last accepted command and the board time it arrived at.
+///
+/// With the send time of that counter on its own clock, the master gets one point of
+/// the board clock against its own per frame (PROTOCOL.md, "Board time").
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Clock {
+    /// The board.
+    pub board: u8,
+    /// Counter of the last accepted command.
+    pub counter: u8,
+    /// Board time at which that command was received [µs], wrapping
+    /// ([`BOARD_CLOCK_WRAP`]).
+    pub received_us: u32,
+}
+
+impl Clock {
+    /// The frame: `[counter, received_us (4 bytes LE), crc]`.
+    pub fn encode(&self) -> Frame {
+        let [t0, t1, t2, t3] = self.received_us.to_le_bytes();
+        with_crc(ID_CLOCK + u16::from(self.board), [self.counter, t0, t1, t2, t3, 0])
+    }
+}
+
 /// Any protocol message.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Message {
@@ -420,6 +517,10 @@ pub enum Message {
     },
     /// A board's status.
     Status(Status),
+    /// A board's output edge.
+    Edge(Edge),
+    /// A board's clock pair.
+    Clock(Clock),
 }
 
 fn board_of(id: u16, base: u16) -> Option<u8> {
@@ -473,6 +574,21 @@ pub fn decode(frame: &Frame) -> Result<Message, DecodeError> {
             reverse: d[6],
         }));
     }
+    if let Some(board) = board_of(id, ID_EDGE) {
+        check_len(frame, EDGE_LEN)?;
+        check_crc(frame)?;
+        if d[1] == 0 {
+            return Err(DecodeError::Invalid { id, what: "edge without a changed output".into() });
+        }
+        let time_us = u32::from_le_bytes([d[2], d[3], d[4], d[5]]);
+        return Ok(Message::Edge(Edge { board, outputs: d[0], changed: d[1], time_us, counter: d[6] }));
+    }
+    if let Some(board) = board_of(id, ID_CLOCK) {
+        check_len(frame, CLOCK_LEN)?;
+        check_crc(frame)?;
+        let received_us = u32::from_le_bytes([d[1], d[2], d[3], d[4]]);
+        return Ok(Message::Clock(Clock { board, counter: d[0], received_us }));
+    }
     Err(DecodeError::UnknownId(id))
 }
 
@@ -486,12 +602,29 @@ pub fn worst_case_frame_bits(data_len: usize) -> u32 {
 }
 
 /// Worst-case bus load of the protocol in steady state at `bitrate` [bit/s] with
-/// `boards` boards: one command frame per `COMMAND_PERIOD` plus one status frame per
-/// board per `STATUS_PERIOD` (the start-up frames are a one-off). Fraction of the bus.
+/// `boards` boards and no output switching: one command frame per `COMMAND_PERIOD`
+/// plus one status and one clock frame per board per `STATUS_PERIOD` (the start-up
+/// frames are a one-off). Fraction of the bus. [`bus_load_with_edges`] adds switching.
 pub fn bus_load(bitrate: f64, boards: usize) -> f64 {
-    let command = f64::from(worst_case_frame_bits(COMMAND_LEN)) / COMMAND_PERIOD.as_secs_f64();
-    let status = boards as f64 * f64::from(worst_case_frame_bits(STATUS_LEN)) / STATUS_PERIOD.as_secs_f64();
-    (command + status) / bitrate
+    bus_load_with_edges(bitrate, boards, 0.0)
+}
+
+/// Worst-case bus load as [`bus_load`], with each board's outputs switching
+/// `edges_per_second` times a second: every switching moment costs an EDGE frame and
+/// the on-change STATUS it triggers (an upper bound: the periodic status is counted
+/// as well). EDGE frames are event-driven, so their load depends on the valve pattern;
+/// a board switches at most once per command (one EDGE covers every output of a
+/// command), so the rate is capped at one per `COMMAND_PERIOD` (1 kHz, the absolute
+/// worst case). A negative or NaN rate counts as none.
+pub fn bus_load_with_edges(bitrate: f64, boards: usize, edges_per_second: f64) -> f64 {
+    let per_s = |bits: u32, period: Duration| f64::from(bits) / period.as_secs_f64();
+    let max_rate = 1.0 / COMMAND_PERIOD.as_secs_f64();
+    let rate = if edges_per_second.is_nan() { 0.0 } else { edges_per_second.clamp(0.0, max_rate) };
+    let command = per_s(worst_case_frame_bits(COMMAND_LEN), COMMAND_PERIOD);
+    let periodic = per_s(worst_case_frame_bits(STATUS_LEN), STATUS_PERIOD)
+        + per_s(worst_case_frame_bits(CLOCK_LEN), STATUS_PERIOD);
+    let switching = rate * f64::from(worst_case_frame_bits(EDGE_LEN) + worst_case_frame_bits(STATUS_LEN));
+    (command + boards as f64 * (periodic + switching)) / bitrate
 }
 
 /// Worst-case bus load of the rejected alternative: one frame per valve per tick
@@ -585,6 +718,80 @@ mod tests {
     }
 
     #[test]
+    fn edge_layout_by_hand() {
+        let e = Edge { board: 1, outputs: 0b0000_0101, changed: 0b0000_0100, time_us: 0x1234_5678, counter: 0x7E };
+        let f = e.encode();
+        assert_eq!(f.id(), 0x281);
+        assert_eq!(f.data().len(), 8);
+        assert_eq!(&f.data()[..7], &[0x05, 0x04, 0x78, 0x56, 0x34, 0x12, 0x7E]);
+        assert_eq!(f.data()[7], crate::crc::crc8(&[0x81, 0x02, 0x05, 0x04, 0x78, 0x56, 0x34, 0x12, 0x7E]));
+        assert_eq!(decode(&f), Ok(Message::Edge(e)));
+    }
+
+    #[test]
+    fn clock_layout_by_hand() {
+        let c = Clock { board: 0, counter: 9, received_us: 0xDEAD_BEEF };
+        let f = c.encode();
+        assert_eq!(f.id(), 0x300);
+        assert_eq!(f.data().len(), 6);
+        assert_eq!(&f.data()[..5], &[0x09, 0xEF, 0xBE, 0xAD, 0xDE]);
+        assert_eq!(f.data()[5], crate::crc::crc8(&[0x00, 0x03, 0x09, 0xEF, 0xBE, 0xAD, 0xDE]));
+        assert_eq!(decode(&f), Ok(Message::Clock(c)));
+    }
+
+    #[test]
+    fn corrupted_edge_and_clock_frames_are_rejected() {
+        let frames = [
+            Edge { board: 0, outputs: 0x01, changed: 0x01, time_us: 4_000_000_000, counter: 3 }.encode(),
+            Clock { board: 1, counter: 3, received_us: 4_000_000_000 }.encode(),
+        ];
+        for f in frames {
+            for byte in 0..f.data().len() {
+                for bit in 0..8 {
+                    let mut d = f.data().to_vec();
+                    d[byte] ^= 1 << bit;
+                    assert!(
+                        decode(&Frame::new(f.id(), &d).unwrap()).is_err(),
+                        "0x{:03X} byte {byte} bit {bit}",
+                        f.id()
+                    );
+                }
+            }
+            // Truncated, and the same bytes under the other frame's identifier.
+            let short = Frame::new(f.id(), &f.data()[..f.data().len() - 1]).unwrap();
+            assert!(matches!(decode(&short), Err(DecodeError::Length { .. })));
+            let other = if f.id() == ID_EDGE { ID_CLOCK + 1 } else { ID_EDGE };
+            assert!(decode(&Frame::new(other, f.data()).unwrap()).is_err());
+        }
+        assert_eq!(
+            decode(&Frame::new(ID_CLOCK, &[0; 5]).unwrap()),
+            Err(DecodeError::Length { id: ID_CLOCK, expected: 6, got: 5 })
+        );
+        // An edge that changed nothing, with a correct CRC.
+        let mut d = [0x01, 0x00, 1, 2, 3, 4, 5, 0];
+        d[7] = frame_crc(ID_EDGE, &d[..7]);
+        assert!(matches!(decode(&Frame::new(ID_EDGE, &d).unwrap()), Err(DecodeError::Invalid { .. })));
+        // Boards beyond the plan.
+        assert_eq!(decode(&Frame::new(ID_EDGE + 16, &[0; 8]).unwrap()), Err(DecodeError::UnknownId(0x290)));
+        assert_eq!(decode(&Frame::new(ID_CLOCK + 16, &[0; 6]).unwrap()), Err(DecodeError::UnknownId(0x310)));
+    }
+
+    #[test]
+    fn board_time_unwraps_by_hand() {
+        const WRAP: u64 = 1 << 32;
+        assert_eq!(BOARD_CLOCK_WRAP.as_micros(), u128::from(WRAP));
+        // 50 ms across the wrap, both ways.
+        assert_eq!(unwrap_time_us(4_294_950_000, 32_704), WRAP + 32_704);
+        assert_eq!(unwrap_time_us(WRAP + 32_704, 4_294_950_000), 4_294_950_000);
+        assert_eq!(unwrap_time_us(3 * WRAP + 10, 5), 3 * WRAP + 5);
+        assert_eq!(unwrap_time_us(3 * WRAP + 10, 20), 3 * WRAP + 20);
+        // Nearest would be below zero: the next one up.
+        assert_eq!(unwrap_time_us(10, u32::MAX), u64::from(u32::MAX));
+        // Nearest would be beyond u64: the next one down.
+        assert_eq!(unwrap_time_us(u64::MAX, 5), u64::MAX - WRAP + 6);
+    }
+
+    #[test]
     fn counter_must_advance() {
         assert!(counter_advances(0, 1));
         assert!(counter_advances(255, 0), "wraps");
@@ -598,10 +805,25 @@ mod tests {
     fn frame_bits_and_bus_load_by_hand() {
         assert_eq!(worst_case_frame_bits(0), 55);
         assert_eq!(worst_case_frame_bits(4), 95);
+        assert_eq!(worst_case_frame_bits(6), 115);
         assert_eq!(worst_case_frame_bits(8), 135);
-        // 95 bit/ms + 2 × 135 bit / 10 ms = 122 kbit/s.
-        assert!((bus_load(1e6, 2) - 0.122).abs() < 1e-12);
-        assert!((bus_load(500e3, 2) - 0.244).abs() < 1e-12);
+        assert_eq!(worst_case_frame_bits(EDGE_LEN), 135);
+        assert_eq!(worst_case_frame_bits(CLOCK_LEN), 115);
+        // 95 bit/ms + 2 × (135 + 115) bit / 10 ms = 95 + 50 = 145 kbit/s.
+        assert!((bus_load(1e6, 2) - 0.145).abs() < 1e-12);
+        assert!((bus_load(500e3, 2) - 0.290).abs() < 1e-12);
+        assert_eq!(bus_load_with_edges(1e6, 2, 0.0), bus_load(1e6, 2));
+        // 100 switching moments per second per board: + 2 × 100 × (135 + 135) bit/s
+        // = 54 kbit/s → 199 kbit/s.
+        assert!((bus_load_with_edges(1e6, 2, 100.0) - 0.199).abs() < 1e-12);
+        // The absolute worst case, a switch on every command: + 2 × 1000 × 270 bit/s
+        // = 540 kbit/s → 685 kbit/s: fits 1 Mbit/s, not 500 kbit/s.
+        assert!((bus_load_with_edges(1e6, 2, 1000.0) - 0.685).abs() < 1e-12);
+        assert!((bus_load_with_edges(500e3, 2, 1000.0) - 1.37).abs() < 1e-12);
+        // The rate is capped at one per command; nonsense counts as none.
+        assert_eq!(bus_load_with_edges(1e6, 2, 1e9), bus_load_with_edges(1e6, 2, 1000.0));
+        assert_eq!(bus_load_with_edges(1e6, 2, f64::NAN), bus_load(1e6, 2));
+        assert_eq!(bus_load_with_edges(1e6, 2, -5.0), bus_load(1e6, 2));
         // One frame per valve: 11 × 75 bit per ms = 825 kbit/s.
         assert_eq!(worst_case_frame_bits(2), 75);
         assert!((bus_load_frame_per_valve(500e3) - 1.65).abs() < 1e-12);
@@ -631,6 +853,36 @@ mod tests {
             let state = BoardState::from_u8(s).unwrap();
             let st = Status { board, outputs, faults, counter, state, rejected, peak, reverse };
             prop_assert_eq!(decode(&st.encode()), Ok(Message::Status(st)));
+        }
+
+        #[test]
+        fn edge_round_trip(outputs: u8, changed in 1u8..=255, time_us: u32, counter: u8, board in 0u8..16) {
+            let e = Edge { board, outputs, changed, time_us, counter };
+            prop_assert_eq!(decode(&e.encode()), Ok(Message::Edge(e)));
+        }
+
+        #[test]
+        fn clock_round_trip(counter: u8, received_us: u32, board in 0u8..16) {
+            let c = Clock { board, counter, received_us };
+            prop_assert_eq!(decode(&c.encode()), Ok(Message::Clock(c)));
+        }
+
+        #[test]
+        fn corrupted_edge_and_clock_rejected(time_us: u32, counter: u8, byte in 0usize..8, bit in 0u8..8) {
+            let f = Edge { board: 1, outputs: 0x02, changed: 0x03, time_us, counter }.encode();
+            let mut d = f.data().to_vec();
+            d[byte] ^= 1 << bit;
+            prop_assert!(decode(&Frame::new(f.id(), &d).unwrap()).is_err());
+            let f = Clock { board: 1, counter, received_us: time_us }.encode();
+            let mut d = f.data().to_vec();
+            d[byte % CLOCK_LEN] ^= 1 << bit;
+            prop_assert!(decode(&Frame::new(f.id(), &d).unwrap()).is_err());
+        }
+
+        #[test]
+        fn unwrap_time_us_recovers_times_within_half_a_wrap(base in 0u64..(1 << 50), delta in -(1i64 << 31) + 1..(1i64 << 31)) {
+            let Some(t) = base.checked_add_signed(delta) else { return Ok(()) };
+            prop_assert_eq!(unwrap_time_us(base, t as u32), t);
         }
 
         #[test]
