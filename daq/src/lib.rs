@@ -19,3 +19,4 @@ pub mod program;
 pub mod realtime;
 pub mod runner;
 pub mod session;
+pub mod tick_cost;

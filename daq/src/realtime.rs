@@ -67,3 +67,73 @@ pub fn request_for_current_thread() -> Vec<Outcome> {
     }
     out
 }
+
+/// Absolute deadlines on `CLOCK_MONOTONIC` (the clock of [`std::time::Instant`] on
+/// Linux): the loop sleeps with `clock_nanosleep(TIMER_ABSTIME)` until start + t, so
+/// a late wake-up never shifts the following deadlines and no duration is computed
+/// between reading the clock and going to sleep.
+#[derive(Debug, Clone, Copy)]
+pub struct Pacer {
+    start: std::time::Instant,
+    start_ts: libc::timespec,
+}
+
+impl Pacer {
+    /// Deadlines counted from now.
+    pub fn start() -> Pacer {
+        let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+        // SAFETY: clock_gettime writes one timespec we own.
+        unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+        Pacer { start: std::time::Instant::now(), start_ts: ts }
+    }
+
+    /// The start, as an [`Instant`](std::time::Instant).
+    pub fn origin(&self) -> std::time::Instant {
+        self.start
+    }
+
+    /// Seconds since the start.
+    pub fn elapsed(&self) -> f64 {
+        self.start.elapsed().as_secs_f64()
+    }
+
+    /// Sleeps until start + `t` [s] (returns at once if that has passed).
+    pub fn wait_until(&self, t: f64) {
+        let ns = (t.max(0.0) * 1e9).round() as i64;
+        let total = self.start_ts.tv_nsec + ns % 1_000_000_000;
+        let deadline = libc::timespec {
+            tv_sec: self.start_ts.tv_sec
+                + (ns / 1_000_000_000) as libc::time_t
+                + (total / 1_000_000_000) as libc::time_t,
+            tv_nsec: total % 1_000_000_000,
+        };
+        loop {
+            // SAFETY: clock_nanosleep reads one timespec we own; no remainder is asked for.
+            let r = unsafe {
+                libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &deadline, std::ptr::null_mut())
+            };
+            if r != libc::EINTR {
+                return;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_pacer_never_wakes_before_its_deadline() {
+        let p = Pacer::start();
+        for k in 1..=20 {
+            let t = k as f64 * 1e-3;
+            p.wait_until(t);
+            assert!(p.elapsed() >= t, "woke at {} before {t}", p.elapsed());
+        }
+        // A deadline in the past returns at once.
+        let before = p.elapsed();
+        p.wait_until(0.0);
+        assert!(p.elapsed() - before < 0.5);
+    }
+}

@@ -29,6 +29,8 @@
 use crate::backend::calibration::{Fault as CalFault, ScanCalibration};
 use crate::backend::{BackendError, Plant, Scan};
 use crate::program::{Output, Program};
+use crate::realtime::Pacer;
+use crate::tick_cost::{nanos, CostMeter, Series, SERIES};
 use model::rig::{Chamber, Valve};
 use recording::{self as rec, EventKind, Mode, RecordingWriter};
 use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
@@ -173,6 +175,8 @@ pub struct RunReport {
     pub final_error: Option<f64>,
     /// Phase windows recorded.
     pub phases: u64,
+    /// What the ticks cost over the run, stage by stage (percentiles within 1/64).
+    pub cost: rec::TickCost,
 }
 
 /// p50/p99/max of `v` [µs] (sorted in place).
@@ -320,6 +324,7 @@ pub fn run<B: Plant + ?Sized>(
     let mut samples = 0u64;
     let mut phases = 0u64;
     let mut out = Output { events: Vec::with_capacity(8), ..Default::default() };
+    let mut meter = CostMeter::new(ticks_per_s as usize);
     let mut lp = Loop { writer, speed, trips: Vec::new(), mode: Mode::Run, end_at: max_ticks, period };
 
     push(
@@ -334,20 +339,28 @@ pub fn run<B: Plant + ?Sized>(
         push(lp.writer, speed, n);
     }
 
-    let start = Instant::now();
+    let pacer = Pacer::start();
+    let start = pacer.origin();
     let mut prev_tick: Option<Instant> = None;
     let mut t = 0.0;
     let mut k = 0u64;
     while k < lp.end_at {
         t = k as f64 * period;
         if speed == Speed::Realtime {
-            let deadline = start + Duration::from_secs_f64(t);
-            let now = Instant::now();
-            if deadline > now {
-                std::thread::sleep(deadline - now);
-            }
+            pacer.wait_until(t);
         }
+        // Stage boundaries: each `lap` closes the stage since the previous one.
         let tick = Instant::now();
+        let mut lap = tick;
+        let mut cost = [0u32; SERIES];
+        let mut close = |cost: &mut [u32; SERIES], s: Series| {
+            let now = Instant::now();
+            cost[s as usize] = nanos(now - lap);
+            lap = now;
+        };
+        if speed == Speed::Realtime {
+            cost[Series::WakeLate as usize] = nanos(tick.saturating_duration_since(start + Duration::from_secs_f64(t)));
+        }
         if let Some(p) = prev_tick {
             let us = (tick - p).as_micros().min(u32::MAX as u128) as u32;
             periods.push(us);
@@ -360,11 +373,13 @@ pub fn run<B: Plant + ?Sized>(
             lp.backend_failure(t, &e);
             break;
         }
+        close(&mut cost, Series::Read);
         // 2. Calibrate.
         ch.calibration.apply(&scan.raw, &mut cal);
         for (v, c) in values.iter_mut().zip(&cal) {
             *v = *c.as_ref().unwrap_or(&f64::NAN);
         }
+        close(&mut cost, Series::Calibrate);
         // 3. Safety on the scan, the recording and the requests.
         let writer_failed = lp.writer.failed();
         if lp.mode == Mode::Run {
@@ -402,9 +417,11 @@ pub fn run<B: Plant + ?Sized>(
             // still commands the safe state (the trip above, or an earlier one).
             lp.end_at = lp.end_at.min(k + 1);
         }
-        // 4. Program.
+        close(&mut cost, Series::Safety);
+        // 4. Program (its controller timed apart).
         out.events.clear();
         out.configure = None;
+        out.controller_time = Duration::ZERO;
         program.tick(t, &values, &mut out);
         if lp.mode == Mode::Run {
             if let Some(c) = out.configure {
@@ -415,12 +432,10 @@ pub fn run<B: Plant + ?Sized>(
             }
             backend.set_apparatus(&out.apparatus);
         }
-        for ev in out.events.drain(..) {
-            if ev.kind == EventKind::PhaseEnd {
-                phases += 1;
-            }
-            push(lp.writer, speed, ev);
-        }
+        close(&mut cost, Series::Program);
+        let controller = nanos(out.controller_time);
+        cost[Series::Program as usize] = cost[Series::Program as usize].saturating_sub(controller);
+        cost[Series::Controller as usize] = controller;
         // 5. Interlock.
         if lp.mode == Mode::Run {
             if let Some(ev) = interlock_trip(t, &out.commands) {
@@ -428,15 +443,26 @@ pub fn run<B: Plant + ?Sized>(
             }
         }
         let commands = if lp.mode == Mode::Run { out.commands } else { [false; 11] };
-        // 6. Actuate.
-        if let Err(e) = backend.write_command(&commands) {
-            lp.backend_failure(t, &e);
-            break;
-        }
+        // 6. Actuate: the backend says when the command really left.
+        let at = if speed == Speed::Realtime { pacer.elapsed() } else { t };
+        let t_sent = match backend.write_command(&commands, at) {
+            Ok(ts) => ts,
+            Err(e) => {
+                lp.backend_failure(t, &e);
+                break;
+            }
+        };
+        close(&mut cost, Series::Actuate);
         // 7. Log.
+        for ev in out.events.drain(..) {
+            if ev.kind == EventKind::PhaseEnd {
+                phases += 1;
+            }
+            push(lp.writer, speed, ev);
+        }
         let valves = commands.map(u8::from);
         push(lp.writer, speed, rec::Sensors::new(k, t, &values));
-        push(lp.writer, speed, rec::Command { seq: k, t, valves, mode: lp.mode });
+        push(lp.writer, speed, rec::Command { seq: k, t, valves, mode: lp.mode, t_sent: Some(t_sent) });
         if let Some(mut c) = out.controller {
             c.seq = k;
             c.t = t;
@@ -446,10 +472,17 @@ pub fn run<B: Plant + ?Sized>(
         sp.seq = k;
         sp.t = t;
         push(lp.writer, speed, sp);
+        while let Some(edge) = backend.next_edge() {
+            push(lp.writer, speed, edge);
+        }
         samples = k + 1;
         control.ticks.store(samples, Ordering::Relaxed);
+        close(&mut cost, Series::Record);
+        let done = Instant::now();
+        cost[Series::Work as usize] = nanos(done - tick);
+        meter.record(&cost);
 
-        if scan.late || (speed == Speed::Realtime && Instant::now() > start + Duration::from_secs_f64(t + period)) {
+        if scan.late || (speed == Speed::Realtime && done > start + Duration::from_secs_f64(t + period)) {
             overruns += 1;
             second_overruns += 1;
             consecutive_overruns += 1;
@@ -467,6 +500,7 @@ pub fn run<B: Plant + ?Sized>(
                 overruns: second_overruns,
                 dropped: lp.writer.dropped(),
                 queue_depth: lp.writer.queue_depth() as u64,
+                cost: Some(meter.close_second()),
             };
             push(lp.writer, speed, health);
             second_overruns = 0;
@@ -475,6 +509,11 @@ pub fn run<B: Plant + ?Sized>(
             lp.end_at = k + 1;
         }
         k += 1;
+    }
+    // Edges the boards reported after the last tick, or held for the clock fit.
+    backend.flush_edges();
+    while let Some(edge) = backend.next_edge() {
+        push(lp.writer, speed, edge);
     }
     let (p50, p99, max) = percentiles(&mut periods);
     let mode = lp.mode;
@@ -497,6 +536,7 @@ pub fn run<B: Plant + ?Sized>(
         overruns,
         final_error: program.final_error(),
         phases,
+        cost: meter.run(),
     }
 }
 
@@ -636,8 +676,8 @@ mod safety_tests {
                 scan.late = self.late && self.k > self.at;
                 Ok(())
             }
-            fn write_command(&mut self, cmd: &[bool; 11]) -> Result<(), BackendError> {
-                self.b.write_command(cmd)
+            fn write_command(&mut self, cmd: &[bool; 11], at: f64) -> Result<f64, BackendError> {
+                self.b.write_command(cmd, at)
             }
             fn health(&self) -> crate::backend::Health {
                 self.b.health()
@@ -667,9 +707,9 @@ mod safety_tests {
         fn read_scan(&mut self, scan: &mut Scan) -> Result<(), BackendError> {
             self.b.read_scan(scan)
         }
-        fn write_command(&mut self, cmd: &[bool; 11]) -> Result<(), BackendError> {
+        fn write_command(&mut self, cmd: &[bool; 11], at: f64) -> Result<f64, BackendError> {
             self.sent.push(*cmd);
-            self.b.write_command(cmd)
+            self.b.write_command(cmd, at)
         }
         fn health(&self) -> crate::backend::Health {
             self.b.health()

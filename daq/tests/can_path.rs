@@ -8,7 +8,7 @@ use booster::bus::socket_pair;
 use booster::emulator::{Emulator, EmulatorThread, Fault};
 use booster::protocol::{BoardState, VALVES};
 use daq::backend::calibration::ScanCalibration;
-use daq::backend::can::{BoosterClient, BoosterSettings, CanSimBackend, DEFAULT_WATCHDOG, START_TIMEOUT};
+use daq::backend::can::{bus_delay, BoosterClient, BoosterSettings, CanSimBackend, DEFAULT_WATCHDOG, START_TIMEOUT};
 use daq::backend::sim::SimBackend;
 use daq::backend::{Backend, BackendError, Scan};
 use model::controller::Controller;
@@ -39,7 +39,7 @@ type Timeline = Vec<(u64, [bool; VALVES])>;
 /// A closed-loop position run of `ticks` ticks on any backend (the loop's order:
 /// read, calibrate, control, write). Returns the commands, the scans and, for the
 /// direct backend, the valve timeline as the CAN backend records it.
-fn run(b: &mut dyn Backend, ticks: u64) -> (Timeline, Vec<Scan>) {
+fn run(b: &mut dyn Backend, ticks: u64, at: impl Fn(u64) -> f64) -> (Timeline, Vec<Scan>) {
     let rf = rig();
     let channels = b.capabilities().channels.clone();
     let cal = ScanCalibration::new(&channels, &twin().truth.sensors).unwrap();
@@ -57,7 +57,7 @@ fn run(b: &mut dyn Backend, ticks: u64) -> (Timeline, Vec<Scan>) {
         // A step of the reference at 20 ms, back at 250 ms: forward and backward motion.
         let x_ref = if (0.02..0.25).contains(&t) { 0.09 } else { 0.05 };
         let cmd = ctl.step(t, x_ref, x).commands;
-        b.write_command(&cmd).unwrap();
+        b.write_command(&cmd, at(k)).unwrap();
         if timeline.last().is_some_and(|(_, v)| *v != cmd) {
             timeline.push((scan.index, cmd));
         }
@@ -70,16 +70,18 @@ fn run(b: &mut dyn Backend, ticks: u64) -> (Timeline, Vec<Scan>) {
 fn virtual_rig_through_the_can_path_has_the_same_valve_timeline_as_the_direct_sim() {
     let vr = twin();
     let ticks = 450;
+    // The direct sim with each command sent as late as the CAN frame reaches the
+    // boards (the emulated bus's delay, 76–230 µs).
     let mut direct = SimBackend::new(vr, 11, 0.05, 0.0).unwrap();
-    let (commanded, direct_scans) = run(&mut direct, ticks);
+    let (commanded, direct_scans) = run(&mut direct, ticks, |k| k as f64 * 1e-3 + bus_delay(k));
     let mut can = CanSimBackend::new(SimBackend::new(vr, 11, 0.05, 0.0).unwrap(), settings()).unwrap();
-    let (commanded_can, can_scans) = run(&mut can, ticks);
+    let (commanded_can, can_scans) = run(&mut can, ticks, |k| k as f64 * 1e-3);
 
     assert!(commanded.len() > 4, "the run switches valves: {commanded:?}");
     assert_eq!(commanded, commanded_can, "the controller saw the same bench");
     // What the emulator applied to the virtual rig is what the loop commanded, tick for tick.
     assert_eq!(can.timeline(), &commanded[..]);
-    assert_eq!(direct_scans, can_scans, "identical scans: the CAN path adds no delay");
+    assert_eq!(direct_scans, can_scans, "identical scans: the CAN path adds the bus's delay and nothing else");
     let (a, b) = (direct.truth_state(), can.sim().truth_state());
     assert_eq!(a.x, b.x);
     assert!(commanded.iter().any(|(_, v)| v[..8].iter().any(|&o| o)), "LCU valves were driven");
@@ -99,7 +101,7 @@ fn stalled_daemon_the_watchdog_switches_the_virtual_rig_valves_off() {
     let mut scan = Scan::default();
     for _ in 0..40 {
         b.read_scan(&mut scan).unwrap();
-        b.write_command(&all).unwrap();
+        b.write_command(&all, 0.0).unwrap();
     }
     let last_sent = scan.index;
     assert_eq!(b.emulator().valves(), all);
@@ -107,19 +109,27 @@ fn stalled_daemon_the_watchdog_switches_the_virtual_rig_valves_off() {
     let mut failure = None;
     for _ in 0..40 {
         b.read_scan(&mut scan).unwrap();
-        if let Err(e) = b.write_command(&all) {
+        if let Err(e) = b.write_command(&all, 0.0) {
             failure = Some((scan.index, e));
             break;
         }
     }
-    // Last valid command at tick 39 (39 ms); the timeout is 20 ms, so the boards trip
-    // at the first tick more than 20 ms later: 60 ms.
+    // The last valid command (tick 39) reached the boards 39 ms + its bus delay after
+    // the start; the timeout is 20 ms, so they trip at the first moment their time is
+    // past that: the scan at 59 ms, or tick 59's (unsent) command time plus its bus
+    // delay, or the scan at 60 ms.
+    let arrival = last_sent as f64 * 1e-3 + bus_delay(last_sent);
+    let first_past = [(59e-3, 59), (59e-3 + bus_delay(59), 59), (60e-3, 60)]
+        .into_iter()
+        .find(|(t, _)| *t > arrival + 20e-3)
+        .map(|(_, k)| k)
+        .unwrap();
     let (_, off) = *b.timeline().last().unwrap();
     assert_eq!(off, [false; VALVES]);
-    assert_eq!(b.timeline().last().unwrap().0, last_sent + 21);
+    assert_eq!(b.timeline().last().unwrap().0, first_past);
     assert!(b.emulator().boards().iter().all(|x| x.state() == BoardState::WatchdogTripped));
     let (at, e) = failure.expect("the daemon sees the boards trip");
-    assert_eq!(at, last_sent + 21);
+    assert_eq!(at, first_past);
     assert!(matches!(&e, BackendError::Failed(m) if m.contains("watchdog tripped")), "{e}");
     // The valves follow in the virtual rig (LCU valves NC close, pump valves NO open);
     // the backend has failed, so advance the virtual rig itself.
@@ -188,7 +198,7 @@ fn killed_daemon_child() {
     let v = [true; VALVES];
     for n in 1u32.. {
         let t = mono_ns();
-        c.send_command(&v).expect("command sent");
+        c.send_command(&v, u64::from(n), || f64::from(n) * 1e-3).expect("command sent");
         writeln!(out, "{CHILD_TAG} SENT {} {t}", c.counter()).unwrap();
         if n == CHILD_READY_AFTER {
             writeln!(out, "{CHILD_TAG} READY").unwrap();
@@ -422,7 +432,7 @@ fn configuration_mismatch_is_reported_by_the_first_scan() {
     let e = b.read_scan(&mut scan).unwrap_err().to_string();
     assert!(e.contains("booster board 0: configuration mismatch"), "{e}");
     assert!(e.contains("V_PEAK sent 24.00 V, confirmed 20.00 V"), "{e}");
-    assert!(b.write_command(&[false; VALVES]).is_err());
+    assert!(b.write_command(&[false; VALVES], 0.0).is_err());
     assert!(matches!(b.health(), daq::backend::Health::Failed(_)));
 }
 
@@ -433,11 +443,11 @@ fn a_board_that_loses_its_configuration_fails_the_run() {
     let mut scan = Scan::default();
     for _ in 0..5 {
         b.read_scan(&mut scan).unwrap();
-        b.write_command(&[false; VALVES]).unwrap();
+        b.write_command(&[false; VALVES], 0.0).unwrap();
     }
     b.emulator_mut().board_mut(1).unwrap().power_cycle();
     b.read_scan(&mut scan).unwrap();
-    let e = b.write_command(&[false; VALVES]).unwrap_err().to_string();
+    let e = b.write_command(&[false; VALVES], 0.0).unwrap_err().to_string();
     assert!(e.contains("booster board 1 is unconfigured"), "{e}");
 }
 
@@ -450,7 +460,7 @@ fn a_silent_board_fails_the_run() {
     let mut err = None;
     for _ in 0..100 {
         b.read_scan(&mut scan).unwrap();
-        if let Err(e) = b.write_command(&[false; VALVES]) {
+        if let Err(e) = b.write_command(&[false; VALVES], 0.0) {
             err = Some((scan.index, e.to_string()));
             break;
         }

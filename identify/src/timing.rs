@@ -27,6 +27,39 @@ use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::path::Path;
 
+/// Where an edge's time comes from, best first: a late tick sends its command late,
+/// so only the first two say when the valve was really switched.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EdgeClock {
+    /// The booster board's own time stamp of the output change (`/bench/valve_edges`).
+    Board,
+    /// When the command left for the boosters (`t_sent` of `/bench/command`).
+    Sent,
+    /// The command's tick (`t`): late by however late the tick was.
+    Tick,
+}
+
+impl EdgeClock {
+    /// Name in the JSON report.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            EdgeClock::Board => "board",
+            EdgeClock::Sent => "t_sent",
+            EdgeClock::Tick => "t",
+        }
+    }
+}
+
+/// The board edge of `valve` switching to `on` for the command with `seq`, at `t`
+/// (that command's tick): the board's report names the command; a report without one
+/// counts if it is the first of that valve and state within 50 ms after the tick.
+fn board_edge(edges: &[recording::ValveEdge], valve: usize, on: bool, seq: u64, t: f64) -> Option<f64> {
+    let same = |e: &&recording::ValveEdge| usize::from(e.valve) == valve && (e.state != 0) == on;
+    edges.iter().filter(same).find(|e| e.command_seq == Some(seq)).map(|e| e.t).or_else(|| {
+        edges.iter().filter(same).filter(|e| e.command_seq.is_none() && e.t >= t && e.t < t + 0.05).map(|e| e.t).next()
+    })
+}
+
 /// One analysed command edge.
 #[derive(Debug, Clone)]
 pub struct Edge {
@@ -34,8 +67,11 @@ pub struct Edge {
     pub window: String,
     /// Energising (0 → 1) or de-energising edge.
     pub energise: bool,
-    /// Command time [s].
+    /// When the command reached the valve [s]: the board's edge time, else the
+    /// command's `t_sent`, else its tick's `t` ([`EdgeClock`]).
     pub t_cmd: f64,
+    /// Where `t_cmd` comes from.
+    pub clock: EdgeClock,
     /// Baseline before the edge [Pa].
     pub p_before: f64,
     /// Settled level after the edge [Pa].
@@ -231,6 +267,15 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
     let phases = ds.phases("valve-timing")?;
     let mut warnings = Vec::new();
     let mut valves: BTreeMap<String, ValveTiming> = BTreeMap::new();
+    let board_edges = ds.rec.valve_edges()?;
+    let t_sent = ds.rec.command.f64("t_sent");
+    if board_edges.is_empty() && t_sent.is_none() {
+        warnings.push(
+            "the recording has neither board edge times (/bench/valve_edges) nor t_sent on /bench/command: \
+             edges are timed at their tick's t, late by however late each tick ran"
+                .to_string(),
+        );
+    }
     for ph in &phases {
         let vname = crate::input::phase_valve(&file, ph)?.name();
         let chan = ph.str("pressure").unwrap_or(Channel::ValvePort1.name()).to_string();
@@ -244,11 +289,29 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
             Some(e) => ct.partition_point(|&x| x <= e),
             None => ct.len(),
         };
-        let mut edges: Vec<(f64, bool)> = Vec::new();
+        let vi = recording::VALVES.iter().position(|n| *n == vname).unwrap_or(usize::MAX);
+        let mut edges: Vec<(f64, bool, EdgeClock)> = Vec::new();
         for i in a.max(1)..b {
             let (c0, c1) = (cmd_all[i - 1], cmd_all[i]);
             if c0.is_finite() && c1.is_finite() && (c0 > 0.5) != (c1 > 0.5) {
-                edges.push((ct[i], c1 > 0.5));
+                let on = c1 > 0.5;
+                let seq = ds.rec.command.seq().get(i).copied().unwrap_or(i as u64);
+                let sent = t_sent.map(|c| c[i]).filter(|v| v.is_finite());
+                let (te, clock) = match (board_edge(&board_edges, vi, on, seq, ct[i]), sent) {
+                    (Some(tb), _) => (tb, EdgeClock::Board),
+                    (None, Some(ts)) => (ts, EdgeClock::Sent),
+                    (None, None) => (ct[i], EdgeClock::Tick),
+                };
+                if !board_edges.is_empty() && clock != EdgeClock::Board {
+                    warnings.push(format!(
+                        "window {}: no board edge report for the {} command of {vname} at t = {:.4} s: timed at its {}",
+                        label(ph),
+                        if on { "energise" } else { "de-energise" },
+                        ct[i],
+                        clock.as_str()
+                    ));
+                }
+                edges.push((te, on, clock));
             }
         }
         if edges.is_empty() {
@@ -256,7 +319,7 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
             continue;
         }
         let (t, p) = (&w.t, &w.cols[0]);
-        for (m, &(te, en)) in edges.iter().enumerate() {
+        for (m, &(te, en, clock)) in edges.iter().enumerate() {
             let lo = if m == 0 { 0 } else { t.partition_point(|&x| x < edges[m - 1].0) };
             let hi = if m + 1 < edges.len() { t.partition_point(|&x| x < edges[m + 1].0) } else { t.len() };
             let k = t.partition_point(|&x| x < te);
@@ -275,6 +338,7 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
                         window: label(ph),
                         energise: en,
                         t_cmd: te,
+                        clock,
                         p_before: pb,
                         p_after: pa,
                         thresholds: (pb + 0.1 * (pa - pb), pb + 0.9 * (pa - pb)),
@@ -320,7 +384,7 @@ impl Report {
                 .edges
                 .iter()
                 .map(|e| {
-                    json!({"t_cmd": e.t_cmd, "energise": e.energise, "p_before": e.p_before, "p_after": e.p_after,
+                    json!({"t_cmd": e.t_cmd, "clock": e.clock.as_str(), "energise": e.energise, "p_before": e.p_before, "p_after": e.p_after,
                     "p_10": e.thresholds.0, "p_90": e.thresholds.1, "t_10": e.t10, "t_90": e.t90, "noise": e.noise,
                     "filtered": e.filtered})
                 })
@@ -352,9 +416,10 @@ impl Report {
             }
             for e in &v.edges {
                 s += &format!(
-                    "    {} at {:.4} s: {:.2} → {:.2} bar, thresholds 10 % {:.2} bar / 90 % {:.2} bar{}, delay {:.3} ms, motion {:.3} ms\n",
+                    "    {} at {:.4} s ({}): {:.2} → {:.2} bar, thresholds 10 % {:.2} bar / 90 % {:.2} bar{}, delay {:.3} ms, motion {:.3} ms\n",
                     if e.energise { "energise   " } else { "de-energise" },
                     e.t_cmd,
+                    e.clock.as_str(),
                     e.p_before / 1e5,
                     e.p_after / 1e5,
                     e.thresholds.0 / 1e5,
@@ -465,6 +530,7 @@ mod tests {
             window: "w".into(),
             energise,
             t_cmd: 1.0,
+            clock: EdgeClock::Sent,
             p_before: p0,
             p_after: p1,
             thresholds: (p0 + 0.1 * (p1 - p0), p0 + 0.9 * (p1 - p0)),

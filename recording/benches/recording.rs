@@ -44,6 +44,9 @@ fn as_value(m: &Message, channels: &[String]) -> serde_json::Value {
                 o.insert(v.to_string(), json!(c.valves[k]));
             }
             o.insert("mode".into(), json!(c.mode.as_str()));
+            if let Some(ts) = c.t_sent {
+                o.insert("t_sent".into(), json!(ts));
+            }
             serde_json::Value::Object(o)
         }
         Message::Controller(c) => json!({"seq": c.seq, "t": c.t, "x_ref": c.x_ref, "e": c.e, "u1": c.u1,
@@ -51,8 +54,21 @@ fn as_value(m: &Message, channels: &[String]) -> serde_json::Value {
         Message::Setpoint(s) => json!({"seq": s.seq, "t": s.t, "x_ref": s.x_ref, "F_L_set": s.f_l_set,
             "p_AC_set": s.p_ac_set, "p_BD_set": s.p_bd_set, "valve_cmd": s.valve_cmd}),
         Message::Event(e) => json!({"t": e.t, "kind": e.kind.as_str(), "name": e.name, "data": e.data}),
-        Message::Health(h) => json!({"t": h.t, "period_p50_us": h.period_p50_us, "period_p99_us": h.period_p99_us,
-            "period_max_us": h.period_max_us, "overruns": h.overruns, "dropped": h.dropped, "queue_depth": h.queue_depth}),
+        Message::Health(h) => {
+            let mut v = json!({"t": h.t, "period_p50_us": h.period_p50_us, "period_p99_us": h.period_p99_us,
+            "period_max_us": h.period_max_us, "overruns": h.overruns, "dropped": h.dropped, "queue_depth": h.queue_depth});
+            if let (Some(c), Some(o)) = (h.cost, v.as_object_mut()) {
+                let spreads = [c.wake_late, c.work].into_iter().chain(c.stages);
+                for (names, s) in recording::COST_FIELDS.chunks(3).zip(spreads) {
+                    for (n, x) in names.iter().zip(s.values()) {
+                        o.insert(n.to_string(), json!(x));
+                    }
+                }
+            }
+            v
+        }
+        Message::ValveEdge(e) => json!({"t": e.t, "valve": VALVES[usize::from(e.valve)], "state": e.state,
+            "board": e.board, "t_board": e.t_board, "command_seq": e.command_seq, "t_sent": e.t_sent}),
     }
 }
 

@@ -10,7 +10,7 @@
 //! let mut w = RecordingWriter::create("runs/r1.mcap", &run.metadata, &run.attachments, &run.channels)?;
 //! // per tick, on the loop thread: no blocking, no allocation
 //! w.push(Sensors::new(0, 0.0, &[1.0e5; 17]));
-//! w.push(Command { seq: 0, t: 0.0, valves: [0; 11], mode: Mode::Run });
+//! w.push(Command { seq: 0, t: 0.0, valves: [0; 11], mode: Mode::Run, t_sent: None });
 //! let summary = w.finish()?; // runs/r1.mcap.active -> runs/r1.mcap
 //! # Ok(()) }
 //! ```
@@ -90,11 +90,11 @@ pub use error::RecordingError;
 pub use frame::{events_dataframe, export, phases_dataframe, ExportFormat};
 pub use messages::{
     rfc3339_from_unix_ns, unix_ns_from_rfc3339, Attachment, Backend, ChamberMode, Command, Controller, Event,
-    EventKind, Health, Message, Mode, Pumps, RunMetadata, Sensors, Setpoint, Software, MAX_CHANNELS, METADATA_NAME,
-    METADATA_REQUIRED, VALVES,
+    EventKind, Health, Message, Mode, Pumps, RunMetadata, Sensors, Setpoint, Software, Spread, TickCost, ValveEdge,
+    MAX_CHANNELS, METADATA_NAME, METADATA_REQUIRED, STAGES, VALVES,
 };
 pub use reader::{ReadOptions, Recording, TopicInfo, Truncation};
 pub use recover::{default_output as default_recover_output, recover, recover_leftovers, RecoverReport};
-pub use schema::{sensor_description, FieldKind, Topic};
+pub use schema::{sensor_description, FieldKind, Topic, COST_FIELDS};
 pub use table::{phases, Column, ColumnData, ColumnKind, Phase, Table, TextColumn};
 pub use writer::{active_path, part_path, RecordingWriter, WriteSummary, WriterOptions, ACTIVE_SUFFIX};

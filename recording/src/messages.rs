@@ -95,6 +95,9 @@ pub struct Command {
     pub valves: [u8; 11],
     /// Bench mode.
     pub mode: Mode,
+    /// When the command actually left for the boosters, on the time base of `t` [s]
+    /// (a late tick sends late); `None` from a writer that does not know it.
+    pub t_sent: Option<f64>,
 }
 
 /// Chamber connection mode chosen by the controller (`deha.Controller.chamber_mode`):
@@ -283,6 +286,40 @@ impl Event {
     }
 }
 
+/// The stages of a tick, in the order the loop runs them; the prefixes of their
+/// `deha.Health` fields (`read_p50_us`, …).
+pub const STAGES: [&str; 7] = ["read", "calibrate", "safety", "program", "controller", "actuate", "record"];
+
+/// Median, 99th percentile and maximum of a per-tick duration over one second [µs].
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Spread {
+    /// Median [µs].
+    pub p50_us: f64,
+    /// 99th percentile [µs].
+    pub p99_us: f64,
+    /// Maximum [µs].
+    pub max_us: f64,
+}
+
+impl Spread {
+    /// The three values, finite or not.
+    pub fn values(&self) -> [f64; 3] {
+        [self.p50_us, self.p99_us, self.max_us]
+    }
+}
+
+/// What the ticks of one second cost, so a late tick can be blamed on the machine
+/// (woke up late, work normal) or on a stage of the daemon.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct TickCost {
+    /// How late the loop woke after its deadline (`wake_late_*`): the machine's share.
+    pub wake_late: Spread,
+    /// The tick's own work, wake-up to hand-off, waiting excluded (`work_*`).
+    pub work: Spread,
+    /// Compute time of each stage, in [`STAGES`] order (`read_*`, …, `record_*`).
+    pub stages: [Spread; 7],
+}
+
 /// Loop timing and logger health, 1 Hz (`/bench/health`).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Health {
@@ -301,6 +338,29 @@ pub struct Health {
     pub dropped: u64,
     /// Messages waiting in the logger queue.
     pub queue_depth: u64,
+    /// What the ticks of this second cost (absent in recordings of older writers).
+    pub cost: Option<TickCost>,
+}
+
+/// A valve output changed on a booster board (`/bench/valve_edges`): when it really
+/// happened, from the board's own time stamp aligned to the scan clock.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ValveEdge {
+    /// Edge time on the scan clock (seconds since the first sample).
+    pub t: f64,
+    /// The valve, an index into [`VALVES`].
+    pub valve: u8,
+    /// The output after the edge: 1 energised, 0 off.
+    pub state: u8,
+    /// The booster board that switched it.
+    pub board: u8,
+    /// The edge on the board's own clock [s] (unwrapped).
+    pub t_board: f64,
+    /// `seq` of the command that caused the edge (`None`: the board switched on its own,
+    /// e.g. its watchdog).
+    pub command_seq: Option<u64>,
+    /// `t_sent` of that command [s].
+    pub t_sent: Option<f64>,
 }
 
 /// Any message the writer accepts (what goes through its queue).
@@ -318,10 +378,13 @@ pub enum Message {
     Event(Event),
     /// `/bench/health`.
     Health(Health),
+    /// `/bench/valve_edges`.
+    ValveEdge(ValveEdge),
 }
 
 impl Message {
-    /// Index of the message's topic in FORMAT.md's topic order (sensors = 0 … health = 5).
+    /// Index of the message's topic in [`crate::Topic::ALL`] (sensors = 0 … health = 5,
+    /// valve edges = 6).
     #[inline]
     pub fn topic_index(&self) -> usize {
         match self {
@@ -331,6 +394,7 @@ impl Message {
             Message::Setpoint(_) => 3,
             Message::Event(_) => 4,
             Message::Health(_) => 5,
+            Message::ValveEdge(_) => 6,
         }
     }
 }
@@ -345,6 +409,7 @@ impl Message {
             Message::Setpoint(m) => m.t,
             Message::Event(m) => m.t,
             Message::Health(m) => m.t,
+            Message::ValveEdge(m) => m.t,
         }
     }
 }
@@ -358,7 +423,7 @@ macro_rules! into_message {
         }
     )*};
 }
-into_message!(Sensors, Command, Controller, Setpoint, Event, Health);
+into_message!(Sensors, Command, Controller, Setpoint, Event, Health, ValveEdge);
 
 /// Backend that produced the run (`run.backend`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -15,9 +15,9 @@ use super::mcap_read::{
 };
 use super::messages::{
     Attachment, ChamberMode, Command, Controller, Event, EventKind, Health, Mode, Pumps, RunMetadata, Sensors,
-    Setpoint, MAX_CHANNELS, METADATA_NAME, VALVES,
+    Setpoint, Spread, TickCost, ValveEdge, MAX_CHANNELS, METADATA_NAME, VALVES,
 };
-use super::schema::{field_kind, fields, FieldKind, Topic};
+use super::schema::{field_kind, fields, FieldKind, Topic, COST_FIELDS};
 use super::table::{phases, short_eq, ColumnKind, Phase, Table, TableBuilder};
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -78,6 +78,8 @@ pub struct Recording {
     pub setpoint: Table,
     /// `/bench/health`.
     pub health: Table,
+    /// `/bench/valve_edges` (empty in recordings without booster edge reports).
+    pub valve_edges: Table,
     /// `/bench/events`, sorted by `t` (stable).
     pub events: Vec<Event>,
     /// Every channel in the file (other topics included), with message counts.
@@ -121,6 +123,7 @@ impl Recording {
             Topic::Controller => Some(&self.controller),
             Topic::Setpoint => Some(&self.setpoint),
             Topic::Health => Some(&self.health),
+            Topic::ValveEdges => Some(&self.valve_edges),
             Topic::Events => None,
         }
     }
@@ -165,6 +168,7 @@ impl Recording {
         let tb = &self.command;
         let valves: Vec<&[f64]> = VALVES.iter().map(|v| tb.require(v)).collect::<Result<_, _>>()?;
         let mode = text_col(tb, "mode")?;
+        let t_sent = tb.f64("t_sent");
         (0..tb.len())
             .map(|i| {
                 let m = mode.get(i).and_then(Mode::parse).ok_or_else(|| missing(tb, "mode", i))?;
@@ -173,6 +177,7 @@ impl Recording {
                     t: tb.t()[i],
                     valves: std::array::from_fn(|k| valves[k][i] as u8),
                     mode: m,
+                    t_sent: t_sent.map(|c| c[i]).filter(|v| !v.is_nan()),
                 })
             })
             .collect()
@@ -237,6 +242,7 @@ impl Recording {
             .iter()
             .map(|n| tb.require(n))
             .collect::<Result<_, _>>()?;
+        let cost: Option<Vec<&[f64]>> = COST_FIELDS.iter().map(|n| tb.f64(n)).collect();
         Ok((0..tb.len())
             .map(|i| Health {
                 t: tb.t()[i],
@@ -246,8 +252,43 @@ impl Recording {
                 overruns: c[3][i] as u64,
                 dropped: c[4][i] as u64,
                 queue_depth: c[5][i] as u64,
+                cost: cost.as_ref().map(|cols| {
+                    let spread = |k: usize| Spread {
+                        p50_us: cols[3 * k][i],
+                        p99_us: cols[3 * k + 1][i],
+                        max_us: cols[3 * k + 2][i],
+                    };
+                    TickCost { wake_late: spread(0), work: spread(1), stages: std::array::from_fn(|s| spread(2 + s)) }
+                }),
             })
             .collect())
+    }
+
+    /// The valve-edge topic as messages.
+    pub fn valve_edges(&self) -> Result<Vec<ValveEdge>, RecordingError> {
+        let tb = &self.valve_edges;
+        if tb.is_empty() {
+            return Ok(Vec::new());
+        }
+        let valve = text_col(tb, "valve")?;
+        let (state, board, t_board) = (tb.require("state")?, tb.require("board")?, tb.require("t_board")?);
+        let (command_seq, t_sent) = (tb.f64("command_seq"), tb.f64("t_sent"));
+        let opt = |c: Option<&[f64]>, i: usize| c.map(|c| c[i]).filter(|v| !v.is_nan());
+        (0..tb.len())
+            .map(|i| {
+                let name = valve.get(i).unwrap_or("");
+                let v = VALVES.iter().position(|n| *n == name).ok_or_else(|| missing(tb, "valve", i))?;
+                Ok(ValveEdge {
+                    t: tb.t()[i],
+                    valve: v as u8,
+                    state: state[i] as u8,
+                    board: board[i] as u8,
+                    t_board: t_board[i],
+                    command_seq: opt(command_seq, i).map(|s| s as u64),
+                    t_sent: opt(t_sent, i),
+                })
+            })
+            .collect()
     }
 }
 
@@ -451,10 +492,10 @@ pub(crate) fn decode_event(data: &[u8]) -> Result<Event, RowErr> {
 
 /// What one chunk (or a run of loose messages) decoded to.
 pub(crate) struct Unit {
-    tables: [TableBuilder; 6],
+    tables: [TableBuilder; Topic::COUNT],
     events: Vec<Event>,
     other: HashMap<u16, u64>,
-    counts: [u64; 6],
+    counts: [u64; Topic::COUNT],
     error: Option<UnitError>,
 }
 
@@ -469,15 +510,15 @@ enum UnitError {
 
 impl Unit {
     fn new() -> Unit {
-        Self::with_hint(&[0; 6])
+        Self::with_hint(&[0; Topic::COUNT])
     }
     /// A unit expecting `rows[i]` rows of topic `i` (the previous chunk's counts).
-    fn with_hint(rows: &[u64; 6]) -> Unit {
+    fn with_hint(rows: &[u64; Topic::COUNT]) -> Unit {
         Unit {
             tables: std::array::from_fn(|i| TableBuilder::with_capacity(rows[i] as usize)),
             events: Vec::new(),
             other: HashMap::new(),
-            counts: [0; 6],
+            counts: [0; Topic::COUNT],
             error: None,
         }
     }
@@ -670,7 +711,7 @@ fn chunk_unit(
     cat: &mut Catalog,
     scratch: &mut Vec<u8>,
     dctx: &mut Option<zstd::bulk::Decompressor<'static>>,
-    hint: &mut [u64; 6],
+    hint: &mut [u64; Topic::COUNT],
 ) -> Unit {
     let mut unit = Unit::with_hint(hint);
     match decompress_chunk(body, scratch, dctx) {
@@ -687,9 +728,9 @@ struct Merger {
     lenient: bool,
     next: usize,
     pending: BTreeMap<usize, Unit>,
-    tables: [TableBuilder; 6],
+    tables: [TableBuilder; Topic::COUNT],
     events: Vec<Event>,
-    counts: [u64; 6],
+    counts: [u64; Topic::COUNT],
     other: HashMap<u16, u64>,
     warnings: Vec<String>,
     error: Option<RecordingError>,
@@ -779,7 +820,7 @@ fn read(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError>
     };
     let len = sc.len;
     let mut cat = Catalog::default();
-    let mut expected = [0u64; 6];
+    let mut expected = [0u64; Topic::COUNT];
     // The summary (if any) names every channel up front: then chunks can be decoded
     // in parallel.
     let footer = read_footer(path).map_err(|e| RecordingError::io(path, e))?;
@@ -849,7 +890,7 @@ fn read(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError>
         pending: BTreeMap::new(),
         tables: std::array::from_fn(|i| TableBuilder::with_capacity(expected[i] as usize)),
         events: Vec::new(),
-        counts: [0; 6],
+        counts: [0; Topic::COUNT],
         other: HashMap::new(),
         warnings: Vec::new(),
         error: None,
@@ -875,7 +916,7 @@ fn read(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError>
                 scope.spawn(move || {
                     let mut scratch = Vec::new();
                     let mut dctx = None;
-                    let mut hint = [0u64; 6];
+                    let mut hint = [0u64; Topic::COUNT];
                     loop {
                         let job = match rx.lock() {
                             Ok(g) => g.recv(),
@@ -895,7 +936,7 @@ fn read(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError>
         let mut loose: Option<Unit> = None;
         let mut scratch = Vec::new();
         let mut dctx = None;
-        let mut hint = [0u64; 6];
+        let mut hint = [0u64; Topic::COUNT];
         let mut buf = Vec::new();
         let mut spare: Vec<Vec<u8>> = Vec::new();
         let mut in_summary = false;
@@ -1088,6 +1129,7 @@ fn read(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError>
     let controller = take(Topic::Controller);
     let setpoint = take(Topic::Setpoint);
     let health = take(Topic::Health);
+    let valve_edges = take(Topic::ValveEdges);
     let mut events = std::mem::take(&mut merger.events);
     events.sort_by(|a, b| a.t.total_cmp(&b.t));
 
@@ -1100,6 +1142,7 @@ fn read(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError>
         controller,
         setpoint,
         health,
+        valve_edges,
         events,
         topics,
         complete,

@@ -4,7 +4,7 @@ use super::messages::{ChamberMode, VALVES};
 use model::Channel;
 use serde_json::{json, Map, Value};
 
-/// The six topics of FORMAT.md.
+/// The six topics of FORMAT.md, and the valve edges this project adds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Topic {
     /// `/bench/sensors`, every sample.
@@ -19,12 +19,24 @@ pub enum Topic {
     Events,
     /// `/bench/health`, 1 Hz.
     Health,
+    /// `/bench/valve_edges`, when a booster board reports an output change.
+    ValveEdges,
 }
 
 impl Topic {
-    /// All topics, in FORMAT.md order.
-    pub const ALL: [Topic; 6] =
-        [Topic::Sensors, Topic::Command, Topic::Controller, Topic::Setpoint, Topic::Events, Topic::Health];
+    /// Number of topics.
+    pub const COUNT: usize = 7;
+
+    /// All topics, in FORMAT.md order, the added ones last.
+    pub const ALL: [Topic; Topic::COUNT] = [
+        Topic::Sensors,
+        Topic::Command,
+        Topic::Controller,
+        Topic::Setpoint,
+        Topic::Events,
+        Topic::Health,
+        Topic::ValveEdges,
+    ];
 
     /// MCAP topic name.
     pub fn name(self) -> &'static str {
@@ -35,6 +47,7 @@ impl Topic {
             Topic::Setpoint => "/bench/setpoint",
             Topic::Events => "/bench/events",
             Topic::Health => "/bench/health",
+            Topic::ValveEdges => "/bench/valve_edges",
         }
     }
 
@@ -47,6 +60,7 @@ impl Topic {
             Topic::Setpoint => "deha.Setpoint",
             Topic::Events => "deha.Event",
             Topic::Health => "deha.Health",
+            Topic::ValveEdges => "deha.ValveEdge",
         }
     }
 
@@ -62,7 +76,7 @@ impl Topic {
 
     /// Whether messages carry `seq` (the per-tick topics).
     pub fn has_seq(self) -> bool {
-        !matches!(self, Topic::Events | Topic::Health)
+        !matches!(self, Topic::Events | Topic::Health | Topic::ValveEdges)
     }
 
     pub(crate) fn index(self) -> usize {
@@ -100,7 +114,7 @@ use FieldKind::{Binary, Integer, Number, Text};
 const MODES: &[&str] = &["run", "safe", "idle"];
 const CHAMBER_MODES: &[&str] = &["F0", "FB", "FD", "B0", "BA", "BC", "stop"];
 
-static COMMAND_FIELDS: [FieldSpec; 12] = [
+static COMMAND_FIELDS: [FieldSpec; 13] = [
     f("V_PA", Binary, true),
     f("V_RA", Binary, true),
     f("V_PB", Binary, true),
@@ -113,6 +127,7 @@ static COMMAND_FIELDS: [FieldSpec; 12] = [
     f("1V2", Binary, true),
     f("1V3", Binary, true),
     f("mode", Text(MODES), true),
+    f("t_sent", Number, false),
 ];
 
 static CONTROLLER_FIELDS: [FieldSpec; 7] = [
@@ -136,13 +151,60 @@ static SETPOINT_FIELDS: [FieldSpec; 8] = [
     f("valve_cmd", Binary, false),
 ];
 
-static HEALTH_FIELDS: [FieldSpec; 6] = [
-    f("period_p50_us", Number, true),
-    f("period_p99_us", Number, true),
-    f("period_max_us", Number, true),
-    f("overruns", Integer, true),
-    f("dropped", Integer, true),
-    f("queue_depth", Integer, true),
+static HEALTH_FIELDS: [FieldSpec; 6 + COST_FIELDS.len()] = {
+    let mut all = [f("period_p50_us", Number, true); 6 + COST_FIELDS.len()];
+    all[1] = f("period_p99_us", Number, true);
+    all[2] = f("period_max_us", Number, true);
+    all[3] = f("overruns", Integer, true);
+    all[4] = f("dropped", Integer, true);
+    all[5] = f("queue_depth", Integer, true);
+    let mut i = 0;
+    while i < COST_FIELDS.len() {
+        all[6 + i] = f(COST_FIELDS[i], Number, false);
+        i += 1;
+    }
+    all
+};
+
+/// The tick-cost fields of `deha.Health` ([`crate::TickCost`]): wake-up lateness, the
+/// tick's work, then each of [`crate::STAGES`]; p50, p99, max of each, in µs.
+pub const COST_FIELDS: [&str; 27] = [
+    "wake_late_p50_us",
+    "wake_late_p99_us",
+    "wake_late_max_us",
+    "work_p50_us",
+    "work_p99_us",
+    "work_max_us",
+    "read_p50_us",
+    "read_p99_us",
+    "read_max_us",
+    "calibrate_p50_us",
+    "calibrate_p99_us",
+    "calibrate_max_us",
+    "safety_p50_us",
+    "safety_p99_us",
+    "safety_max_us",
+    "program_p50_us",
+    "program_p99_us",
+    "program_max_us",
+    "controller_p50_us",
+    "controller_p99_us",
+    "controller_max_us",
+    "actuate_p50_us",
+    "actuate_p99_us",
+    "actuate_max_us",
+    "record_p50_us",
+    "record_p99_us",
+    "record_max_us",
+];
+
+static VALVE_EDGE_FIELDS: [FieldSpec; 6] = [
+    f("valve", Text(&VALVES), true),
+    f("state", Binary, true),
+    f("board", Integer, true),
+    f("t_board", Number, true),
+    f("command_seq", Integer, false),
+    f("t_sent", Number, false),
 ];
 
 /// Known fields of a topic besides `seq` and `t` (sensor channels are free).
@@ -153,12 +215,30 @@ pub(crate) fn fields(topic: Topic) -> &'static [FieldSpec] {
         Topic::Controller => &CONTROLLER_FIELDS,
         Topic::Setpoint => &SETPOINT_FIELDS,
         Topic::Health => &HEALTH_FIELDS,
+        Topic::ValveEdges => &VALVE_EDGE_FIELDS,
     }
 }
 
 /// Kind of a field of a topic (unknown fields: `None`).
 pub(crate) fn field_kind(topic: Topic, name: &str) -> Option<FieldKind> {
     fields(topic).iter().find(|s| s.name == name).map(|s| s.kind)
+}
+
+/// The schema description of a tick-cost field (`read_p99_us` → "99th percentile of
+/// the read stage's compute time per tick over the second, us").
+fn cost_description(name: &str) -> String {
+    let (what, q) = name.trim_end_matches("_us").rsplit_once('_').unwrap_or((name, ""));
+    let q = match q {
+        "p50" => "median",
+        "p99" => "99th percentile",
+        _ => "maximum",
+    };
+    let what = match what {
+        "wake_late" => "how late the loop woke after its deadline".to_string(),
+        "work" => "the tick's own work (wake-up to hand-off, waiting excluded)".to_string(),
+        stage => format!("the {stage} stage's compute time"),
+    };
+    format!("{q} of {what} per tick over the second, us")
 }
 
 /// Meaning and unit of the reserved sensor names (FORMAT.md).
@@ -203,6 +283,10 @@ pub(crate) fn schema_document(topic: Topic, channels: &[String]) -> String {
             }
             props.insert("mode".into(), json!({"type": "string", "enum": MODES}));
             required.push("mode");
+            props.insert(
+                "t_sent".into(),
+                num("when the command actually left for the boosters, s, same time base as t (a late tick sends late)"),
+            );
         }
         Topic::Controller => {
             props.insert("x_ref".into(), num("position reference, m"));
@@ -246,6 +330,24 @@ pub(crate) fn schema_document(topic: Topic, channels: &[String]) -> String {
             props.insert("dropped".into(), int("samples not logged since the run started (must be 0)"));
             props.insert("queue_depth".into(), int("messages waiting in the logger queue"));
             required.extend(["period_p50_us", "period_p99_us", "period_max_us", "overruns", "dropped", "queue_depth"]);
+            for name in COST_FIELDS {
+                props.insert(name.into(), num(&cost_description(name)));
+            }
+        }
+        Topic::ValveEdges => {
+            props.insert("valve".into(), json!({"type": "string", "enum": VALVES, "description": "the valve"}));
+            props.insert(
+                "state".into(),
+                json!({"type": "integer", "enum": [0, 1], "description": "the output after the edge, 1 = energised"}),
+            );
+            props.insert("board".into(), int("booster board that switched the output"));
+            props.insert("t_board".into(), num("the edge on the board's clock, s (unwrapped)"));
+            props.insert(
+                "command_seq".into(),
+                int("seq of the command that caused the edge (absent: the board's own, e.g. its watchdog)"),
+            );
+            props.insert("t_sent".into(), num("t_sent of that command, s"));
+            required.extend(["valve", "state", "board", "t_board"]);
         }
     }
     // serde_json's Map sorts keys; write properties in a readable, stable order instead.
@@ -262,6 +364,7 @@ pub(crate) fn schema_document(topic: Topic, channels: &[String]) -> String {
         Topic::Command => {
             order.extend(VALVES.iter().map(|s| s.to_string()));
             order.push("mode".into());
+            order.push("t_sent".into());
         }
         _ => order.extend(fields(topic).iter().map(|s| s.name.to_string())),
     }

@@ -103,7 +103,27 @@ impl SyntheticRun {
         for (k, v) in valves.iter_mut().enumerate() {
             *v = (phase as usize + k).is_multiple_of(3) as u8;
         }
-        out.push(Message::Command(Command { seq: i, t, valves, mode: if i < 10 { Mode::Idle } else { Mode::Run } }));
+        // The command leaves 30–80 µs after its tick, as on a loaded machine.
+        let t_sent = Some(t + 30e-6 + 50e-6 * uniform(self.seed, i, 60));
+        out.push(Message::Command(Command {
+            seq: i,
+            t,
+            valves,
+            mode: if i < 10 { Mode::Idle } else { Mode::Run },
+            t_sent,
+        }));
+        if i % 50 == 0 && i > 0 {
+            // An edge report of V_PA at every phase change, 0.1 ms after its tick.
+            out.push(Message::ValveEdge(ValveEdge {
+                t: t + 1e-4,
+                valve: 0,
+                state: valves[0],
+                board: 0,
+                t_board: 1234.5 + t,
+                command_seq: Some(i),
+                t_sent,
+            }));
+        }
         let x_ref = 0.25 + 0.2 * (0.5 * t).sin();
         out.push(Message::Controller(Controller {
             seq: i,
@@ -135,6 +155,15 @@ impl SyntheticRun {
                 overruns: i / 100_000,
                 dropped: 0,
                 queue_depth: i % 7,
+                cost: Some(TickCost {
+                    wake_late: Spread { p50_us: 12.0, p99_us: 80.5, max_us: 310.0 },
+                    work: Spread { p50_us: 40.0, p99_us: 95.0, max_us: 150.0 + uniform(self.seed, i, 70) },
+                    stages: std::array::from_fn(|k| Spread {
+                        p50_us: k as f64,
+                        p99_us: 2.0 * k as f64,
+                        max_us: 3.0 * k as f64,
+                    }),
+                }),
             }));
         }
         out

@@ -17,15 +17,15 @@ fn write_run(path: &Path, seconds: f64) -> synthetic::SyntheticRun {
     }
     let s = w.finish().unwrap();
     assert_eq!(s.files, vec![path.to_path_buf()]);
-    assert_eq!(s.dropped, [0; 6]);
+    assert_eq!(s.dropped, [0; Topic::COUNT]);
     run
 }
 
 /// The run's messages by topic.
-type ByTopic = (Vec<Sensors>, Vec<Command>, Vec<Controller>, Vec<Setpoint>, Vec<Event>, Vec<Health>);
+type ByTopic = (Vec<Sensors>, Vec<Command>, Vec<Controller>, Vec<Setpoint>, Vec<Event>, Vec<Health>, Vec<ValveEdge>);
 
 fn split(run: &synthetic::SyntheticRun) -> ByTopic {
-    let (mut s, mut c, mut k, mut p, mut e, mut h) = Default::default();
+    let (mut s, mut c, mut k, mut p, mut e, mut h, mut v) = Default::default();
     for m in run.messages() {
         match m {
             Message::Sensors(x) => Vec::push(&mut s, x),
@@ -34,9 +34,10 @@ fn split(run: &synthetic::SyntheticRun) -> ByTopic {
             Message::Setpoint(x) => Vec::push(&mut p, x),
             Message::Event(x) => Vec::push(&mut e, x),
             Message::Health(x) => Vec::push(&mut h, x),
+            Message::ValveEdge(x) => Vec::push(&mut v, x),
         }
     }
-    (s, c, k, p, e, h)
+    (s, c, k, p, e, h, v)
 }
 
 #[test]
@@ -47,7 +48,7 @@ fn round_trip_60_s_is_exact() {
     assert!(path.exists());
     assert!(!dir.path().join("run.mcap.active").exists());
     let rec = Recording::open(&path).unwrap();
-    let (s, c, k, p, e, h) = split(&run);
+    let (s, c, k, p, e, h, v) = split(&run);
     assert_eq!(s.len(), 60_000);
     assert!(rec.complete);
     assert_eq!(rec.channels(), run.channels);
@@ -58,6 +59,9 @@ fn round_trip_60_s_is_exact() {
     assert_eq!(rec.controllers().unwrap(), k);
     assert_eq!(rec.setpoints(), p);
     assert_eq!(rec.health_messages().unwrap(), h);
+    assert!(h.iter().all(|m| m.cost.is_some()), "the tick costs are written");
+    assert_eq!(rec.valve_edges().unwrap(), v);
+    assert!(v.len() > 1000 && c.iter().all(|m| m.t_sent.is_some()), "edges and send times are written");
     assert_eq!(rec.events, e);
     let counts: BTreeMap<_, _> = rec.topics.iter().map(|t| (t.topic.clone(), t.messages)).collect();
     assert_eq!(counts["/bench/sensors"], 60_000);

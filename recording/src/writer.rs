@@ -19,10 +19,13 @@
 use super::error::{panic_text, RecordingError};
 use super::json::{push_f64, push_str, push_u64};
 use super::messages::{
-    Attachment, Command, Controller, Event, EventKind, Health, Message, RunMetadata, Sensors, Setpoint, MAX_CHANNELS,
-    METADATA_NAME, VALVES,
+    Attachment, Command, Controller, Event, EventKind, Health, Message, RunMetadata, Sensors, Setpoint, ValveEdge,
+    MAX_CHANNELS, METADATA_NAME, VALVES,
 };
-use super::schema::{schema_document, Topic};
+use super::schema::{schema_document, Topic, COST_FIELDS};
+
+/// Index of `t_sent` among the command topic's fields (its fault episodes).
+const T_SENT_FIELD: usize = 12;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::{File, OpenOptions};
 use std::io::BufWriter;
@@ -70,9 +73,9 @@ pub struct WriteSummary {
     pub files: Vec<PathBuf>,
     /// Messages written per topic (index: [`Topic`] order), events emitted by the
     /// writer itself included.
-    pub messages: [u64; 6],
+    pub messages: [u64; Topic::COUNT],
     /// Messages the queue had to refuse (queue full), per topic.
-    pub dropped: [u64; 6],
+    pub dropped: [u64; Topic::COUNT],
     /// Chunks written.
     pub chunks: u64,
     /// CPU time the writer thread used (Linux; `None` elsewhere).
@@ -80,7 +83,7 @@ pub struct WriteSummary {
 }
 
 struct Shared {
-    dropped: [AtomicU64; 6],
+    dropped: [AtomicU64; Topic::COUNT],
     closing: AtomicBool,
     failed: AtomicBool,
     /// The failure was a full disk ([`RecordingError::is_storage_full`]).
@@ -248,12 +251,12 @@ impl RecordingWriter {
                 })
                 .collect(),
             buf: Vec::with_capacity(1024),
-            counts: [0; 6],
+            counts: [0; Topic::COUNT],
             chunks: 0,
             last_t: 0.0,
             faults: HashMap::new(),
             pending: Vec::new(),
-            reported_dropped: [0; 6],
+            reported_dropped: [0; Topic::COUNT],
             last_drop_report: None,
             metadata: metadata.clone(),
             attachments: attachments.to_vec(),
@@ -387,7 +390,7 @@ struct Sink {
     sync: File,
     active: PathBuf,
     final_path: PathBuf,
-    channel_ids: [u16; 6],
+    channel_ids: [u16; Topic::COUNT],
     chunk_open: bool,
     chunk_end_t: f64,
     chunk_opened: Instant,
@@ -403,14 +406,14 @@ struct WriterState {
     channels: Vec<String>,
     sensor_keys: Vec<Vec<u8>>,
     buf: Vec<u8>,
-    counts: [u64; 6],
+    counts: [u64; Topic::COUNT],
     chunks: u64,
     last_t: f64,
     /// Fault episodes in progress: (topic, field index) -> bad samples so far.
     faults: HashMap<(usize, usize), u64>,
     /// Events generated while handling a message, written right after it.
     pending: Vec<Event>,
-    reported_dropped: [u64; 6],
+    reported_dropped: [u64; Topic::COUNT],
     last_drop_report: Option<Instant>,
     metadata: RunMetadata,
     attachments: Vec<Attachment>,
@@ -428,7 +431,6 @@ fn mcap_err(file: &Path) -> impl Fn(mcap::McapError) -> RecordingError + '_ {
 fn field_name(topic: Topic, i: usize, channels: &[String]) -> String {
     match topic {
         Topic::Sensors => channels.get(i).cloned().unwrap_or_default(),
-        Topic::Command => VALVES.get(i).copied().unwrap_or("mode").to_string(),
         _ => super::schema::fields(topic).get(i).map(|s| s.name.to_string()).unwrap_or_else(|| "t".into()),
     }
 }
@@ -458,7 +460,7 @@ impl WriterState {
             })
             .map_err(&e)?;
         }
-        let mut channel_ids = [0u16; 6];
+        let mut channel_ids = [0u16; Topic::COUNT];
         for topic in Topic::ALL {
             let doc = schema_document(topic, &self.channels);
             let sid = w.add_schema(topic.schema_name(), "jsonschema", doc.as_bytes()).map_err(&e)?;
@@ -605,6 +607,7 @@ impl WriterState {
             Message::Setpoint(s) => self.write_setpoint(&s)?,
             Message::Event(e) => self.write_event(&e)?,
             Message::Health(h) => self.write_health(&h)?,
+            Message::ValveEdge(e) => self.write_valve_edge(&e)?,
         }
         self.flush_pending()
     }
@@ -785,6 +788,14 @@ impl WriterState {
             self.int(name, (c.valves[i] != 0) as u64);
         }
         self.text("mode", c.mode.as_str());
+        if let Some(v) = c.t_sent {
+            if v.is_finite() {
+                self.num("t_sent", v);
+                self.clear(Topic::Command, T_SENT_FIELD, Some(c.seq));
+            } else {
+                self.fault(Topic::Command, T_SENT_FIELD, "t_sent", v, Some(c.seq), "field omitted");
+            }
+        }
         self.buf.push(b'}');
         self.emit(Topic::Command, c.seq, c.t)
     }
@@ -889,9 +900,48 @@ impl WriterState {
         self.int("overruns", h.overruns);
         self.int("dropped", h.dropped + logger_dropped);
         self.int("queue_depth", h.queue_depth);
+        if let Some(cost) = &h.cost {
+            let spreads = std::iter::once(&cost.wake_late).chain(std::iter::once(&cost.work)).chain(&cost.stages);
+            // A stage that could not be timed (non-finite) is left out, not faked.
+            for (names, spread) in COST_FIELDS.chunks(3).zip(spreads) {
+                for (name, v) in names.iter().zip(spread.values()) {
+                    if v.is_finite() {
+                        self.num(name, v);
+                    }
+                }
+            }
+        }
         self.buf.push(b'}');
         let n = self.counts[Topic::Health.index()];
         self.emit(Topic::Health, n, h.t)
+    }
+
+    fn write_valve_edge(&mut self, e: &ValveEdge) -> Result<(), RecordingError> {
+        let Some(valve) = VALVES.get(usize::from(e.valve)) else {
+            self.pending.push(
+                Event::new(self.last_t, EventKind::Warning, "invalid_valve_edge")
+                    .with("valve_index", u64::from(e.valve))
+                    .with("action", "message dropped"),
+            );
+            return Ok(());
+        };
+        if !self.required_finite(Topic::ValveEdges, None, &[(3, "t_board", e.t_board)]) {
+            return Ok(());
+        }
+        self.begin(None, e.t);
+        self.text("valve", valve);
+        self.int("state", u64::from(e.state != 0));
+        self.int("board", u64::from(e.board));
+        self.num("t_board", e.t_board);
+        if let Some(seq) = e.command_seq {
+            self.int("command_seq", seq);
+        }
+        if let Some(v) = e.t_sent.filter(|v| v.is_finite()) {
+            self.num("t_sent", v);
+        }
+        self.buf.push(b'}');
+        let n = self.counts[Topic::ValveEdges.index()];
+        self.emit(Topic::ValveEdges, n, e.t)
     }
 
     fn write_event(&mut self, e: &Event) -> Result<(), RecordingError> {
@@ -926,6 +976,7 @@ fn topic_of(m: &Message) -> Topic {
         Message::Setpoint(_) => Topic::Setpoint,
         Message::Event(_) => Topic::Events,
         Message::Health(_) => Topic::Health,
+        Message::ValveEdge(_) => Topic::ValveEdges,
     }
 }
 

@@ -85,7 +85,13 @@ pub fn model_recording(
             values[i] = run.samples[k.saturating_sub(1)].state.f_load;
         }
         w.push_waiting(Sensors::new(seq, t, &values));
-        w.push_waiting(Command { seq, t, valves: s.ctrl.commands.map(u8::from), mode: rec::Mode::Run });
+        w.push_waiting(Command {
+            seq,
+            t,
+            valves: s.ctrl.commands.map(u8::from),
+            mode: rec::Mode::Run,
+            t_sent: Some(t),
+        });
         w.push_waiting(Controller { seq, t, ..(&s.ctrl).into() });
         w.push_waiting(Setpoint {
             seq,

@@ -23,14 +23,37 @@
 #[cfg(feature = "test-support")]
 mod emulated;
 #[cfg(feature = "test-support")]
-pub use emulated::CanSimBackend;
+pub use emulated::{bus_delay, CanSimBackend, BUS_DELAY_MAX};
 
 use booster::protocol::{
-    self, encode_control, BoardState, Command, Config, ConfigRangeError, ControlOp, Message, Status, BOARDS, VALVES,
+    self, encode_control, BoardState, Command, Config, ConfigRangeError, ControlOp, Message, Status, BOARDS,
+    OUTPUTS_PER_BOARD, VALVES,
 };
 use booster::{BusError, CanBus, Frame};
 use config::rigfile::BoosterSpec;
+use recording::ValveEdge;
+use std::collections::VecDeque;
 use std::time::{Duration, Instant};
+use timebase::{ClockFit, Unwrap32};
+
+/// The shortest time a command frame takes on the bus at the protocol's 1 Mbit/s: 76
+/// bits without stuffing (start of frame to end of frame, 4 data bytes). The clock fit
+/// puts the fastest commands at zero delay; this adds their wire time back, so an
+/// aligned edge is when the output switched, not when the fastest frame would have
+/// left (booster/PROTOCOL.md, "Board time").
+pub const MIN_COMMAND_TRANSFER: f64 = 76e-6;
+
+/// Window of the board-clock fits [s of the scan clock] ([`ClockFit::new`]).
+pub const CLOCK_WINDOW: f64 = 0.5;
+
+/// An edge is held until its board has reported this much later board time [s], so
+/// the clock fit maps it from observations on both sides (interpolation, not the
+/// first second's extrapolation).
+pub const EDGE_HOLD: f64 = 1.0;
+
+/// Edges the client holds or has ready at most (a second of every valve switching at
+/// every tick is far beyond any experiment); beyond it the oldest is dropped.
+const EDGE_QUEUE: usize = 4096;
 
 /// Ticks without a status frame from a board before it counts as silent (five status
 /// periods at 1 kHz).
@@ -170,6 +193,28 @@ pub struct BoosterClient<B: CanBus> {
     counter: u8,
     status: [Option<Status>; BOARDS],
     since_status: [u32; BOARDS],
+    /// The last command sent with each counter value: `(tick, t_sent, valve bits)`.
+    sent: [Option<(u64, f64, u16)>; 256],
+    clocks: [BoardClock; BOARDS],
+    held: VecDeque<ValveEdge>,
+    ready: VecDeque<ValveEdge>,
+    edges_dropped: u64,
+}
+
+/// One board's clock as the daemon sees it: its wrapping µs stamps unwrapped, and
+/// their fit onto the scan clock from (t_sent, board receive time) pairs.
+#[derive(Debug, Clone)]
+struct BoardClock {
+    unwrap: Unwrap32,
+    fit: ClockFit,
+    /// The latest board time reported [s].
+    latest: f64,
+}
+
+impl BoardClock {
+    fn new() -> BoardClock {
+        BoardClock { unwrap: Unwrap32::new(), fit: ClockFit::new(CLOCK_WINDOW), latest: f64::NEG_INFINITY }
+    }
 }
 
 impl<B: CanBus> BoosterClient<B> {
@@ -185,6 +230,11 @@ impl<B: CanBus> BoosterClient<B> {
             counter: 0,
             status: [None; BOARDS],
             since_status: [0; BOARDS],
+            sent: [None; 256],
+            clocks: std::array::from_fn(|_| BoardClock::new()),
+            held: VecDeque::with_capacity(EDGE_QUEUE),
+            ready: VecDeque::with_capacity(EDGE_QUEUE),
+            edges_dropped: 0,
         }
     }
 
@@ -201,6 +251,10 @@ impl<B: CanBus> BoosterClient<B> {
         self.stage = Stage::Configuring;
         self.confirmed = [false; BOARDS];
         self.armed = [false; BOARDS];
+        // Armed boards start their command-receipt pairs afresh (a power cycle may have
+        // restarted their clocks).
+        self.clocks = std::array::from_fn(|_| BoardClock::new());
+        self.sent = [None; 256];
         Ok(())
     }
 
@@ -289,11 +343,104 @@ impl<B: CanBus> BoosterClient<B> {
         self.stage == Stage::Running
     }
 
-    /// Send this tick's command frame (counter + 1). Call from the loop thread.
-    pub fn send_command(&mut self, valves: &[bool; VALVES]) -> Result<(), CanError> {
+    /// Send tick `tick`'s command frame (counter + 1). Call from the loop thread.
+    /// `clock` reads the scan clock just before the frame goes to the bus; its reading
+    /// is the command's `t_sent`, which is returned and kept to match the boards'
+    /// reports (CLOCK and EDGE frames carry the counter).
+    pub fn send_command(
+        &mut self,
+        valves: &[bool; VALVES],
+        tick: u64,
+        clock: impl FnOnce() -> f64,
+    ) -> Result<f64, CanError> {
         self.counter = self.counter.wrapping_add(1);
-        self.bus.send(&Command::from_valves(valves, self.counter).encode())?;
-        Ok(())
+        let cmd = Command::from_valves(valves, self.counter);
+        let t_sent = clock();
+        self.bus.send(&cmd.encode())?;
+        self.sent[usize::from(self.counter)] = Some((tick, t_sent, cmd.valves));
+        Ok(t_sent)
+    }
+
+    /// The next output edge, aligned to the scan clock (see [`BoosterClient::poll`]).
+    pub fn next_edge(&mut self) -> Option<ValveEdge> {
+        self.ready.pop_front()
+    }
+
+    /// Aligns every held edge with the fits as they are now (the run ends).
+    pub fn flush_edges(&mut self) {
+        self.release(true);
+    }
+
+    /// Edges lost because the queue was full (never in a sane run).
+    pub fn edges_dropped(&self) -> u64 {
+        self.edges_dropped
+    }
+
+    /// A CLOCK frame: board `b` received the command with `counter` at `received_us`.
+    fn on_clock(&mut self, b: usize, counter: u8, received_us: u32) {
+        let c = &mut self.clocks[b];
+        let t_board = c.unwrap.seconds(received_us);
+        c.latest = c.latest.max(t_board);
+        if let Some((_, t_sent, _)) = self.sent[usize::from(counter)] {
+            c.fit.observe(t_sent, t_board);
+        }
+    }
+
+    /// An EDGE frame: one held edge per output that changed.
+    fn on_edge(&mut self, e: &protocol::Edge) {
+        let b = usize::from(e.board);
+        let c = &mut self.clocks[b];
+        let t_board = c.unwrap.seconds(e.time_us);
+        c.latest = c.latest.max(t_board);
+        let cause = self.sent[usize::from(e.counter)];
+        for o in 0..OUTPUTS_PER_BOARD {
+            let valve = b * OUTPUTS_PER_BOARD + o;
+            if e.changed & (1 << o) == 0 || valve >= VALVES {
+                continue;
+            }
+            let on = e.outputs & (1 << o) != 0;
+            // The command with that counter caused it if it asked for this state.
+            let by = cause.filter(|(_, _, bits)| (bits & (1 << valve) != 0) == on);
+            if self.held.len() == EDGE_QUEUE {
+                self.held.pop_front();
+                self.edges_dropped += 1;
+            }
+            self.held.push_back(ValveEdge {
+                t: f64::NAN,
+                valve: valve as u8,
+                state: u8::from(on),
+                board: e.board,
+                t_board,
+                command_seq: by.map(|(tick, _, _)| tick),
+                t_sent: by.map(|(_, t, _)| t),
+            });
+        }
+    }
+
+    /// Moves the held edges whose board has reported [`EDGE_HOLD`] more board time (or
+    /// all, with `all`) to the ready queue, mapped onto the scan clock. An edge of a
+    /// board whose fit has no observation keeps `t` = its command's `t_sent` when it
+    /// has one (else it is dropped and counted).
+    fn release(&mut self, all: bool) {
+        while let Some(&front) = self.held.front() {
+            let c = &self.clocks[usize::from(front.board)];
+            if !all && c.latest - front.t_board < EDGE_HOLD {
+                break;
+            }
+            self.held.pop_front();
+            let mut e = front;
+            match c.fit.to_local(e.t_board).map(|t| t + MIN_COMMAND_TRANSFER).or(e.t_sent) {
+                Some(t) => {
+                    e.t = t;
+                    if self.ready.len() == EDGE_QUEUE {
+                        self.ready.pop_front();
+                        self.edges_dropped += 1;
+                    }
+                    self.ready.push_back(e);
+                }
+                None => self.edges_dropped += 1,
+            }
+        }
     }
 
     /// Counter of the last command sent.
@@ -308,14 +455,19 @@ impl<B: CanBus> BoosterClient<B> {
             *t = t.saturating_add(1);
         }
         while let Some(f) = self.bus.recv_timeout(Duration::ZERO)? {
-            if let Ok(Message::Status(s)) = protocol::decode(&f) {
-                let b = usize::from(s.board);
-                if b < BOARDS {
-                    self.status[b] = Some(s);
-                    self.since_status[b] = 0;
+            match protocol::decode(&f) {
+                Ok(Message::Status(s)) if usize::from(s.board) < BOARDS => {
+                    self.status[usize::from(s.board)] = Some(s);
+                    self.since_status[usize::from(s.board)] = 0;
                 }
+                Ok(Message::Clock(c)) if usize::from(c.board) < BOARDS => {
+                    self.on_clock(usize::from(c.board), c.counter, c.received_us)
+                }
+                Ok(Message::Edge(e)) if usize::from(e.board) < BOARDS => self.on_edge(&e),
+                _ => {}
             }
         }
+        self.release(false);
         for b in 0..BOARDS {
             if let Some(s) = self.status[b] {
                 if s.state != BoardState::Armed {
@@ -339,7 +491,8 @@ impl<B: CanBus> BoosterClient<B> {
 
     /// Orderly stop: all valves off, then disarm every board (best effort).
     pub fn shutdown(&mut self) -> Result<(), CanError> {
-        let r = self.send_command(&[false; VALVES]);
+        let last = self.sent[usize::from(self.counter)].map_or((0, 0.0), |(k, t, _)| (k, t));
+        let r = self.send_command(&[false; VALVES], last.0, || last.1).map(|_| ());
         for b in 0..BOARDS {
             self.bus.send(&encode_control(b as u8, ControlOp::Disarm))?;
         }
@@ -412,8 +565,8 @@ mod tests {
         let mut v = [false; VALVES];
         v[0] = true;
         v[9] = true;
-        for _ in 0..30 {
-            c.send_command(&v).unwrap();
+        for k in 0..30 {
+            c.send_command(&v, k, || k as f64 * 1e-3).unwrap();
             std::thread::sleep(Duration::from_millis(1));
             c.poll().unwrap();
         }

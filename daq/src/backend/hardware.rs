@@ -29,7 +29,8 @@ use booster::protocol::VALVES;
 use booster::CanBus;
 use config::rigfile::{HardwareMap, RigFile, SensorSpec};
 use std::path::PathBuf;
-use std::time::Duration;
+use std::time::{Duration, Instant};
+use timebase::ClockFit;
 
 /// Scan period of the acquisition [s] (1 kHz, the loop's tick).
 pub const PERIOD: f64 = 1e-3;
@@ -125,6 +126,10 @@ pub struct HardwareBackend<A: AnalogInput = Box<dyn AnalogInput + Send>, B: CanB
     next_index: u64,
     backlog: u32,
     failed: Option<String>,
+    /// Origin of the monotonic readings the scan-clock fit works in.
+    epoch: Instant,
+    /// The scan clock against the monotonic clock (scan arrivals, lower envelope).
+    scan_clock: ClockFit,
 }
 
 impl<A: AnalogInput, B: CanBus> HardwareBackend<A, B> {
@@ -158,6 +163,8 @@ impl<A: AnalogInput, B: CanBus> HardwareBackend<A, B> {
             next_index: 0,
             backlog: 0,
             failed,
+            epoch: Instant::now(),
+            scan_clock: ClockFit::new(super::can::CLOCK_WINDOW),
         }
     }
 
@@ -185,6 +192,9 @@ impl<A: AnalogInput, B: CanBus> Backend for HardwareBackend<A, B> {
             Ok(i) => i,
             Err(m) => return Err(self.fail(format!("DAQ card: {m}"))),
         };
+        // Scan k was acquired at k·period on the scan clock and seen now: the fit's
+        // lower envelope is the card's clock against the monotonic one.
+        self.scan_clock.observe(self.next_index as f64 * PERIOD, self.epoch.elapsed().as_secs_f64());
         self.backlog = info.backlog;
         scan.late = info.backlog > BACKLOG_LIMIT;
         scan.index = self.next_index;
@@ -194,14 +204,27 @@ impl<A: AnalogInput, B: CanBus> Backend for HardwareBackend<A, B> {
         Ok(())
     }
 
-    fn write_command(&mut self, cmd: &[bool; VALVES]) -> Result<(), BackendError> {
+    fn write_command(&mut self, cmd: &[bool; VALVES], at: f64) -> Result<f64, BackendError> {
         if let Some(m) = &self.failed {
             return Err(BackendError::Failed(m.clone()));
         }
-        if let Err(e) = self.boosters.send_command(cmd).and_then(|()| self.boosters.poll()) {
-            return Err(self.fail(e.to_string()));
+        // The frame's send time on the scan clock: the monotonic clock mapped through
+        // the fit of the scans' arrivals (the loop's own reading before any scan).
+        let (epoch, fit) = (self.epoch, &self.scan_clock);
+        let tick = self.next_index.saturating_sub(1);
+        let clock = || fit.to_local(epoch.elapsed().as_secs_f64()).unwrap_or(at);
+        match self.boosters.send_command(cmd, tick, clock).and_then(|t| self.boosters.poll().map(|()| t)) {
+            Ok(t_sent) => Ok(t_sent),
+            Err(e) => Err(self.fail(e.to_string())),
         }
-        Ok(())
+    }
+
+    fn next_edge(&mut self) -> Option<recording::ValveEdge> {
+        self.boosters.next_edge()
+    }
+
+    fn flush_edges(&mut self) {
+        self.boosters.flush_edges();
     }
 
     fn health(&self) -> Health {
@@ -377,7 +400,7 @@ mod tests {
         for k in 0..3u64 {
             b.read_scan(&mut scan).unwrap();
             assert_eq!(scan.index, k);
-            b.write_command(&cmd).unwrap();
+            b.write_command(&cmd, 0.0).unwrap();
             std::thread::sleep(Duration::from_millis(2));
         }
         cal.apply(&scan.raw, &mut si);
@@ -412,7 +435,7 @@ mod tests {
         // The emulator thread reports the fault in its own time: up to a second.
         let deadline = std::time::Instant::now() + Duration::from_secs(1);
         while std::time::Instant::now() < deadline {
-            if let Err(e) = b.write_command(&cmd) {
+            if let Err(e) = b.write_command(&cmd, 0.0) {
                 err = Some(e);
                 break;
             }

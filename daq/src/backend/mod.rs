@@ -7,8 +7,9 @@
 //! [`calibration`] turns them into SI values, or into a fault (wire break).
 //!
 //! Tick order: `read_scan` returns sample `k` (time `k`·1 ms; the first call returns
-//! sample 0); a command written after it acts from that time on, so it shapes sample
-//! `k + 1`. Nothing above this interface knows whether the bench is real: a
+//! sample 0); a command written after it acts from the time it was sent (`t_sent`,
+//! which `write_command` returns: `k`·1 ms plus the tick's lateness and work), so it
+//! shapes sample `k + 1` — or a later one, when the tick was late. Nothing above this interface knows whether the bench is real: a
 //! simulated backend applies its fault injections internally and shows only raw values.
 
 pub mod analog;
@@ -103,8 +104,22 @@ pub trait Backend {
     /// Acquire the next scan into `scan` (reusing its buffer): `scan.index` is set
     /// and `scan.raw` resized to the channel count.
     fn read_scan(&mut self, scan: &mut Scan) -> Result<(), BackendError>;
-    /// Drive the valves (`deha.Command` order, `true` = energised) from now on.
-    fn write_command(&mut self, cmd: &[bool; 11]) -> Result<(), BackendError>;
+    /// Drive the valves (`deha.Command` order, `true` = energised). `at` is the loop's
+    /// reading of the time base as it hands the command over [s] (since the start at
+    /// `--speed realtime`, the tick's own time at `--speed max`). Returns `t_sent`:
+    /// when the command actually left for the valves, on the scans' time base. A
+    /// backend with a clock of its own measures it (the hardware: the CAN frame's send
+    /// time on the scan clock); the virtual rig applies the command to the plant then,
+    /// so a late tick acts late, as on the bench.
+    fn write_command(&mut self, cmd: &[bool; 11], at: f64) -> Result<f64, BackendError>;
+    /// The next valve edge a booster board reported (when the output really changed,
+    /// on the scans' time base), if any; the loop records them as they come.
+    fn next_edge(&mut self) -> Option<recording::ValveEdge> {
+        None
+    }
+    /// Release the edges held back until the board clock's fit covered them (the run
+    /// ends); [`Backend::next_edge`] then returns them.
+    fn flush_edges(&mut self) {}
     /// Current health.
     fn health(&self) -> Health;
 }

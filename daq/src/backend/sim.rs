@@ -27,10 +27,15 @@ use model::Channel;
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal, Uniform};
+use std::collections::VecDeque;
 use std::f64::consts::TAU;
 
 /// Sample period of the simulated acquisition [s].
 pub const PERIOD: f64 = 1e-3;
+
+/// Commands that can be on their way at once (a loop more than this many ticks behind
+/// has tripped on overruns long before); beyond it the oldest acts at once.
+const IN_FLIGHT: usize = 1024;
 
 /// A fault injected into the virtual rig (safety tests).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -208,6 +213,13 @@ pub struct SimBackend {
     next_index: u64,
     commanded: [bool; 11],
     applied: [bool; 11],
+    /// Commands sent but not yet acting: `(t_sent, valves)`, oldest first; each acts
+    /// when the plant's time reaches its `t_sent` (a late tick acts late).
+    in_flight: VecDeque<(f64, [bool; 11])>,
+    /// The latest `t_sent` so far: commands leave in order.
+    last_sent: f64,
+    /// Test hook: ticks whose command leaves late, `(tick, delay [s])`, sorted.
+    late_ticks: Vec<(u64, f64)>,
     faults: Vec<Fault>,
     failed: Option<String>,
     /// Some sensor has a first-order response: the model is then advanced one solver
@@ -285,6 +297,9 @@ impl SimBackend {
             next_index: 0,
             commanded: [false; 11],
             applied: [false; 11],
+            in_flight: VecDeque::with_capacity(IN_FLIGHT),
+            last_sent: 0.0,
+            late_ticks: Vec::new(),
             faults: Vec::new(),
             failed: None,
             lagged,
@@ -344,6 +359,16 @@ impl SimBackend {
             self.faults.push(fault);
         }
         self.apply_command();
+    }
+
+    /// Late ticks (the late-tick fault test's hook): the command of tick `k` leaves
+    /// `delay` [s] after the loop handed it over, as when the loop thread is
+    /// descheduled between computing a command and sending it; the commands of the
+    /// ticks after it cannot overtake it. Replaces earlier delays.
+    #[cfg(any(test, feature = "test-support"))]
+    pub fn delay_ticks(&mut self, delays: &[(u64, f64)]) {
+        self.late_ticks = delays.iter().copied().filter(|(_, d)| d.is_finite() && *d > 0.0).collect();
+        self.late_ticks.sort_by_key(|(k, _)| *k);
     }
 
     /// Remove every injected fault.
@@ -486,6 +511,35 @@ impl SimBackend {
         }
     }
 
+    /// The valves from now on (the fault hooks applied).
+    fn command_now(&mut self, cmd: &[bool; 11]) {
+        self.commanded = *cmd;
+        if self.effective_command() != self.applied {
+            self.apply_command();
+        }
+    }
+
+    /// The test hook's delay of tick `k`'s command [s] (0 for most ticks).
+    fn late_by(&self, k: u64) -> f64 {
+        match self.late_ticks.binary_search_by_key(&k, |(tick, _)| *tick) {
+            Ok(i) => self.late_ticks[i].1,
+            Err(_) => 0.0,
+        }
+    }
+
+    /// Advances to `t`, each command in flight acting from its `t_sent` on.
+    fn advance_commanded(&mut self, t: f64) -> Result<(), model::solver::SolverError> {
+        while let Some(&(t_sent, cmd)) = self.in_flight.front() {
+            if t_sent > t {
+                break;
+            }
+            self.advance(t_sent)?;
+            self.in_flight.pop_front();
+            self.command_now(&cmd);
+        }
+        self.advance(t)
+    }
+
     fn wire_broken(&self, channel: usize) -> bool {
         self.faults.contains(&Fault::WireBreak(channel))
     }
@@ -530,7 +584,7 @@ impl Backend for SimBackend {
         let k = self.next_index;
         let t = k as f64 * PERIOD;
         if k > 0 {
-            if let Err(e) = self.advance(t) {
+            if let Err(e) = self.advance_commanded(t) {
                 let message = e.to_string();
                 self.failed = Some(message.clone());
                 return Err(BackendError::Simulation { t, message });
@@ -549,15 +603,30 @@ impl Backend for SimBackend {
         Ok(())
     }
 
-    fn write_command(&mut self, cmd: &[bool; 11]) -> Result<(), BackendError> {
+    fn write_command(&mut self, cmd: &[bool; 11], at: f64) -> Result<f64, BackendError> {
         if let Some(m) = &self.failed {
             return Err(BackendError::Failed(m.clone()));
         }
-        self.commanded = *cmd;
-        if self.effective_command() != self.applied {
-            self.apply_command();
+        // Sent no earlier than the scan it answers, and after the previous command.
+        let tick = self.next_index.saturating_sub(1);
+        let now = self.now();
+        let t_sent = (at + self.late_by(tick)).max(now).max(self.last_sent);
+        self.last_sent = t_sent;
+        if self.in_flight.back().map_or(self.commanded, |(_, c)| *c) == *cmd {
+            // Nothing changes: the plant's integration is not split for it either.
+            return Ok(t_sent);
         }
-        Ok(())
+        if t_sent <= now && self.in_flight.is_empty() {
+            self.command_now(cmd);
+        } else {
+            if self.in_flight.len() == IN_FLIGHT {
+                if let Some((_, oldest)) = self.in_flight.pop_front() {
+                    self.command_now(&oldest);
+                }
+            }
+            self.in_flight.push_back((t_sent, *cmd));
+        }
+        Ok(t_sent)
     }
 
     fn health(&self) -> Health {
@@ -752,13 +821,71 @@ mod tests {
         let ix = b.capabilities().channel("x").unwrap();
         let x_of = |s: &Scan| cal.channels[ix].to_si(s.raw[ix]).unwrap();
         let first = run(&mut b, 5);
-        b.write_command(&forward).unwrap();
+        b.write_command(&forward, 0.0).unwrap();
         let last = run(&mut b, 300);
         let x0 = first.iter().map(x_of).sum::<f64>() / 5.0;
         let x1 = last[290..].iter().map(x_of).sum::<f64>() / 10.0;
         assert!(x1 > x0 + 0.005, "x from {x0} to {x1}");
         assert!(b.truth_state().x > 0.055);
         assert_eq!(b.health(), Health::Ok);
+    }
+
+    /// The opening of V_PA after an open command in tick 5, sent `late` [s] after the
+    /// tick, per scan.
+    fn opening_after_late_command(late: f64, hook: bool) -> Vec<f64> {
+        let vr = twin();
+        let mut b = SimBackend::new(vr, 1, 0.1, 0.0).unwrap();
+        if hook {
+            b.delay_ticks(&[(5, late)]);
+        }
+        let mut open = [false; 11];
+        open[Valve::PA.index()] = true;
+        let mut scan = Scan::default();
+        let mut out = Vec::new();
+        for k in 0..60u64 {
+            b.read_scan(&mut scan).unwrap();
+            out.push(b.valve_opening(Valve::PA));
+            let t = k as f64 * PERIOD;
+            let cmd = if k >= 5 { open } else { [false; 11] };
+            let at = if k == 5 && !hook { t + late } else { t };
+            let sent = b.write_command(&cmd, at).unwrap();
+            let want = if k == 5 {
+                t + late
+            } else if k > 5 {
+                (t).max(0.005 + late)
+            } else {
+                t
+            };
+            assert!((sent - want).abs() < 1e-12, "tick {k}: t_sent {sent}, expected {want}");
+        }
+        out
+    }
+
+    #[test]
+    fn a_late_command_acts_when_it_was_sent_not_at_its_tick() {
+        let on_time = opening_after_late_command(0.0, false);
+        assert!(on_time[40] > 0.99, "the valve opened: {on_time:?}");
+        // Sent 3 ms late (the loop's own reading, or the test hook): the same opening,
+        // three scans later; the later ticks' commands do not overtake it.
+        for hook in [false, true] {
+            let late = opening_after_late_command(3e-3, hook);
+            for k in 0..57 {
+                assert!(
+                    (late[k + 3] - on_time[k]).abs() < 1e-9,
+                    "hook {hook}, scan {k}: {} vs {}",
+                    late[k + 3],
+                    on_time[k]
+                );
+            }
+        }
+        // 2.5 ms late: the opening lies between the 2 ms and the 3 ms shifts.
+        let (two, three, half) = (
+            opening_after_late_command(2e-3, true),
+            opening_after_late_command(3e-3, true),
+            opening_after_late_command(2.5e-3, true),
+        );
+        assert!((0..60).all(|k| half[k] <= two[k] + 1e-12 && half[k] >= three[k] - 1e-12));
+        assert!((0..60).any(|k| half[k] < two[k] - 1e-3 && half[k] > three[k] + 1e-3), "strictly between");
     }
 
     #[test]
@@ -788,7 +915,7 @@ mod tests {
         b.inject(Fault::StuckValve(Valve::RB, true));
         let mut all = [true; 11];
         all[Valve::RB.index()] = false;
-        b.write_command(&all).unwrap();
+        b.write_command(&all, 0.0).unwrap();
         run(&mut b, 60);
         assert_eq!(b.valve_opening(Valve::PA), 0.0);
         assert!(b.valve_opening(Valve::RB) > 0.99);
@@ -805,7 +932,7 @@ mod tests {
         let forward = full_forward(vr);
         let mut b = SimBackend::new(vr, 9, 0.1, 0.0).unwrap();
         b.inject(Fault::BlockedLine);
-        b.write_command(&forward).unwrap();
+        b.write_command(&forward, 0.0).unwrap();
         let scans = run(&mut b, 250);
         let cal = calibration();
         let ip = b.capabilities().channel("p_S").unwrap();

@@ -43,6 +43,19 @@ pub struct Output {
     pub events: Vec<rec::Event>,
     /// The sequence is complete: the loop ends the run after this tick.
     pub done: bool,
+    /// Time this tick spent in the controller ([`Output::time_controller`]), which the
+    /// loop reports as its own stage; reset by the loop every tick.
+    pub controller_time: std::time::Duration,
+}
+
+impl Output {
+    /// Runs the controller step `f`, adding its time to [`Output::controller_time`].
+    pub fn time_controller<T>(&mut self, f: impl FnOnce() -> T) -> T {
+        let start = std::time::Instant::now();
+        let r = f();
+        self.controller_time += start.elapsed();
+        r
+    }
 }
 
 /// One experiment as the loop drives it.

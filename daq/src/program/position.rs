@@ -51,7 +51,7 @@ impl Program for PositionProgram {
         let x_ref = self.reference.value(t);
         let f_load = self.load.value(t);
         let x = self.x.read(values);
-        let c = self.controller.step(t, x_ref, x);
+        let c = out.time_controller(|| self.controller.step(t, x_ref, x));
         self.final_error = x_ref - x;
         out.commands = c.commands;
         out.apparatus.load = f_load;

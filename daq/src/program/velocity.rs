@@ -133,7 +133,7 @@ impl Program for VelocityOpenLoopProgram {
         match self.step {
             Step::Return { entry, settled_since } => {
                 let target = self.start_of(entry);
-                let c = self.controller.step(t, target, x);
+                let c = out.time_controller(|| self.controller.step(t, target, x));
                 out.commands = c.commands;
                 out.controller = Some((&c).into());
                 out.setpoint = rec::Setpoint { x_ref: Some(target), f_l_set: Some(0.0), ..Default::default() };
@@ -181,7 +181,7 @@ impl VelocityOpenLoopProgram {
     /// Velocity-set entry `i` held open loop this tick: its valve commands, and the
     /// controller and setpoint records that say so (`u1` = the velocity asked of it).
     fn hold_entry(&mut self, t: f64, i: usize, x: f64, u1: f64, out: &mut Output) {
-        out.commands = self.controller.step_index(t, i);
+        out.commands = out.time_controller(|| self.controller.step_index(t, i));
         let e = &self.set.entries[i];
         out.controller = Some(rec::Controller {
             seq: 0,

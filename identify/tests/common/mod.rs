@@ -162,7 +162,7 @@ impl Trace {
             let mut row = row;
             transform(i, &mut row);
             push(&mut w, Sensors::new(i as u64, t, &row).into());
-            push(&mut w, Command { seq: i as u64, t, valves: self.commands[i], mode: Mode::Run }.into());
+            push(&mut w, Command { seq: i as u64, t, valves: self.commands[i], mode: Mode::Run, t_sent: None }.into());
             push(&mut w, Setpoint { seq: i as u64, t, ..self.setpoints[i] }.into());
             while ev < self.events.len() && self.events[ev].0 == i {
                 push(&mut w, self.events[ev].1.clone().into());

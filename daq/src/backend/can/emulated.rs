@@ -17,6 +17,8 @@ pub struct CanSimBackend {
     client: BoosterClient<CanSocket>,
     board_side: CanSocket,
     emulator: Emulator,
+    /// The boards' time (true time, not their clocks) [s], and as the emulator takes it.
+    now_s: f64,
     now: Duration,
     out: Vec<Frame>,
     applied: [bool; VALVES],
@@ -24,6 +26,26 @@ pub struct CanSimBackend {
     index: u64,
     sending: bool,
     failed: Option<String>,
+    /// The latest command's send time [s]: commands leave in order.
+    last_sent: f64,
+}
+
+/// The longest a command frame takes from `t_sent` to the boards on the emulated bus
+/// [s]: its wire time at 1 Mbit/s with the most stuff bits (76 + 19 bits), after
+/// waiting for a status frame already on the wire (135 bits).
+pub const BUS_DELAY_MAX: f64 = (76.0 + 19.0 + 135.0) * 1e-6;
+
+/// The emulated bus's delay for the command of tick `k` [s]: the frame's wire time
+/// with 0–19 stuff bits, and in one tick of five a wait of 0–135 bits behind a frame
+/// already on the wire; deterministic (a hash of `k`), so runs repeat.
+pub fn bus_delay(k: u64) -> f64 {
+    let mut z = k.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    let stuffing = (z % 20) as f64;
+    let wait = if (z >> 8) % 5 == 0 { ((z >> 16) % 136) as f64 } else { 0.0 };
+    (super::MIN_COMMAND_TRANSFER * 1e6 + stuffing + wait) * 1e-6
 }
 
 impl CanSimBackend {
@@ -46,6 +68,7 @@ impl CanSimBackend {
             client: BoosterClient::new(daemon, settings),
             board_side,
             emulator,
+            now_s: 0.0,
             now: Duration::ZERO,
             out: Vec::with_capacity(16),
             applied: [false; VALVES],
@@ -53,6 +76,7 @@ impl CanSimBackend {
             index: 0,
             sending: true,
             failed: None,
+            last_sent: 0.0,
         };
         if let Err(e) = b.handshake() {
             b.failed = Some(e.to_string());
@@ -72,9 +96,12 @@ impl CanSimBackend {
         Err(self.client.no_answer(Duration::ZERO))
     }
 
-    /// Deliver pending frames to the emulator, let its time pass, send its answers,
-    /// and drive the virtual rig's valves with its coil outputs.
-    fn pump(&mut self) -> Result<bool, CanError> {
+    /// Deliver pending frames to the emulator at `now` [s] (the boards' true time,
+    /// never going back), let its time pass and send its answers; true if the coil
+    /// outputs changed ([`CanSimBackend::drive_plant`] passes them on).
+    fn pump_at(&mut self, now: f64) -> Result<bool, CanError> {
+        self.now_s = self.now_s.max(now);
+        self.now = self.now.max(Duration::from_secs_f64(self.now_s.max(0.0)));
         while let Some(f) = self.board_side.recv_timeout(Duration::ZERO)? {
             self.emulator.handle_frame(&f, self.now, &mut self.out);
         }
@@ -89,6 +116,18 @@ impl CanSimBackend {
         }
         self.applied = v;
         Ok(changed)
+    }
+
+    fn pump(&mut self) -> Result<bool, CanError> {
+        self.pump_at(self.now_s)
+    }
+
+    /// The coils switched at the emulator's `now`: the plant sees it then.
+    fn drive_plant(&mut self, changed: bool) -> Result<(), BackendError> {
+        if changed {
+            self.sim.write_command(&self.applied, self.now_s)?;
+        }
+        Ok(())
     }
 
     /// The emulated boards (fault injection, inspection).
@@ -141,24 +180,35 @@ impl Backend for CanSimBackend {
         }
         self.sim.read_scan(scan)?;
         self.index = scan.index;
-        self.now = Duration::from_secs_f64(scan.index as f64 * self.sim.capabilities().period);
         // The boards' time passes even when no command arrives (watchdog, phases).
-        if self.pump().map_err(|e| self.fail(&e))? {
-            self.sim.write_command(&self.applied)?;
-        }
-        Ok(())
+        let t = scan.index as f64 * self.sim.capabilities().period;
+        let changed = self.pump_at(t).map_err(|e| self.fail(&e))?;
+        self.drive_plant(changed)
     }
 
-    fn write_command(&mut self, cmd: &[bool; VALVES]) -> Result<(), BackendError> {
+    fn write_command(&mut self, cmd: &[bool; VALVES], at: f64) -> Result<f64, BackendError> {
         if let Some(m) = &self.failed {
             return Err(BackendError::Failed(m.clone()));
         }
+        let scan_t = self.index as f64 * self.sim.capabilities().period;
+        let t_sent = at.max(scan_t).max(self.last_sent);
+        self.last_sent = t_sent;
         if self.sending {
-            self.client.send_command(cmd).map_err(|e| self.fail(&e))?;
+            self.client.send_command(cmd, self.index, || t_sent).map_err(|e| self.fail(&e))?;
         }
-        self.pump().map_err(|e| self.fail(&e))?;
-        self.sim.write_command(&self.applied)?;
-        self.client.poll().map_err(|e| self.fail(&e))
+        // The frame reaches the boards after its time on the bus.
+        let changed = self.pump_at(t_sent + bus_delay(self.index)).map_err(|e| self.fail(&e))?;
+        self.drive_plant(changed)?;
+        self.client.poll().map_err(|e| self.fail(&e))?;
+        Ok(t_sent)
+    }
+
+    fn next_edge(&mut self) -> Option<recording::ValveEdge> {
+        self.client.next_edge()
+    }
+
+    fn flush_edges(&mut self) {
+        self.client.flush_edges();
     }
 
     fn health(&self) -> Health {
