@@ -218,6 +218,17 @@ fn handle(req: &Value, state: &Arc<Mutex<State>>, rig: &Path, signalled: &Arc<At
                 v["out"] = json!(a.out.display().to_string());
                 v["ticks"] = json!(a.control.ticks.load(Ordering::Relaxed));
                 v["planned"] = json!(a.control.planned.load(Ordering::Relaxed));
+                if let Some(h) = a.control.health.read() {
+                    v["health"] = json!({
+                        "t": h.t,
+                        "period_p50_us": h.period_p50_us,
+                        "period_p99_us": h.period_p99_us,
+                        "period_max_us": h.period_max_us,
+                        "overruns": h.overruns,
+                        "dropped": h.dropped,
+                        "cost": h.cost.as_ref().map(daq::tick_cost::to_json),
+                    });
+                }
             }
             if let Some(l) = &s.last {
                 v["last"] = l.clone();
@@ -295,6 +306,7 @@ fn start(req: &Value, state: &Arc<Mutex<State>>, rig: &Path, signalled: &Arc<Ato
                     "period_p99_us": summary.report.period_p99_us,
                     "period_max_us": summary.report.period_max_us,
                     "overruns": summary.report.overruns,
+                    "cost": daq::tick_cost::to_json(&summary.report.cost),
                     "error": summary.recording_error,
                 })
             }

@@ -107,6 +107,80 @@ pub struct RunControl {
     pub ticks: AtomicU64,
     /// Ticks planned (progress display).
     pub planned: AtomicU64,
+    /// The last second's `/bench/health`, for `daq status`.
+    pub health: LatestHealth,
+}
+
+/// Values of the last `/bench/health`: t, period p50/p99/max, overruns, dropped, then
+/// the [`recording::COST_FIELDS`].
+const HEALTH_VALUES: usize = 6 + rec::COST_FIELDS.len();
+
+/// The last second's health, handed from the loop to a watcher without a lock: a
+/// sequence lock (the loop, the only writer, makes the version odd while it stores the
+/// values and even when done; a reader retries while the version is odd or changed), so
+/// the loop never waits and a reader never sees half a second's numbers.
+#[derive(Debug)]
+pub struct LatestHealth {
+    version: AtomicU64,
+    values: [AtomicU64; HEALTH_VALUES],
+}
+
+impl Default for LatestHealth {
+    fn default() -> LatestHealth {
+        LatestHealth { version: AtomicU64::new(0), values: std::array::from_fn(|_| AtomicU64::new(0)) }
+    }
+}
+
+impl LatestHealth {
+    /// Publish `h` (the loop thread, once per second; wait-free).
+    pub fn publish(&self, h: &rec::Health) {
+        let v = self.version.load(Ordering::Relaxed);
+        self.version.store(v + 1, Ordering::Relaxed);
+        std::sync::atomic::fence(Ordering::Release);
+        let cost = h.cost.unwrap_or_default();
+        let spreads = [cost.wake_late, cost.work].into_iter().chain(cost.stages);
+        let head = [h.t, h.period_p50_us, h.period_p99_us, h.period_max_us, h.overruns as f64, h.dropped as f64];
+        let all = head.into_iter().chain(spreads.flat_map(|s| s.values()));
+        for (slot, x) in self.values.iter().zip(all) {
+            slot.store(x.to_bits(), Ordering::Relaxed);
+        }
+        self.version.store(v + 2, Ordering::Release);
+    }
+
+    /// The last published health (`None` before the first second of a run).
+    pub fn read(&self) -> Option<rec::Health> {
+        loop {
+            let v0 = self.version.load(Ordering::Acquire);
+            if v0 == 0 {
+                return None;
+            }
+            if v0 % 2 == 1 {
+                std::hint::spin_loop();
+                continue;
+            }
+            let x: [f64; HEALTH_VALUES] =
+                std::array::from_fn(|i| f64::from_bits(self.values[i].load(Ordering::Relaxed)));
+            std::sync::atomic::fence(Ordering::Acquire);
+            if self.version.load(Ordering::Relaxed) != v0 {
+                continue;
+            }
+            let spread = |k: usize| rec::Spread { p50_us: x[6 + 3 * k], p99_us: x[7 + 3 * k], max_us: x[8 + 3 * k] };
+            return Some(rec::Health {
+                t: x[0],
+                period_p50_us: x[1],
+                period_p99_us: x[2],
+                period_max_us: x[3],
+                overruns: x[4] as u64,
+                dropped: x[5] as u64,
+                queue_depth: 0,
+                cost: Some(rec::TickCost {
+                    wake_late: spread(0),
+                    work: spread(1),
+                    stages: std::array::from_fn(|s| spread(2 + s)),
+                }),
+            });
+        }
+    }
 }
 
 impl RunControl {
@@ -502,6 +576,7 @@ pub fn run<B: Plant + ?Sized>(
                 queue_depth: lp.writer.queue_depth() as u64,
                 cost: Some(meter.close_second()),
             };
+            control.health.publish(&health);
             push(lp.writer, speed, health);
             second_overruns = 0;
         }
@@ -537,6 +612,35 @@ pub fn run<B: Plant + ?Sized>(
         final_error: program.final_error(),
         phases,
         cost: meter.run(),
+    }
+}
+
+#[cfg(test)]
+mod health_tests {
+    use super::*;
+
+    #[test]
+    fn the_latest_health_reads_back_as_published() {
+        let h = LatestHealth::default();
+        assert!(h.read().is_none(), "nothing before the first second");
+        let mut cost = rec::TickCost::default();
+        cost.stages[3] = rec::Spread { p50_us: 1.5, p99_us: 4.25, max_us: 9.0 };
+        cost.wake_late.max_us = 310.0;
+        let m = rec::Health {
+            t: 2.999,
+            period_p50_us: 1000.0,
+            period_p99_us: 1040.0,
+            period_max_us: 2100.0,
+            overruns: 3,
+            dropped: 0,
+            queue_depth: 0,
+            cost: Some(cost),
+        };
+        h.publish(&m);
+        assert_eq!(h.read(), Some(m));
+        let later = rec::Health { t: 3.999, ..m };
+        h.publish(&later);
+        assert_eq!(h.read().unwrap().t, 3.999);
     }
 }
 

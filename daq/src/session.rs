@@ -159,6 +159,9 @@ impl std::fmt::Display for Summary {
         if let Some(e) = r.final_error {
             write!(f, ", final |x - x_ref| {:.2} mm", e.abs() * 1e3)?;
         }
+        if r.samples > 0 {
+            write!(f, "; {}", crate::tick_cost::summary_line(&r.cost))?;
+        }
         if let Some(tr) = r.trips.first() {
             write!(f, "; trip at t = {:.3} s: {}", tr.t, tr.detail)?;
         }

@@ -171,6 +171,34 @@ impl CostMeter {
     }
 }
 
+/// `{"p50_us":…, "p99_us":…, "max_us":…}`.
+fn spread_json(s: &Spread) -> serde_json::Value {
+    serde_json::json!({"p50_us": s.p50_us, "p99_us": s.p99_us, "max_us": s.max_us})
+}
+
+/// The cost as JSON (`daq status`, the serve daemon's last run): `wake_late`, `work`
+/// and `stages` by name, each with p50/p99/max in µs.
+pub fn to_json(c: &TickCost) -> serde_json::Value {
+    let stages: serde_json::Map<String, serde_json::Value> =
+        STAGES.iter().zip(&c.stages).map(|(n, s)| (n.to_string(), spread_json(s))).collect();
+    serde_json::json!({"wake_late": spread_json(&c.wake_late), "work": spread_json(&c.work), "stages": stages})
+}
+
+/// One line for the run summary: the tick's work, the wake-up lateness, and each
+/// stage's p99 (`tick work p50/p99/max 38/91/310 µs (p99: read 20, …); woke late p99 12 µs`).
+pub fn summary_line(c: &TickCost) -> String {
+    let by_stage: Vec<String> = STAGES.iter().zip(&c.stages).map(|(n, s)| format!("{n} {:.0}", s.p99_us)).collect();
+    format!(
+        "tick work p50/p99/max {:.0}/{:.0}/{:.0} µs (p99: {} µs); woke late p99 {:.0} µs, max {:.0} µs",
+        c.work.p50_us,
+        c.work.p99_us,
+        c.work.max_us,
+        by_stage.join(", "),
+        c.wake_late.p99_us,
+        c.wake_late.max_us
+    )
+}
+
 fn cost_of(s: &[Spread; SERIES]) -> TickCost {
     TickCost { wake_late: s[0], work: s[1], stages: std::array::from_fn(|i| s[2 + i]) }
 }
@@ -178,6 +206,18 @@ fn cost_of(s: &[Spread; SERIES]) -> TickCost {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn json_and_summary_name_every_stage() {
+        let mut c = TickCost::default();
+        c.stages[6].p99_us = 12.5;
+        c.work.p99_us = 91.0;
+        let j = to_json(&c);
+        assert_eq!(j["stages"]["record"]["p99_us"], 12.5);
+        assert_eq!(j["stages"].as_object().unwrap().len(), 7);
+        let line = summary_line(&c);
+        assert!(line.contains("tick work p50/p99/max 0/91/0 µs") && line.contains("record 12"), "{line}");
+    }
 
     #[test]
     fn buckets_are_monotonic_and_within_a_64th() {

@@ -791,8 +791,8 @@ impl Merger {
             }
         }
         self.events.extend(u.events);
-        for i in 0..6 {
-            self.counts[i] += u.counts[i];
+        for (total, n) in self.counts.iter_mut().zip(u.counts) {
+            *total += n;
         }
         for (k, v) in u.other {
             *self.other.entry(k).or_insert(0) += v;

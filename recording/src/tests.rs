@@ -637,8 +637,9 @@ fn dataframes_and_export() {
     for (fmt, ext) in [(ExportFormat::Csv, "csv"), (ExportFormat::Parquet, "parquet")] {
         let out = dir.path().join(ext);
         let files = export(&rec, fmt, &out).unwrap();
-        assert_eq!(files.len(), 6);
+        assert_eq!(files.len(), 7);
         assert!(out.join(format!("sensors.{ext}")).exists());
+        assert!(out.join(format!("valve_edges.{ext}")).exists());
     }
     let csv = std::fs::read_to_string(dir.path().join("csv/command.csv")).unwrap();
     assert!(csv.lines().next().unwrap().starts_with("seq,t,V_PA,V_RA"));

@@ -47,6 +47,15 @@ fn python_reads_everything_the_writer_writes() {
             t.name()
         );
     }
+    // The schemas list the fields this project added.
+    let props = |topic: &str| -> Vec<String> { serde_json::from_value(report["properties"][topic].clone()).unwrap() };
+    assert!(props("/bench/command").contains(&"t_sent".to_string()), "{:?}", props("/bench/command"));
+    let health = props("/bench/health");
+    for f in recording::COST_FIELDS {
+        assert!(health.iter().any(|h| h == f), "deha.Health lists {f}: {health:?}");
+    }
+    assert_eq!(props("/bench/valve_edges"), ["t", "valve", "state", "board", "t_board", "command_seq", "t_sent"]);
+    assert!(rust_counts["/bench/valve_edges"] > 100);
     let md: BTreeMap<String, String> = serde_json::from_value(report["metadata"]["run"].clone()).unwrap();
     assert_eq!(md, run.metadata.to_map());
     for a in &run.attachments {

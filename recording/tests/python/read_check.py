@@ -9,6 +9,7 @@ Usage:
                                 counting messages until the reader stops at the cut
 
 Output: {"topics": {topic: count}, "schemas": {topic: [name, encoding, message_encoding]},
+         "properties": {topic: [the schema's property names, in order]},
          "metadata": {name: {key: value}}, "attachments": {name: [media_type, text]},
          "problems": [...], "error": null | "ExceptionType: message",
          "has_summary": bool}
@@ -26,6 +27,7 @@ SCHEMAS = {
     "/bench/sensors": "deha.Sensors", "/bench/command": "deha.Command",
     "/bench/controller": "deha.Controller", "/bench/setpoint": "deha.Setpoint",
     "/bench/events": "deha.Event", "/bench/health": "deha.Health",
+    "/bench/valve_edges": "deha.ValveEdge",
 }
 
 
@@ -47,8 +49,8 @@ def ns_from_rfc3339(s):
 def main():
     path = sys.argv[1]
     partial = "--partial" in sys.argv[2:]
-    out = {"topics": {}, "schemas": {}, "metadata": {}, "attachments": {}, "problems": [], "error": None,
-           "has_summary": False}
+    out = {"topics": {}, "schemas": {}, "properties": {}, "metadata": {}, "attachments": {}, "problems": [],
+           "error": None, "has_summary": False}
     problems = out["problems"]
 
     if not partial:
@@ -82,6 +84,8 @@ def main():
                     doc = json.loads(schema.data)
                     if not isinstance(doc, dict):
                         problems.append(f"{topic}: schema is not a JSON object")
+                    else:
+                        out["properties"][topic] = list(doc.get("properties", {}).keys())
                 if topic in SCHEMAS and (schema is None or schema.name != SCHEMAS[topic]):
                     problems.append(f"{topic}: schema name {schema.name if schema else None}")
             msg = json.loads(message.data)
