@@ -10,17 +10,22 @@
 //!    closed = cylinder locked, pump valves open = pumps to tank), a `trip` event names
 //!    the cause, and the run ends after at most [`AFTER_TRIP`] in mode `"safe"`,
 //! 4. the experiment [`Program`] (controller or sequence) decides commands, apparatus
-//!    settings and phase events,
+//!    settings and phase events; its controller step is timed as a stage of its own,
 //! 5. the interlock: commands that would open V_Pj and V_Rj of one chamber together
 //!    trip the bench instead of reaching the valves,
-//! 6. [`Backend::write_command`],
-//! 7. `Sensors`, `Command`, `Controller`, `Setpoint` to the recording writer
-//!    (`Health` once per second with the loop timing; events `run_start`, `run_end`,
-//!    `phase_*`, `trip`).
+//! 6. [`Backend::write_command`], which says when the command really left (`t_sent`),
+//! 7. `Sensors`, `Command` (with `t_sent`), `Controller`, `Setpoint` to the recording
+//!    writer, then the valve edges the boards reported (`Health` once per second with
+//!    the loop timing and the cost of each stage ([`crate::tick_cost`]); events
+//!    `run_start`, `run_end`, `phase_*`, `trip`).
 //!
-//! Nothing is allocated per tick except events: buffers are sized before the loop.
-//! [`Speed::Realtime`] paces against absolute deadlines (start + k·period) and counts
-//! overruns; a late tick is late, never skipped (the time base is the tick count). A
+//! Nothing is allocated or freed per tick except events (`daq/tests/no_alloc.rs`): the
+//! buffers are sized before the loop, the messages go through the writer's wait-free
+//! ring, the health to watchers through [`LatestHealth`]; the only system calls are the
+//! backend's own I/O and the pacing sleep.
+//! [`Speed::Realtime`] paces against absolute deadlines (start + k·period,
+//! [`Pacer`]) and counts overruns; a late tick is late, never skipped (the time base
+//! is the tick count). A
 //! scan the backend marks late (`Scan::late`: the hardware scan clock ran ahead of the
 //! loop) is an overrun at any speed.
 //! [`Speed::Max`] runs as fast as the backend allows (it waits for the logger

@@ -112,7 +112,7 @@ impl SyntheticRun {
             mode: if i < 10 { Mode::Idle } else { Mode::Run },
             t_sent,
         }));
-        if i % 50 == 0 && i > 0 {
+        if i.is_multiple_of(50) && i > 0 {
             // An edge report of V_PA at every phase change, 0.1 ms after its tick.
             out.push(Message::ValveEdge(ValveEdge {
                 t: t + 1e-4,

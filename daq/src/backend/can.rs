@@ -12,7 +12,15 @@
 //!   state;
 //! - status monitoring ([`BoosterClient::poll`]): a board that reports itself not armed
 //!   (watchdog tripped, configuration lost), a coil fault, or that stays silent for
-//!   [`SILENT_TICKS`] ticks is an error, which the loop reports as a trip.
+//!   [`SILENT_TICKS`] ticks is an error, which the loop reports as a trip;
+//! - edge times: each command's `t_sent` is kept by its counter; a board's CLOCK frames
+//!   (board time at which command N arrived) give (t_sent, board time) pairs that
+//!   `timebase::ClockFit` turns into the board clock's offset and drift, and its EDGE
+//!   frames (board time of an output change) are mapped through that fit onto the scan
+//!   clock, plus the command frame's shortest wire time ([`MIN_COMMAND_TRANSFER`]), and
+//!   handed out by [`BoosterClient::next_edge`] once the fit covers them
+//!   ([`EDGE_HOLD`]). A measured solenoid delay then excludes bus and scheduling
+//!   delays.
 //!
 //! `CanSimBackend` (feature `test-support`: daq's integration tests) routes the sim
 //! backend's valve commands through that path: daemon → real `can_frame` datagrams

@@ -333,6 +333,58 @@ mod tests {
         }
     }
 
+    /// A card whose scan clock starts at the first read: scan k arrives k ms later.
+    struct PacedAdc {
+        row: Vec<f64>,
+        start: Option<std::time::Instant>,
+        k: u32,
+    }
+
+    impl AnalogInput for PacedAdc {
+        fn read_volts(&mut self, volts: &mut [f64]) -> Result<ScanInfo, String> {
+            let start = *self.start.get_or_insert_with(std::time::Instant::now);
+            let due = start + Duration::from_millis(u64::from(self.k));
+            if let Some(wait) = due.checked_duration_since(std::time::Instant::now()) {
+                std::thread::sleep(wait);
+            }
+            volts.copy_from_slice(&self.row);
+            self.k += 1;
+            Ok(ScanInfo { backlog: 0 })
+        }
+    }
+
+    #[test]
+    fn t_sent_is_the_frames_send_time_on_the_scan_clock() {
+        let rf = ufsc();
+        let hw = rf.hardware.clone().unwrap();
+        let bus = MemBus::new();
+        let _emu = EmulatorThread::spawn(bus.endpoint(), Emulator::bench()).unwrap();
+        let settings = wall_clock_settings(&rf.boosters.unwrap());
+        let adc = PacedAdc { row: volts_of(&rf, |_| 3.0), start: None, k: 0 };
+        let mut b =
+            HardwareBackend::with_start_timeout(&hw, adc, BoosterClient::new(bus.endpoint(), settings), START_PATIENCE);
+        let mut scan = Scan::default();
+        let mut last = f64::NEG_INFINITY;
+        for k in 0..200u64 {
+            b.read_scan(&mut scan).unwrap();
+            if k == 150 {
+                // The loop is descheduled for 3 ms between its scan and its command.
+                std::thread::sleep(Duration::from_millis(3));
+            }
+            // `at` (the loop's own guess) is ignored: the backend has a clock of its own.
+            let t_sent = b.write_command(&[false; VALVES], -1.0).unwrap();
+            let scan_t = k as f64 * PERIOD;
+            // Scans arrive at or after their scan-clock time, so the fit's origin is at
+            // most the fastest arrival late: no command is sent before its scan.
+            assert!(t_sent >= scan_t - 1e-4, "tick {k}: t_sent {t_sent} before its scan {scan_t}");
+            assert!(t_sent >= last, "in order");
+            last = t_sent;
+            if k == 150 {
+                assert!(t_sent >= scan_t + 2.9e-3, "the late command says so: t_sent {t_sent}, scan {scan_t}");
+            }
+        }
+    }
+
     /// The calibration `daq run` gives the hardware scan.
     fn scan_calibration(rf: &RigFile, hw: &HardwareMap) -> ScanCalibration {
         let names: Vec<String> = hw.channels.iter().map(|c| c.name.clone()).collect();

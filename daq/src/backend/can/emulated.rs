@@ -44,7 +44,7 @@ pub fn bus_delay(k: u64) -> f64 {
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^= z >> 31;
     let stuffing = (z % 20) as f64;
-    let wait = if (z >> 8) % 5 == 0 { ((z >> 16) % 136) as f64 } else { 0.0 };
+    let wait = if (z >> 8).is_multiple_of(5) { ((z >> 16) % 136) as f64 } else { 0.0 };
     (super::MIN_COMMAND_TRANSFER * 1e6 + stuffing + wait) * 1e-6
 }
 
