@@ -185,6 +185,7 @@ fn truncation_at_arbitrary_bytes_never_panics() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("run.mcap");
     write_run(&path, 2.0);
+    let total: u64 = Recording::open(&path).unwrap().topics.iter().map(|t| t.messages).sum();
     let len = std::fs::metadata(&path).unwrap().len();
     let data = std::fs::read(&path).unwrap();
     let p = dir.path().join("cut.mcap");
@@ -195,7 +196,7 @@ fn truncation_at_arbitrary_bytes_never_panics() {
         match Recording::open_partial(&p) {
             Ok(r) => {
                 let n = r.topics.iter().map(|t| t.messages).sum::<u64>();
-                assert!(n <= 2000 * 4 + 10);
+                assert!(n <= total, "{n} messages from a file of {total}");
                 last = last.max(n);
             }
             Err(

@@ -103,20 +103,7 @@ fn typescript_reads_everything_the_writer_writes() {
     let Some(node) = node("typescript_reads_everything_the_writer_writes") else { return };
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("rust.mcap");
-    let run = synthetic::run(8.0, START, 5);
-    let mut w = RecordingWriter::create(&path, &run.metadata, &run.attachments, &run.channels).unwrap();
-    // A sensor fault, so the reader also sees the events the writer adds itself.
-    for m in run.messages() {
-        let m = match m {
-            Message::Sensors(mut s) if (100..110).contains(&s.seq) => {
-                s.values[0] = f64::NAN;
-                Message::Sensors(s)
-            }
-            m => m,
-        };
-        assert!(w.push_waiting(m));
-    }
-    let summary = w.finish().unwrap();
+    let (run, summary) = common::write_synthetic_with_fault(&path, START);
     assert_eq!(summary.dropped, [0; Topic::COUNT]);
     let rec = Recording::open(&path).unwrap();
 

@@ -16,20 +16,7 @@ fn python_reads_everything_the_writer_writes() {
     let Some(py) = common::python("python_reads_everything_the_writer_writes") else { return };
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("rust.mcap");
-    let run = synthetic::run(8.0, START, 5);
-    let mut w = RecordingWriter::create(&path, &run.metadata, &run.attachments, &run.channels).unwrap();
-    // A sensor fault, so Python also sees the events the writer adds itself.
-    for m in run.messages() {
-        let m = match m {
-            Message::Sensors(mut s) if (100..110).contains(&s.seq) => {
-                s.values[0] = f64::NAN;
-                Message::Sensors(s)
-            }
-            m => m,
-        };
-        assert!(w.push_waiting(m));
-    }
-    w.finish().unwrap();
+    let (run, _) = common::write_synthetic_with_fault(&path, START);
     let rec = Recording::open(&path).unwrap();
 
     let (ok, report, stderr) = common::run(&py, "read_check.py", &[path.as_os_str()]);

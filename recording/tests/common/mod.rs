@@ -47,3 +47,27 @@ pub fn topic_counts(report: &serde_json::Value) -> std::collections::BTreeMap<St
         .map(|o| o.iter().map(|(k, v)| (k.clone(), v.as_u64().unwrap_or(0))).collect())
         .unwrap_or_default()
 }
+
+/// Writes the 8 s synthetic run (seed 5) to `path` with a sensor fault at samples
+/// 100–109, so readers also see the events the writer adds itself; returns the run and
+/// the writer's summary.
+pub fn write_synthetic_with_fault(
+    path: &Path,
+    start: u64,
+) -> (recording::synthetic::SyntheticRun, recording::WriteSummary) {
+    use recording::{synthetic, Message, RecordingWriter};
+    let run = synthetic::run(8.0, start, 5);
+    let mut w = RecordingWriter::create(path, &run.metadata, &run.attachments, &run.channels).unwrap();
+    for m in run.messages() {
+        let m = match m {
+            Message::Sensors(mut s) if (100..110).contains(&s.seq) => {
+                s.values[0] = f64::NAN;
+                Message::Sensors(s)
+            }
+            m => m,
+        };
+        assert!(w.push_waiting(m));
+    }
+    let summary = w.finish().unwrap();
+    (run, summary)
+}
