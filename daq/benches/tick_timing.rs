@@ -137,6 +137,9 @@ fn run(args: &Args) -> Result<(), String> {
     let rig = root.join("rigs/ufsc-deha.toml");
     let dir = tempfile::Builder::new().prefix("daq-tick-timing-").tempdir().map_err(|e| format!("temp dir: {e}"))?;
     let experiment = match (&args.experiment, args.seconds) {
+        // `cargo bench` runs in daq/: a relative path that is not there is taken from
+        // the repository root, where the README's commands run.
+        (Some(p), _) if p.is_relative() && !p.exists() => root.join(p),
         (Some(p), _) => p.clone(),
         (None, Some(s)) => {
             let p = dir.path().join("hold.toml");
