@@ -22,21 +22,18 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, OnceLock};
 
-/// One truth: its virtual-rig file and the friction map suited to its breakaway force.
+/// One truth: its virtual-rig file.
 struct Truth {
     name: &'static str,
     virtual_rig: &'static str,
-    friction_map: &'static str,
 }
 
 const TRUTHS: [Truth; 2] = [
-    Truth { name: "ufsc", virtual_rig: "rigs/virtual/ufsc-deha.toml", friction_map: "experiments/friction-map.toml" },
-    Truth {
-        name: "rebuilt",
-        virtual_rig: "rigs/virtual/rebuilt-deha.toml",
-        friction_map: "experiments/friction-map-rebuilt.toml",
-    },
+    Truth { name: "ufsc", virtual_rig: "rigs/virtual/ufsc-deha.toml" },
+    Truth { name: "rebuilt", virtual_rig: "rigs/virtual/rebuilt-deha.toml" },
 ];
+/// The one friction map for every bench: it searches the breakaway force itself.
+const FRICTION_MAP: &str = "experiments/friction-map.toml";
 const SEEDS: [u64; 2] = [1, 2];
 
 impl Truth {
@@ -104,8 +101,11 @@ fn each_truth_and_seed(experiment: impl Fn(&Truth) -> &'static str, check: impl 
 
 #[test]
 fn friction_for_two_truths_and_two_seeds() {
+    // The same experiment file on both truths (breakaway 799/763 N and 640/600 N): the
+    // breakaway search finds each bench's static force within 2 %, both the daemon's
+    // (from the rod's motion) and the tool's (peak of the measured F_h on the ramp).
     each_truth_and_seed(
-        |truth| truth.friction_map,
+        |_| FRICTION_MAP,
         |truth, t, seed, data| {
             let r = identify::friction::identify(data, &Default::default()).unwrap();
             for w in &r.warnings {
@@ -115,6 +115,9 @@ fn friction_for_two_truths_and_two_seeds() {
             for (dir, set) in [("positive", t.friction.positive), ("negative", t.friction.negative)] {
                 let p = &j[dir];
                 let name = |k: &str| format!("{} seed {seed} {dir} {k}", truth.name);
+                let b = &j["breakaway"][dir];
+                within(&name("breakaway (daq)"), &b["F_daq"], set.f_s, 0.02);
+                within(&name("breakaway (F_h peak)"), &b["F"], set.f_s, 0.02);
                 within(&name("F_S"), &p["F_S"], set.f_s, 0.03);
                 within(&name("F_C"), &p["F_C"], set.f_c, 0.03);
                 within(&name("sigma2"), &p["sigma2"], set.sigma2, 0.05);
@@ -254,7 +257,7 @@ fn friction_standard_errors_are_honest_over_seeds_of_the_daemons_recordings() {
     let seeds: Vec<u64> = (10..22).collect();
     let (mut est, mut se): (Vec<[f64; 8]>, Vec<[f64; 8]>) = (Vec::new(), Vec::new());
     for &seed in &seeds {
-        let f = record_into(truth, truth.friction_map, seed, dir.path());
+        let f = record_into(truth, FRICTION_MAP, seed, dir.path());
         let r = identify::friction::identify(&dataset(&f), &Default::default()).unwrap();
         let (a, b) = (r.positive.unwrap(), r.negative.unwrap());
         est.push([a.f_s, a.f_c, a.v_s, a.sigma2, b.f_s, b.f_c, b.v_s, b.sigma2]);

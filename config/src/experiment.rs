@@ -150,8 +150,8 @@ pub struct VelocityOpenLoopExperiment {
 pub struct FrictionMapExperiment {
     /// Pressure on A and C [Pa] (`p_AC`).
     pub p_ac: f64,
-    /// Driving forces |F_h| [N] (`drive`), each used forward and backward.
-    pub drive: Vec<f64>,
+    /// How the driving forces are chosen.
+    pub forces: DriveForces,
     /// Longest window [s] (`hold`, default 2 s).
     pub hold: f64,
     /// Travel window [m] (`travel`, default 20–180 mm).
@@ -160,6 +160,48 @@ pub struct FrictionMapExperiment {
     pub return_drive: f64,
     /// Supply restriction [m³/(s·Pa^0.5)] (`supply_k`, default 2e-7).
     pub supply_k: f64,
+}
+
+/// The driving forces of a friction map: a fixed list, or placed above the
+/// breakaway force a search finds in each direction.
+#[derive(Debug, Clone, PartialEq)]
+pub enum DriveForces {
+    /// Driving forces |F_h| [N] (`drive`), each used forward and backward.
+    Fixed(Vec<f64>),
+    /// Breakaway search, then forces relative to the breakaway force found.
+    Breakaway(BreakawaySearch),
+}
+
+/// The breakaway search of a friction map and the windows placed above it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BreakawaySearch {
+    /// Rate of the force ramp [N/s] (`breakaway_ramp`).
+    pub ramp: f64,
+    /// Force the ramp starts from [N] (`breakaway_from`, default 0 N).
+    pub from: f64,
+    /// Displacement from the position at the start of the ramp that counts as
+    /// breakaway [m] (`breakaway_motion`, default 1 mm; the program raises it to six
+    /// times the position noise it measures before the ramp).
+    pub motion: f64,
+    /// The map stops adding windows in a direction once a window's velocity reaches
+    /// this [m/s] (`max_velocity`, default 0.13 m/s).
+    pub max_velocity: f64,
+    /// Largest driving force [N] (`max_drive`; default: what p_AC can give, p_BD = 0).
+    pub max_drive: Option<f64>,
+}
+
+impl BreakawaySearch {
+    /// Window forces above the breakaway force F_b, as F_b·(1 + e): dense in the
+    /// Stribeck region, then geometric (×1.5) into the Coulomb and viscous range.
+    pub const EXCESS: [f64; 11] = [0.005, 0.01, 0.02, 0.035, 0.06, 0.1, 0.16, 0.25, 0.4, 0.65, 1.0];
+
+    /// Relative excess e of window `k` (0-based) over the breakaway force.
+    pub fn excess(k: usize) -> f64 {
+        match Self::EXCESS.get(k) {
+            Some(&e) => e,
+            None => Self::EXCESS[Self::EXCESS.len() - 1] * 1.5_f64.powi((k + 1 - Self::EXCESS.len()) as i32),
+        }
+    }
 }
 
 /// Valve flow coefficient (`kind = "flow-coefficient"`).
@@ -283,7 +325,21 @@ fn keys_of(kind: &str) -> &'static [&'static str] {
             "controller",
         ],
         "velocity-open-loop" => &["kind", "name", "indices", "hold", "travel", "rest", "tank_pressure", "controller"],
-        "friction-map" => &["kind", "name", "p_AC", "drive", "hold", "travel", "return_drive", "supply_k"],
+        "friction-map" => &[
+            "kind",
+            "name",
+            "p_AC",
+            "drive",
+            "breakaway_ramp",
+            "breakaway_from",
+            "breakaway_motion",
+            "max_velocity",
+            "max_drive",
+            "hold",
+            "travel",
+            "return_drive",
+            "supply_k",
+        ],
         "flow-coefficient" => &["kind", "name", "valves", "directions", "flows", "hold", "rest"],
         "valve-timing" => {
             &["kind", "name", "valves", "flow", "bypass_pressure", "cycles", "on_time", "off_time", "settle"]
@@ -425,12 +481,39 @@ fn sequence(root: &Section<'_>, kind: &str) -> Result<ExperimentKind, FileError>
             controller: controller(root)?,
         }),
         "friction-map" => {
-            let drive = root
-                .quantities_opt("drive", Kind::Force, Rule::Positive)?
-                .ok_or_else(|| root.missing("drive", "a list of driving forces, e.g. [\"150 N\", \"300 N\"]"))?;
+            let search = ["breakaway_ramp", "breakaway_from", "breakaway_motion", "max_velocity", "max_drive"];
+            let forces = match (root.has("drive"), root.has("breakaway_ramp")) {
+                (true, true) => {
+                    return Err(root.non_physical(
+                        "breakaway_ramp",
+                        "either drive (fixed forces) or breakaway_ramp (search the breakaway force), not both",
+                    ))
+                }
+                (true, false) => {
+                    if let Some(k) = search.iter().find(|k| root.has(k)) {
+                        return Err(root.non_physical(k, "only with breakaway_ramp (a drive list fixes the forces)"));
+                    }
+                    DriveForces::Fixed(
+                        root.quantities_opt("drive", Kind::Force, Rule::Positive)?.unwrap_or_default(),
+                    )
+                }
+                (false, true) => DriveForces::Breakaway(BreakawaySearch {
+                    ramp: root.quantity("breakaway_ramp", Kind::ForceRate, Rule::Positive)?,
+                    from: root.quantity_opt("breakaway_from", Kind::Force, Rule::NonNegative)?.unwrap_or(0.0),
+                    motion: positive_or(root, "breakaway_motion", Kind::Length, 1e-3)?,
+                    max_velocity: positive_or(root, "max_velocity", Kind::Velocity, 0.13)?,
+                    max_drive: root.quantity_opt("max_drive", Kind::Force, Rule::Positive)?,
+                }),
+                (false, false) => {
+                    return Err(root.missing(
+                        "breakaway_ramp",
+                        "a force rate to search the breakaway force, e.g. \"100 N/s\" (or drive = a list of driving forces, e.g. [\"150 N\", \"300 N\"])",
+                    ))
+                }
+            };
             ExperimentKind::FrictionMap(FrictionMapExperiment {
                 p_ac: root.quantity("p_AC", Kind::Pressure, Rule::Any)?,
-                drive,
+                forces,
                 hold: positive_or(root, "hold", Kind::Time, 2.0)?,
                 travel: travel(root)?,
                 return_drive: positive_or(root, "return_drive", Kind::Force, 800.0)?,
@@ -566,7 +649,7 @@ mod tests {
     #[test]
     fn identification_kinds_parse_with_defaults_and_name_bad_keys() {
         let e = parse("kind = \"friction-map\"\nname = \"f\"\n", Path::new("f.toml")).unwrap_err();
-        assert!(e.to_string().starts_with("f.toml:1: key drive: missing"), "{e}");
+        assert!(e.to_string().starts_with("f.toml:1: key breakaway_ramp: missing"), "{e}");
         let ok = parse(
             "kind = \"pump-leakage\"\nname = \"p\"\npumps = [2]\npressures = [\"10 bar\", 2e6]\n",
             Path::new("p.toml"),
@@ -589,6 +672,34 @@ mod tests {
             parse("kind = \"valve-timing\"\nname = \"v\"\nvalves = [\"V_PA\"]\ncycles = 2.5\n", Path::new("v.toml"))
                 .unwrap_err();
         assert!(e.to_string().contains("v.toml:4: key cycles"), "{e}");
+    }
+
+    #[test]
+    fn friction_map_searches_the_breakaway_or_takes_a_fixed_list() {
+        let e = load(&dir().join("experiments/friction-map.toml")).unwrap();
+        let ExperimentKind::FrictionMap(f) = e.kind else { panic!("kind") };
+        let DriveForces::Breakaway(b) = &f.forces else { panic!("the archived map searches the breakaway") };
+        assert_eq!((b.ramp, b.from, b.motion, b.max_velocity, b.max_drive), (50.0, 0.0, 1e-3, 0.13, None));
+        let base = "kind = \"friction-map\"\nname = \"f\"\np_AC = \"20 bar\"\n";
+        let ok = parse(&format!("{base}breakaway_ramp = \"0.1 kN/s\"\n"), Path::new("f.toml")).unwrap();
+        let ExperimentKind::FrictionMap(f) = ok.kind else { panic!("kind") };
+        let DriveForces::Breakaway(b) = &f.forces else { panic!("search") };
+        assert_eq!((b.ramp, b.from, b.motion, b.max_velocity), (100.0, 0.0, 1e-3, 0.13), "defaults");
+        let old = parse(&format!("{base}drive = [\"805 N\", \"1 kN\"]\n"), Path::new("f.toml")).unwrap();
+        let ExperimentKind::FrictionMap(f) = old.kind else { panic!("kind") };
+        assert_eq!(f.forces, DriveForces::Fixed(vec![805.0, 1000.0]));
+        let both = format!("{base}drive = [\"805 N\"]\nbreakaway_ramp = \"100 N/s\"\n");
+        let e = parse(&both, Path::new("f.toml")).unwrap_err();
+        assert!(e.to_string().contains("key breakaway_ramp"), "{e}");
+        let e = parse(&format!("{base}drive = [\"805 N\"]\nmax_velocity = \"0.1 m/s\"\n"), Path::new("f.toml"))
+            .unwrap_err();
+        assert!(e.to_string().contains("f.toml:5: key max_velocity"), "{e}");
+        let e = parse(&format!("{base}breakaway_ramp = \"100 N\"\n"), Path::new("f.toml")).unwrap_err();
+        assert!(e.to_string().contains("f.toml:4: key breakaway_ramp"), "{e}");
+        assert!(e.to_string().contains("force rate"), "{e}");
+        let excess: Vec<f64> = (0..13).map(BreakawaySearch::excess).collect();
+        assert_eq!(&excess[..11], &BreakawaySearch::EXCESS);
+        assert!((excess[11] - 1.5).abs() < 1e-12 && (excess[12] - 2.25).abs() < 1e-12, "{excess:?}");
     }
 
     #[test]

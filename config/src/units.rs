@@ -205,6 +205,8 @@ pub enum Kind {
     Current,
     /// Electric resistance [Ω], written `ohm` (shunt resistors of current inputs).
     Resistance,
+    /// Rate of change of a force [N/s] (force ramps).
+    ForceRate,
 }
 
 /// Native angle unit of a kind whose dimension contains an angle.
@@ -216,7 +218,7 @@ enum AngleUnit {
 
 impl Kind {
     /// Every kind, in the order [`Dim::describe`] searches.
-    pub const ALL: [Kind; 22] = [
+    pub const ALL: [Kind; 23] = [
         Kind::Dimensionless,
         Kind::Pressure,
         Kind::Length,
@@ -239,6 +241,7 @@ impl Kind {
         Kind::Voltage,
         Kind::Current,
         Kind::Resistance,
+        Kind::ForceRate,
     ];
 
     /// The dimension a value of this kind must have.
@@ -266,6 +269,7 @@ impl Kind {
             Kind::Voltage => Dim::new(2, 1, -3, -1, 0),
             Kind::Current => Dim::new(0, 0, 0, 1, 0),
             Kind::Resistance => Dim::new(2, 1, -3, -2, 0),
+            Kind::ForceRate => Dim::new(1, 1, -3, 0, 0),
         }
     }
 
@@ -301,6 +305,7 @@ impl Kind {
             Kind::Voltage => "a voltage",
             Kind::Current => "a current",
             Kind::Resistance => "a resistance",
+            Kind::ForceRate => "a force rate",
         }
     }
 
@@ -329,6 +334,7 @@ impl Kind {
             Kind::Voltage => "\"24 V\"",
             Kind::Current => "\"20 mA\"",
             Kind::Resistance => "\"250 ohm\"",
+            Kind::ForceRate => "\"100 N/s\"",
         }
     }
 
@@ -357,6 +363,7 @@ impl Kind {
             Kind::Voltage => "V",
             Kind::Current => "A",
             Kind::Resistance => "ohm",
+            Kind::ForceRate => "N/s",
         }
     }
 

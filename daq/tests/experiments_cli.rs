@@ -144,7 +144,54 @@ travel = ["40 mm", "160 mm"]
         assert!((p_bd - s.data["p_BD"].as_f64().unwrap()).abs() < 1.0);
         speeds.push(v.abs());
     }
-    assert!(speeds[2] > speeds[0] && speeds[3] > speeds[1], "more force, faster: {speeds:?}");
+    // First both forward windows, then both backward ones.
+    assert_eq!(w.iter().map(|(s, _)| s.data["direction"].as_str().unwrap()).collect::<Vec<_>>(), ["+", "+", "-", "-"]);
+    assert!(speeds[1] > speeds[0] && speeds[3] > speeds[2], "more force, faster: {speeds:?}");
+}
+
+#[test]
+fn friction_map_searches_the_breakaway_then_places_its_windows_above_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let exp = r#"
+kind = "friction-map"
+name = "friction-search"
+p_AC = "20 bar"
+breakaway_ramp = "200 N/s"
+breakaway_from = "500 N"
+max_velocity = "0.03 m/s"
+hold = "0.6 s"
+travel = ["40 mm", "160 mm"]
+return_drive = "2000 N"
+"#;
+    let (out, _) = run(dir.path(), "fs", exp);
+    let rec = check_common(&out, false);
+    let phases = rec.phases();
+    let searches: Vec<_> = phases.iter().filter(|p| p.experiment() == Some("friction-breakaway")).collect();
+    assert_eq!(searches.len(), 2, "one breakaway search per direction");
+    let mut found = Vec::new();
+    for s in &searches {
+        let end = rec
+            .events
+            .iter()
+            .find(|e| e.kind == recording::EventKind::PhaseEnd && e.name == s.name && Some(e.t) == s.t_end)
+            .unwrap();
+        let f_b = end.data["F_breakaway"].as_f64().expect("the search found the breakaway");
+        // The documented UFSC bench breaks away at about 800 N forward, 760 N backward.
+        assert!((700.0..900.0).contains(&f_b), "{}: F_breakaway {f_b}", s.data["direction"]);
+        found.push((s.data["direction"].as_str().unwrap().to_string(), s.t_start, f_b));
+    }
+    assert_eq!((found[0].0.as_str(), found[1].0.as_str()), ("+", "-"));
+    let w: Vec<_> = phases.iter().filter(|p| p.experiment() == Some("friction")).collect();
+    assert!(w.len() >= 4, "windows placed above the breakaway force: {}", w.len());
+    for s in &w {
+        let d = s.data["direction"].as_str().unwrap();
+        let (_, t_search, f_b) = found.iter().find(|f| f.0 == d).unwrap();
+        assert!(s.t_start > *t_search, "a direction's search comes before its windows");
+        // |F_h| of the window from its p_BD: just above the breakaway force or more.
+        let a = (15.44e-4 + 7.07e-4, 11.02e-4 + 13.44e-4);
+        let f = (20e5 * a.0 - s.data["p_BD"].as_f64().unwrap() * a.1).abs();
+        assert!(f >= 1.004 * f_b, "window {d} at {f} N, breakaway {f_b} N");
+    }
 }
 
 #[test]

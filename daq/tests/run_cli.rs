@@ -112,7 +112,7 @@ fn incomplete_or_unknown_kind_and_hardware_backend_are_exit_2() {
     let exp = dir.path().join("fm.toml");
     std::fs::write(&exp, "kind = \"friction-map\"\nname = \"fm\"\n").unwrap();
     let out = dir.path().join("x.mcap");
-    run(&exp, &out).assert().code(2).stderr(contains("fm.toml:1: key drive: missing"));
+    run(&exp, &out).assert().code(2).stderr(contains("fm.toml:1: key breakaway_ramp: missing"));
     let odd = dir.path().join("odd.toml");
     std::fs::write(&odd, "kind = \"wobble\"\nname = \"w\"\n").unwrap();
     run(&odd, &out).assert().code(2).stderr(contains("unknown experiment kind \"wobble\""));

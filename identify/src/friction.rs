@@ -10,6 +10,12 @@
 //! measured). σ0 is not identifiable from a static map and comes from the rig (or
 //! `--sigma0`); σ1 from the critical-damping rule σ1 = 2√(σ0·m) − σ2 (rig mass)
 //! unless given.
+//!
+//! A recording whose friction map searched the breakaway force (`friction-breakaway`
+//! phases, one force ramp per direction) also gets the breakaway force per
+//! direction: the peak of the measured `F_h` over the ramp (50 ms moving average),
+//! next to the `F_breakaway` the daemon found from the motion of the rod. Recordings
+//! without such phases are identified as before.
 
 use crate::error::{IdentifyError, Result};
 use crate::fit::{fit, FitResult, Transform};
@@ -121,9 +127,24 @@ impl DirectionFit {
     }
 }
 
+/// The breakaway force of one direction, from a `friction-breakaway` phase.
+#[derive(Debug, Clone)]
+pub struct Breakaway {
+    /// Direction from the phase data.
+    pub direction: Direction,
+    /// Peak of the measured |F_h| over the ramp, 50 ms moving average [N].
+    pub f_measured: Option<f64>,
+    /// `F_breakaway` of the phase's `phase_end` (what the daemon found) [N].
+    pub f_daq: Option<f64>,
+    /// The phase [s].
+    pub t: (f64, Option<f64>),
+}
+
 /// The result of `identify friction`.
 #[derive(Debug, Clone)]
 pub struct Report {
+    /// Breakaway searches of the recording (none in a fixed-force map).
+    pub breakaways: Vec<Breakaway>,
     /// Positive-direction fit, if there were enough windows.
     pub positive: Option<DirectionFit>,
     /// Negative-direction fit.
@@ -138,6 +159,57 @@ pub struct Report {
 fn curve(th: &[f64], v: f64) -> f64 {
     let alpha = th.get(4).copied().unwrap_or(2.0);
     th[1] + (th[0] - th[1]) * (-(v / th[2]).powf(alpha)).exp() + th[3] * v
+}
+
+/// Samples of the moving average of the breakaway peak (50 ms at 1 kHz).
+const PEAK_AVERAGE: usize = 50;
+
+/// The breakaway searches of the recording (`friction-breakaway` phases).
+pub fn breakaways(ds: &Dataset, warnings: &mut Vec<String>) -> Result<Vec<Breakaway>> {
+    let a = ds.rig.rig.cylinder.areas;
+    let mut out = Vec::new();
+    for ph in ds.rec.phases().iter().filter(|p| p.experiment() == Some("friction-breakaway")) {
+        let direction = match ph.str("direction") {
+            Some("+") => Direction::Positive,
+            Some("-") => Direction::Negative,
+            other => {
+                warnings.push(format!(
+                    "breakaway search {}: data.direction is {other:?}, expected \"+\" or \"-\"; skipped",
+                    label(ph)
+                ));
+                continue;
+            }
+        };
+        let f_daq = ds
+            .rec
+            .events
+            .iter()
+            .find(|e| e.kind == recording::EventKind::PhaseEnd && e.name == ph.name && Some(e.t) == ph.t_end)
+            .and_then(|e| e.data.get("F_breakaway"))
+            .and_then(Value::as_f64);
+        let w = window(
+            &ds.rec.sensors,
+            ph,
+            &[Channel::ChamberA, Channel::ChamberB, Channel::ChamberC, Channel::ChamberD].map(Channel::name),
+        )?;
+        let fh: Vec<f64> = (0..w.t.len())
+            .map(|i| {
+                direction.sign()
+                    * (a[0] * w.cols[0][i] - a[1] * w.cols[1][i] + a[2] * w.cols[2][i] - a[3] * w.cols[3][i])
+            })
+            .collect();
+        let f_measured = (fh.len() >= PEAK_AVERAGE).then(|| {
+            fh.windows(PEAK_AVERAGE).map(|s| s.iter().sum::<f64>() / PEAK_AVERAGE as f64).fold(f64::MIN, f64::max)
+        });
+        if f_daq.is_none() {
+            warnings.push(format!(
+                "breakaway search {}: the daemon found no breakaway (no F_breakaway at its end)",
+                label(ph)
+            ));
+        }
+        out.push(Breakaway { direction, f_measured, f_daq, t: (ph.t_start, ph.t_end) });
+    }
+    Ok(out)
 }
 
 /// Reduces every friction window of the recording to a point. Rejected windows
@@ -361,6 +433,7 @@ fn fit_direction(
 /// Runs the whole identification: points, fit per direction, warnings.
 pub fn identify(ds: &Dataset, opts: &Options) -> Result<Report> {
     let mut warnings = Vec::new();
+    let breakaways = breakaways(ds, &mut warnings)?;
     let mut pts = points(ds, &mut warnings)?;
     let mut fits = [None, None];
     for (k, dir) in [Direction::Positive, Direction::Negative].into_iter().enumerate() {
@@ -383,13 +456,18 @@ pub fn identify(ds: &Dataset, opts: &Options) -> Result<Report> {
             p.weight = *w;
         }
     }
-    Ok(Report { positive, negative, points: pts, warnings })
+    Ok(Report { breakaways, positive, negative, points: pts, warnings })
 }
 
 impl Report {
     /// Fits that exist, positive first.
     pub fn fits(&self) -> impl Iterator<Item = &DirectionFit> {
         self.positive.iter().chain(self.negative.iter())
+    }
+
+    /// The breakaway search of `direction` (the last one if there are several).
+    pub fn breakaway(&self, direction: Direction) -> Option<&Breakaway> {
+        self.breakaways.iter().rev().find(|b| b.direction == direction)
     }
 
     /// RMS force residual over both directions [N].
@@ -420,7 +498,12 @@ impl crate::Report for Report {
                 })
             }
         };
+        let brk = |d: Direction| match self.breakaway(d) {
+            None => Value::Null,
+            Some(b) => json!({ "F": b.f_measured, "F_daq": b.f_daq, "t": [b.t.0, b.t.1] }),
+        };
         json!({
+            "breakaway": { "positive": brk(Direction::Positive), "negative": brk(Direction::Negative) },
             "positive": dir(&self.positive),
             "negative": dir(&self.negative),
             "points": self.fits().map(|f| f.points).sum::<usize>(),
@@ -436,6 +519,15 @@ impl crate::Report for Report {
     /// Human-readable report (bar, mm/s for reading; the JSON stays SI).
     fn text(&self) -> String {
         let mut s = String::new();
+        for b in &self.breakaways {
+            let n = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.1} N"));
+            s += &format!(
+                "{} breakaway: F = {} (peak of F_h on the ramp; the daemon found {} from the rod's motion)\n",
+                b.direction.name(),
+                n(b.f_measured),
+                n(b.f_daq)
+            );
+        }
         for f in self.fits() {
             let e = &f.stderr;
             s += &format!(

@@ -1,24 +1,50 @@
 //! Friction map (MODEL.md §7): A and C at a constant pressure p_AC, B and D at a
-//! pressure p_BD that sets the hydraulic force F_h = p_AC·(A_A + A_C) − p_BD·(A_B + A_D);
-//! for every driving force of the list, one window forward (`direction "+"`) and one
-//! backward (`"-"`). Before each window a return move (a larger force the other way)
-//! brings the rod to the end of the travel window it starts from; a window ends after
-//! its hold time or when the rod reaches the other end. Setpoints `p_AC_set`,
-//! `p_BD_set`; phase data as FORMAT.md says.
+//! pressure p_BD that sets the hydraulic force F_h = p_AC·(A_A + A_C) − p_BD·(A_B + A_D).
+//! First every window forward (`direction "+"`), then every window backward (`"-"`).
+//! Before each window a return move (a larger force the other way) brings the rod to
+//! the end of the travel window it starts from; a window ends after its hold time or
+//! when the rod reaches the other end. Setpoints `p_AC_set`, `p_BD_set`; phase data as
+//! FORMAT.md says.
+//!
+//! The driving forces are either the experiment's fixed list (`drive`), or found by
+//! the bench itself (`breakaway_ramp`): in each direction, before that direction's
+//! windows, a breakaway search — after a return move the force is set to
+//! `breakaway_from`, the rod left to settle (its position and position noise
+//! measured), then the force ramped at `breakaway_ramp` until the rod has moved more
+//! than `breakaway_motion` (at least six noise σ) from where it was, sustained for
+//! 20 ms; the force at the first sample of that run is the breakaway force F_b
+//! (phase `friction-breakaway`, its `phase_end` carries `F_breakaway`). The
+//! windows are then F_b·(1 + e) with the excess e of
+//! [`BreakawaySearch::excess`] — dense just above F_b (Stribeck region), then
+//! geometric — until a window's velocity (over its last 0.2 s) reaches
+//! `max_velocity` or the force reaches `max_drive` (default: p_BD = 0).
 
 use super::{phase_end, phase_start, Clock, HeldChannel, Output, Program};
 use crate::backend::Configuration;
 use crate::data;
-use config::experiment::FrictionMapExperiment;
+use config::experiment::{BreakawaySearch, DriveForces, FrictionMapExperiment};
 use model::rig::Chamber;
 use model::Channel;
 use model::Rig;
 use recording as rec;
 
+/// What follows a return move.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Then {
+    Search,
+    Window(usize),
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Step {
-    Return(usize),
-    Window(usize),
+    /// Return move of direction `d` (0 forward, 1 backward) to its start position.
+    Return(usize, Then),
+    /// Force at `breakaway_from`, the rod settling before the ramp.
+    Settle(usize),
+    /// The breakaway ramp.
+    Ramp(usize),
+    /// Window `k` of direction `d`.
+    Window(usize, usize),
     Done,
 }
 
@@ -27,32 +53,107 @@ pub struct FrictionMapProgram {
     s: FrictionMapExperiment,
     area_ac: f64,
     area_bd: f64,
+    /// Largest driving force (search mode) [N].
+    f_max: f64,
     step: Step,
     clock: Clock,
     x: HeldChannel,
+    /// Breakaway force found per direction [N].
+    f_b: [Option<f64>; 2],
+    /// Force magnitude of the current window [N].
+    force: f64,
+    /// Settle statistics over its second half: n, Σx, Σx².
+    settle: (f64, f64, f64),
+    /// Position at the start of the ramp and the displacement threshold [m].
+    x0: f64,
+    threshold: f64,
+    /// Ramp: consecutive samples beyond the threshold and the force at the first.
+    beyond: u32,
+    f_onset: f64,
+    /// Recent (t, x) of the current window, a ring of [`RING`] samples.
+    ring: Vec<(f64, f64)>,
+    ring_n: usize,
 }
 
 /// Longest return move before the sequence goes on anyway (with a warning) [s].
 const RETURN_TIMEOUT: f64 = 10.0;
+/// Rest at `breakaway_from` before the ramp [s].
+const SETTLE: f64 = 0.5;
+/// Samples beyond the threshold that make a breakaway (20 ms at 1 kHz).
+const SUSTAIN: u32 = 20;
+/// Most windows per direction in search mode.
+const MAX_WINDOWS: usize = 30;
+/// Samples kept for a window's final velocity (0.2 s at 1 kHz, plus margin).
+const RING: usize = 256;
+/// Span of the final velocity [s].
+const VELOCITY_SPAN: f64 = 0.2;
+
+fn sign(d: usize) -> f64 {
+    if d == 0 {
+        1.0
+    } else {
+        -1.0
+    }
+}
+
+fn dir_name(d: usize) -> &'static str {
+    if d == 0 {
+        "+"
+    } else {
+        "-"
+    }
+}
 
 impl FrictionMapProgram {
     /// The sequence for the documented rig's areas.
     pub fn new(s: FrictionMapExperiment, rig: &Rig) -> FrictionMapProgram {
         let a = |c: Chamber| rig.cylinder.area(c);
-        let step = if s.drive.is_empty() { Step::Done } else { Step::Return(0) };
+        let area_ac = a(Chamber::A) + a(Chamber::C);
+        let f_max = match &s.forces {
+            DriveForces::Breakaway(b) => b.max_drive.unwrap_or(s.p_ac * area_ac),
+            DriveForces::Fixed(d) => d.iter().copied().fold(0.0, f64::max),
+        };
+        let step = match &s.forces {
+            DriveForces::Fixed(d) if d.is_empty() => Step::Done,
+            DriveForces::Fixed(_) => Step::Return(0, Then::Window(0)),
+            DriveForces::Breakaway(_) => Step::Return(0, Then::Search),
+        };
         FrictionMapProgram {
-            area_ac: a(Chamber::A) + a(Chamber::C),
+            area_ac,
             area_bd: a(Chamber::B) + a(Chamber::D),
+            f_max,
             s,
             step,
             clock: Clock::default(),
             x: HeldChannel::UNBOUND,
+            f_b: [None; 2],
+            force: 0.0,
+            settle: (0.0, 0.0, 0.0),
+            x0: 0.0,
+            threshold: 0.0,
+            beyond: 0,
+            f_onset: 0.0,
+            ring: vec![(0.0, 0.0); RING],
+            ring_n: 0,
         }
     }
 
-    /// Window `w`: (driving force, +1 forward / −1 backward).
-    fn window(&self, w: usize) -> (f64, f64) {
-        (self.s.drive[w / 2], if w.is_multiple_of(2) { 1.0 } else { -1.0 })
+    fn search(&self) -> Option<&BreakawaySearch> {
+        match &self.s.forces {
+            DriveForces::Breakaway(b) => Some(b),
+            DriveForces::Fixed(_) => None,
+        }
+    }
+
+    /// Force magnitude of window `k` of direction `d`, `None` past the last.
+    fn window_force(&self, d: usize, k: usize) -> Option<f64> {
+        match &self.s.forces {
+            DriveForces::Fixed(list) => list.get(k).copied(),
+            DriveForces::Breakaway(_) => {
+                let fb = self.f_b[d]?;
+                (k < MAX_WINDOWS).then(|| (fb * (1.0 + BreakawaySearch::excess(k))).min(self.f_max))
+            }
+        }
     }
 
     /// p_BD for a hydraulic force `f` (positive forward).
@@ -67,13 +168,77 @@ impl FrictionMapProgram {
         out.setpoint = rec::Setpoint { p_ac_set: Some(self.s.p_ac), p_bd_set: Some(p_bd), ..Default::default() };
     }
 
-    fn data(&self, w: usize) -> serde_json::Map<String, serde_json::Value> {
-        let (f, dir) = self.window(w);
+    fn data(&self, d: usize) -> serde_json::Map<String, serde_json::Value> {
         data! {
             "experiment": "friction",
-            "direction": if dir > 0.0 { "+" } else { "-" },
+            "direction": dir_name(d),
             "p_AC": self.s.p_ac,
-            "p_BD": self.p_bd(dir * f),
+            "p_BD": self.p_bd(sign(d) * self.force),
+        }
+    }
+
+    fn breakaway_data(&self, d: usize) -> serde_json::Map<String, serde_json::Value> {
+        let b = self.search().expect("a breakaway search");
+        data! {
+            "experiment": "friction-breakaway",
+            "direction": dir_name(d),
+            "p_AC": self.s.p_ac,
+            "ramp": b.ramp,
+            "x_start": self.x0,
+            "threshold": self.threshold,
+        }
+    }
+
+    /// The ramp's force magnitude at `t` (the ramp started at the clock's start).
+    fn ramp_force(&self, t: f64) -> f64 {
+        let b = self.search().expect("a breakaway search");
+        (b.from + b.ramp * self.clock.elapsed(t)).min(self.f_max)
+    }
+
+    /// Time the ramp takes from `breakaway_from` to the largest force [s].
+    fn ramp_time(&self) -> f64 {
+        self.search().map_or(0.0, |b| (self.f_max - b.from).max(0.0) / b.ramp)
+    }
+
+    /// After direction `d`'s windows (or its failed search): the next direction or the end.
+    fn next_direction(&mut self, d: usize, out: &mut Output) {
+        if d == 0 {
+            let then = if self.search().is_some() { Then::Search } else { Then::Window(0) };
+            self.step = Step::Return(1, then);
+        } else {
+            self.step = Step::Done;
+            out.done = true;
+        }
+    }
+
+    /// Starts window `k` of direction `d` at `t`.
+    fn start_window(&mut self, t: f64, d: usize, k: usize, out: &mut Output) {
+        self.force = self.window_force(d, k).expect("a window to start");
+        self.step = Step::Window(d, k);
+        self.ring_n = 0;
+        self.set(sign(d) * self.force, out);
+        out.events.push(phase_start(t, "friction", self.data(d)));
+    }
+
+    /// Velocity over the last [`VELOCITY_SPAN`] of the window (signed) [m/s].
+    fn final_velocity(&self) -> f64 {
+        if self.ring_n < 2 {
+            return 0.0;
+        }
+        let last = self.ring[(self.ring_n - 1) % RING];
+        let oldest = self.ring_n.saturating_sub(RING);
+        let mut first = self.ring[oldest % RING];
+        for i in oldest..self.ring_n {
+            let p = self.ring[i % RING];
+            if last.0 - p.0 <= VELOCITY_SPAN + 1e-9 {
+                first = p;
+                break;
+            }
+        }
+        if last.0 > first.0 {
+            (last.1 - first.1) / (last.0 - first.0)
+        } else {
+            0.0
         }
     }
 }
@@ -96,26 +261,38 @@ impl Program for FrictionMapProgram {
     }
 
     fn planned_duration(&self) -> f64 {
-        2.0 * self.s.drive.len() as f64 * (self.s.hold + 1.0)
+        match &self.s.forces {
+            DriveForces::Fixed(d) => 2.0 * d.len() as f64 * (self.s.hold + 1.0),
+            // Typically about 14 windows a direction and a ramp to a quarter of the
+            // largest force.
+            DriveForces::Breakaway(b) => {
+                2.0 * (1.0 + SETTLE + (0.25 * self.f_max - b.from).max(0.0) / b.ramp + 14.0 * (self.s.hold + 1.0))
+            }
+        }
     }
 
     fn max_duration(&self) -> f64 {
-        2.0 * self.s.drive.len() as f64 * (self.s.hold + RETURN_TIMEOUT) + 1.0
+        match &self.s.forces {
+            DriveForces::Fixed(d) => 2.0 * d.len() as f64 * (self.s.hold + RETURN_TIMEOUT) + 1.0,
+            DriveForces::Breakaway(_) => {
+                let ramp = self.ramp_time() + 2.0;
+                2.0 * (RETURN_TIMEOUT + SETTLE + ramp + MAX_WINDOWS as f64 * (self.s.hold + RETURN_TIMEOUT)) + 1.0
+            }
+        }
     }
 
     fn tick(&mut self, t: f64, values: &[f64], out: &mut Output) {
         let x = self.x.read(values);
         out.commands = [false; 11];
         match self.step {
-            Step::Return(w) => {
-                let (_, dir) = self.window(w);
+            Step::Return(d, then) => {
                 // Start forward windows at the low end, backward ones at the high end.
-                let (start, arrived) = if dir > 0.0 {
+                let (start, arrived) = if d == 0 {
                     (self.s.travel.0, x <= self.s.travel.0)
                 } else {
                     (self.s.travel.1, x >= self.s.travel.1)
                 };
-                self.set(-dir * self.s.return_drive, out);
+                self.set(-sign(d) * self.s.return_drive, out);
                 let timed_out = self.clock.elapsed(t) > RETURN_TIMEOUT;
                 if arrived || timed_out {
                     if timed_out {
@@ -125,25 +302,83 @@ impl Program for FrictionMapProgram {
                                 .with("x", x),
                         );
                     }
-                    self.step = Step::Window(w);
                     self.clock.restart(t);
-                    let (f, dir) = self.window(w);
-                    self.set(dir * f, out);
-                    out.events.push(phase_start(t, "friction", self.data(w)));
+                    match then {
+                        Then::Window(k) => self.start_window(t, d, k, out),
+                        Then::Search => {
+                            self.step = Step::Settle(d);
+                            self.settle = (0.0, 0.0, 0.0);
+                            let from = self.search().map_or(0.0, |b| b.from);
+                            self.set(sign(d) * from, out);
+                        }
+                    }
                 }
             }
-            Step::Window(w) => {
-                let (f, dir) = self.window(w);
-                self.set(dir * f, out);
-                let past_end = if dir > 0.0 { x >= self.s.travel.1 } else { x <= self.s.travel.0 };
-                if self.clock.elapsed(t) >= self.s.hold || past_end {
-                    out.events.push(phase_end(t, "friction", self.data(w)));
+            Step::Settle(d) => {
+                let b = self.search().expect("a breakaway search").clone();
+                self.set(sign(d) * b.from, out);
+                let el = self.clock.elapsed(t);
+                if el >= 0.5 * SETTLE {
+                    let (n, s, s2) = self.settle;
+                    self.settle = (n + 1.0, s + x, s2 + x * x);
+                }
+                if el >= SETTLE {
+                    let (n, s, s2) = self.settle;
+                    let n = n.max(1.0);
+                    self.x0 = s / n;
+                    let sigma = (s2 / n - self.x0 * self.x0).max(0.0).sqrt();
+                    self.threshold = b.motion.max(6.0 * sigma);
+                    self.beyond = 0;
+                    self.step = Step::Ramp(d);
                     self.clock.restart(t);
-                    if w + 1 < 2 * self.s.drive.len() {
-                        self.step = Step::Return(w + 1);
-                    } else {
-                        self.step = Step::Done;
-                        out.done = true;
+                    out.events.push(phase_start(t, "friction-breakaway", self.breakaway_data(d)));
+                }
+            }
+            Step::Ramp(d) => {
+                let f = self.ramp_force(t);
+                self.set(sign(d) * f, out);
+                if sign(d) * (x - self.x0) > self.threshold {
+                    if self.beyond == 0 {
+                        self.f_onset = f;
+                    }
+                    self.beyond += 1;
+                } else {
+                    self.beyond = 0;
+                }
+                if self.beyond >= SUSTAIN {
+                    let fb = self.f_onset;
+                    self.f_b[d] = Some(fb);
+                    let mut e = phase_end(t, "friction-breakaway", self.breakaway_data(d));
+                    e.data.insert("F_breakaway".into(), fb.into());
+                    out.events.push(e);
+                    self.clock.restart(t);
+                    self.step = Step::Return(d, Then::Window(0));
+                } else if f >= self.f_max && self.clock.elapsed(t) > self.ramp_time() + 1.0 {
+                    out.events.push(phase_end(t, "friction-breakaway", self.breakaway_data(d)));
+                    out.events.push(
+                        rec::Event::new(t, rec::EventKind::Warning, "no_breakaway")
+                            .with("direction", dir_name(d))
+                            .with("F_max", self.f_max),
+                    );
+                    self.clock.restart(t);
+                    self.next_direction(d, out);
+                }
+            }
+            Step::Window(d, k) => {
+                self.set(sign(d) * self.force, out);
+                self.ring[self.ring_n % RING] = (t, x);
+                self.ring_n += 1;
+                let past_end = if d == 0 { x >= self.s.travel.1 } else { x <= self.s.travel.0 };
+                if self.clock.elapsed(t) >= self.s.hold || past_end {
+                    out.events.push(phase_end(t, "friction", self.data(d)));
+                    self.clock.restart(t);
+                    let fast = match self.search() {
+                        Some(b) => sign(d) * self.final_velocity() >= b.max_velocity || self.force >= self.f_max,
+                        None => false,
+                    };
+                    match self.window_force(d, k + 1) {
+                        Some(_) if !fast => self.step = Step::Return(d, Then::Window(k + 1)),
+                        _ => self.next_direction(d, out),
                     }
                 }
             }
