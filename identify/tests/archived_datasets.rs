@@ -45,6 +45,10 @@ fn friction_from_the_daemons_friction_map() {
         within(&format!("{dir} F_C"), p["F_C"].as_f64().unwrap(), set.f_c, 0.03);
         within(&format!("{dir} sigma2"), p["sigma2"].as_f64().unwrap(), set.sigma2, 0.05);
         within(&format!("{dir} v_s"), p["v_s"].as_f64().unwrap(), set.v_s, 0.10);
+        // The map searched the breakaway force itself before its windows.
+        let b = &j["breakaway"][dir];
+        within(&format!("{dir} breakaway (daq)"), b["F_daq"].as_f64().unwrap(), set.f_s, 0.02);
+        within(&format!("{dir} breakaway (F_h peak)"), b["F"].as_f64().unwrap(), set.f_s, 0.02);
     }
 }
 
