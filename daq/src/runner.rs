@@ -118,7 +118,7 @@ pub struct RunControl {
 
 /// Values of the last `/bench/health`: t, period p50/p99/max, overruns, dropped, then
 /// the [`recording::COST_FIELDS`].
-const HEALTH_VALUES: usize = 6 + rec::COST_FIELDS.len();
+const HEALTH_VALUES: usize = 6 + rec::TickCost::VALUES;
 
 /// The last second's health, handed from the loop to a watcher without a lock: a
 /// sequence lock (the loop, the only writer, makes the version odd while it stores the
@@ -142,10 +142,8 @@ impl LatestHealth {
         let v = self.version.load(Ordering::Relaxed);
         self.version.store(v + 1, Ordering::Relaxed);
         std::sync::atomic::fence(Ordering::Release);
-        let cost = h.cost.unwrap_or_default();
-        let spreads = [cost.wake_late, cost.work].into_iter().chain(cost.stages);
         let head = [h.t, h.period_p50_us, h.period_p99_us, h.period_max_us, h.overruns as f64, h.dropped as f64];
-        let all = head.into_iter().chain(spreads.flat_map(|s| s.values()));
+        let all = head.into_iter().chain(h.cost.unwrap_or_default().values());
         for (slot, x) in self.values.iter().zip(all) {
             slot.store(x.to_bits(), Ordering::Relaxed);
         }
@@ -169,7 +167,6 @@ impl LatestHealth {
             if self.version.load(Ordering::Relaxed) != v0 {
                 continue;
             }
-            let spread = |k: usize| rec::Spread { p50_us: x[6 + 3 * k], p99_us: x[7 + 3 * k], max_us: x[8 + 3 * k] };
             return Some(rec::Health {
                 t: x[0],
                 period_p50_us: x[1],
@@ -178,11 +175,7 @@ impl LatestHealth {
                 overruns: x[4] as u64,
                 dropped: x[5] as u64,
                 queue_depth: 0,
-                cost: Some(rec::TickCost {
-                    wake_late: spread(0),
-                    work: spread(1),
-                    stages: std::array::from_fn(|s| spread(2 + s)),
-                }),
+                cost: Some(rec::TickCost::from_values(&std::array::from_fn(|k| x[6 + k]))),
             });
         }
     }
@@ -258,14 +251,10 @@ pub struct RunReport {
     pub cost: rec::TickCost,
 }
 
-/// p50/p99/max of `v` [µs] (sorted in place).
+/// p50/p99/max of `v` [µs] (reordered in place).
 fn percentiles(v: &mut [u32]) -> (f64, f64, f64) {
-    if v.is_empty() {
-        return (0.0, 0.0, 0.0);
-    }
-    v.sort_unstable();
-    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize] as f64;
-    (at(0.5), at(0.99), v[v.len() - 1] as f64)
+    let [p50, p99, max] = crate::tick_cost::order_statistics(v).map(f64::from);
+    (p50, p99, max)
 }
 
 /// Pushes a message; at `Speed::Max` waits for room instead of dropping.

@@ -11,8 +11,9 @@
 use recording::{Spread, TickCost, STAGES};
 use std::time::Duration;
 
-/// The measured series: wake-up lateness, work, then the stages in [`STAGES`] order.
-pub const SERIES: usize = 2 + STAGES.len();
+/// The measured series: wake-up lateness, work, then the stages in [`STAGES`] order
+/// (the spreads of a [`TickCost`], in its order).
+pub const SERIES: usize = TickCost::SPREADS;
 
 /// Index of each series in a tick's sample.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -107,17 +108,22 @@ impl Histogram {
 
 /// p50/p99/max [µs] of one second's samples [ns] (reordered in place).
 fn exact_spread(v: &mut [u32]) -> Spread {
+    let [p50, p99, max] = order_statistics(v).map(|ns| f64::from(ns) * 1e-3);
+    Spread { p50_us: p50, p99_us: p99, max_us: max }
+}
+
+/// Median, 99th percentile (rank rounded to the nearest sample) and maximum of `v`,
+/// in its own unit; zeros when empty. Reorders `v`, allocates nothing.
+pub fn order_statistics(v: &mut [u32]) -> [u32; 3] {
     if v.is_empty() {
-        return Spread::default();
+        return [0; 3];
     }
-    let at = |v: &mut [u32], q: f64| {
+    let mut at = |q: f64| {
         let k = ((v.len() - 1) as f64 * q).round() as usize;
-        f64::from(*v.select_nth_unstable(k).1) * 1e-3
+        *v.select_nth_unstable(k).1
     };
-    let p50 = at(v, 0.5);
-    let p99 = at(v, 0.99);
-    let max = v.iter().copied().max().unwrap_or(0);
-    Spread { p50_us: p50, p99_us: p99, max_us: f64::from(max) * 1e-3 }
+    let (p50, p99) = (at(0.5), at(0.99));
+    [p50, p99, v.iter().copied().max().unwrap_or(0)]
 }
 
 /// A duration in ns, saturated to what a sample holds (4.3 s).
@@ -161,13 +167,12 @@ impl CostMeter {
             *out = exact_spread(s);
             s.clear();
         }
-        cost_of(&spreads)
+        TickCost::from_spreads(&spreads)
     }
 
     /// The whole run's cost so far (percentiles within 1/64 below the truth).
     pub fn run(&self) -> TickCost {
-        let spreads: [Spread; SERIES] = std::array::from_fn(|i| self.run[i].spread());
-        cost_of(&spreads)
+        TickCost::from_spreads(&std::array::from_fn(|i| self.run[i].spread()))
     }
 }
 
@@ -197,10 +202,6 @@ pub fn summary_line(c: &TickCost) -> String {
         c.wake_late.p99_us,
         c.wake_late.max_us
     )
-}
-
-fn cost_of(s: &[Spread; SERIES]) -> TickCost {
-    TickCost { wake_late: s[0], work: s[1], stages: std::array::from_fn(|i| s[2 + i]) }
 }
 
 #[cfg(test)]

@@ -58,11 +58,8 @@ fn as_value(m: &Message, channels: &[String]) -> serde_json::Value {
             let mut v = json!({"t": h.t, "period_p50_us": h.period_p50_us, "period_p99_us": h.period_p99_us,
             "period_max_us": h.period_max_us, "overruns": h.overruns, "dropped": h.dropped, "queue_depth": h.queue_depth});
             if let (Some(c), Some(o)) = (h.cost, v.as_object_mut()) {
-                let spreads = [c.wake_late, c.work].into_iter().chain(c.stages);
-                for (names, s) in recording::COST_FIELDS.chunks(3).zip(spreads) {
-                    for (n, x) in names.iter().zip(s.values()) {
-                        o.insert(n.to_string(), json!(x));
-                    }
+                for (n, x) in recording::COST_FIELDS.iter().zip(c.values()) {
+                    o.insert(n.to_string(), json!(x));
                 }
             }
             v

@@ -320,6 +320,43 @@ pub struct TickCost {
     pub stages: [Spread; 7],
 }
 
+impl TickCost {
+    /// Spreads of a cost: wake-up lateness, work, then the stages.
+    pub const SPREADS: usize = 2 + STAGES.len();
+    /// Values of a cost, in the order of [`crate::COST_FIELDS`].
+    pub const VALUES: usize = 3 * TickCost::SPREADS;
+
+    /// The spreads in field order: `wake_late`, `work`, then [`STAGES`].
+    pub fn spreads(&self) -> [Spread; TickCost::SPREADS] {
+        std::array::from_fn(|i| match i {
+            0 => self.wake_late,
+            1 => self.work,
+            s => self.stages[s - 2],
+        })
+    }
+
+    /// The cost of spreads in field order (the inverse of [`TickCost::spreads`]).
+    pub fn from_spreads(s: &[Spread; TickCost::SPREADS]) -> TickCost {
+        TickCost { wake_late: s[0], work: s[1], stages: std::array::from_fn(|i| s[2 + i]) }
+    }
+
+    /// p50, p99, max of every spread, in the order of [`crate::COST_FIELDS`].
+    pub fn values(&self) -> [f64; TickCost::VALUES] {
+        let s = self.spreads();
+        std::array::from_fn(|i| s[i / 3].values()[i % 3])
+    }
+
+    /// The cost of values in the order of [`crate::COST_FIELDS`] (the inverse of
+    /// [`TickCost::values`]).
+    pub fn from_values(v: &[f64; TickCost::VALUES]) -> TickCost {
+        TickCost::from_spreads(&std::array::from_fn(|k| Spread {
+            p50_us: v[3 * k],
+            p99_us: v[3 * k + 1],
+            max_us: v[3 * k + 2],
+        }))
+    }
+}
+
 /// Loop timing and logger health, 1 Hz (`/bench/health`).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Health {

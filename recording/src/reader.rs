@@ -15,7 +15,7 @@ use super::mcap_read::{
 };
 use super::messages::{
     Attachment, ChamberMode, Command, Controller, Event, EventKind, Health, Mode, Pumps, RunMetadata, Sensors,
-    Setpoint, Spread, TickCost, ValveEdge, MAX_CHANNELS, METADATA_NAME, VALVES,
+    Setpoint, TickCost, ValveEdge, MAX_CHANNELS, METADATA_NAME, VALVES,
 };
 use super::schema::{field_kind, fields, FieldKind, Topic, COST_FIELDS};
 use super::table::{phases, short_eq, ColumnKind, Phase, Table, TableBuilder};
@@ -252,14 +252,7 @@ impl Recording {
                 overruns: c[3][i] as u64,
                 dropped: c[4][i] as u64,
                 queue_depth: c[5][i] as u64,
-                cost: cost.as_ref().map(|cols| {
-                    let spread = |k: usize| Spread {
-                        p50_us: cols[3 * k][i],
-                        p99_us: cols[3 * k + 1][i],
-                        max_us: cols[3 * k + 2][i],
-                    };
-                    TickCost { wake_late: spread(0), work: spread(1), stages: std::array::from_fn(|s| spread(2 + s)) }
-                }),
+                cost: cost.as_ref().map(|cols| TickCost::from_values(&std::array::from_fn(|k| cols[k][i]))),
             })
             .collect())
     }

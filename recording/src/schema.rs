@@ -168,7 +168,7 @@ static HEALTH_FIELDS: [FieldSpec; 6 + COST_FIELDS.len()] = {
 
 /// The tick-cost fields of `deha.Health` ([`crate::TickCost`]): wake-up lateness, the
 /// tick's work, then each of [`crate::STAGES`]; p50, p99, max of each, in µs.
-pub const COST_FIELDS: [&str; 27] = [
+pub const COST_FIELDS: [&str; crate::TickCost::VALUES] = [
     "wake_late_p50_us",
     "wake_late_p99_us",
     "wake_late_max_us",

@@ -901,13 +901,10 @@ impl WriterState {
         self.int("dropped", h.dropped + logger_dropped);
         self.int("queue_depth", h.queue_depth);
         if let Some(cost) = &h.cost {
-            let spreads = std::iter::once(&cost.wake_late).chain(std::iter::once(&cost.work)).chain(&cost.stages);
             // A stage that could not be timed (non-finite) is left out, not faked.
-            for (names, spread) in COST_FIELDS.chunks(3).zip(spreads) {
-                for (name, v) in names.iter().zip(spread.values()) {
-                    if v.is_finite() {
-                        self.num(name, v);
-                    }
+            for (name, v) in COST_FIELDS.iter().zip(cost.values()) {
+                if v.is_finite() {
+                    self.num(name, v);
                 }
             }
         }
