@@ -192,16 +192,26 @@ pub fn to_json(c: &TickCost) -> serde_json::Value {
 /// One line for the run summary: the tick's work, the wake-up lateness, and each
 /// stage's p99 (`tick work p50/p99/max 38/91/310 µs (p99: read 20, …); woke late p99 12 µs`).
 pub fn summary_line(c: &TickCost) -> String {
-    let by_stage: Vec<String> = STAGES.iter().zip(&c.stages).map(|(n, s)| format!("{n} {:.0}", s.p99_us)).collect();
+    let by_stage: Vec<String> = STAGES.iter().zip(&c.stages).map(|(n, s)| format!("{n} {}", us(s.p99_us))).collect();
     format!(
-        "tick work p50/p99/max {:.0}/{:.0}/{:.0} µs (p99: {} µs); woke late p99 {:.0} µs, max {:.0} µs",
-        c.work.p50_us,
-        c.work.p99_us,
-        c.work.max_us,
+        "tick work p50/p99/max {}/{}/{} µs (p99: {} µs); woke late p99 {} µs, max {} µs",
+        us(c.work.p50_us),
+        us(c.work.p99_us),
+        us(c.work.max_us),
         by_stage.join(", "),
-        c.wake_late.p99_us,
-        c.wake_late.max_us
+        us(c.wake_late.p99_us),
+        us(c.wake_late.max_us)
     )
+}
+
+/// Microseconds for the summary: one decimal below 10 µs (most stages take well
+/// under a microsecond, which whole numbers would show as 0), whole above.
+fn us(v: f64) -> String {
+    if v.abs() < 10.0 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.0}")
+    }
 }
 
 #[cfg(test)]
@@ -217,7 +227,8 @@ mod tests {
         assert_eq!(j["stages"]["record"]["p99_us"], 12.5);
         assert_eq!(j["stages"].as_object().unwrap().len(), 7);
         let line = summary_line(&c);
-        assert!(line.contains("tick work p50/p99/max 0/91/0 µs") && line.contains("record 12"), "{line}");
+        assert!(line.contains("tick work p50/p99/max 0.0/91/0.0 µs") && line.contains("record 12"), "{line}");
+        assert!(line.contains("read 0.0"), "a stage under 10 µs keeps a decimal: {line}");
     }
 
     #[test]
