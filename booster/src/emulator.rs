@@ -557,7 +557,7 @@ fn serve(bus: &dyn CanBus, emulator: &Mutex<Emulator>, stop: &AtomicBool) -> Res
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::protocol::{encode_control, unwrap_time_us, Command, ID_STATUS};
+    use crate::protocol::{encode_control, Command, ID_STATUS};
 
     const MS: Duration = Duration::from_millis(1);
 
@@ -887,7 +887,9 @@ mod tests {
         // 4294.95 s = 4 294 950 000 µs; 4295.0 s = 4 295 000 000 µs − 2³² = 32 704 µs.
         assert_eq!(times, vec![4_294_950_000, 32_704]);
         assert_eq!(times[1].wrapping_sub(times[0]), 50_000, "50 ms apart across the wrap");
-        assert_eq!(unwrap_time_us(u64::from(times[0]), times[1]), 4_295_000_000);
+        let mut unwrap = timebase::Unwrap32::new();
+        assert_eq!(unwrap.seconds(times[0]), 4294.95);
+        assert_eq!(unwrap.seconds(times[1]), 4295.0, "the master's unwrapping crosses the wrap");
         let mut out = Vec::new();
         e.tick(110 * MS, &mut out);
         assert_eq!(clocks(&out)[0], Clock { board: 0, counter: 6, received_us: 32_704 });

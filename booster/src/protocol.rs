@@ -78,24 +78,8 @@ pub const EDGE_LEN: usize = 8;
 pub const CLOCK_LEN: usize = 6;
 
 /// Period of the boards' time stamps: board time is a u32 count of microseconds, so it
-/// wraps every 2³² µs ≈ 71.6 min ([`unwrap_time_us`] undoes the wrap).
+/// wraps every 2³² µs ≈ 71.6 min (the master unwraps it: `timebase::Unwrap32`).
 pub const BOARD_CLOCK_WRAP: Duration = Duration::from_micros(1 << 32);
-
-/// Board time `raw` (u32 µs, wrapping) placed on the unwrapped 64-bit timeline of
-/// `reference` (a board time already unwrapped, e.g. the previous stamp): the value
-/// congruent to `raw` modulo 2³² that is nearest to `reference`. The master needs this
-/// because the board's stamps wrap every [`BOARD_CLOCK_WRAP`]; the answer is right as
-/// long as the two times are less than half a wrap (≈ 35.8 min) apart, which CLOCK
-/// frames every [`STATUS_PERIOD`] guarantee. Where the nearest value is out of the
-/// u64 range (below zero; beyond 584 000 years) the next one inside is returned.
-pub fn unwrap_time_us(reference: u64, raw: u32) -> u64 {
-    let diff = i64::from(raw.wrapping_sub(reference as u32) as i32);
-    match reference.checked_add_signed(diff) {
-        Some(t) => t,
-        None if diff < 0 => reference.wrapping_add_signed(diff).wrapping_add(1 << 32),
-        None => reference.wrapping_add_signed(diff).wrapping_sub(1 << 32),
-    }
-}
 
 /// True if `new` is a valid successor of the last accepted counter `last`.
 pub fn counter_advances(last: u8, new: u8) -> bool {
@@ -777,21 +761,6 @@ mod tests {
     }
 
     #[test]
-    fn board_time_unwraps_by_hand() {
-        const WRAP: u64 = 1 << 32;
-        assert_eq!(BOARD_CLOCK_WRAP.as_micros(), u128::from(WRAP));
-        // 50 ms across the wrap, both ways.
-        assert_eq!(unwrap_time_us(4_294_950_000, 32_704), WRAP + 32_704);
-        assert_eq!(unwrap_time_us(WRAP + 32_704, 4_294_950_000), 4_294_950_000);
-        assert_eq!(unwrap_time_us(3 * WRAP + 10, 5), 3 * WRAP + 5);
-        assert_eq!(unwrap_time_us(3 * WRAP + 10, 20), 3 * WRAP + 20);
-        // Nearest would be below zero: the next one up.
-        assert_eq!(unwrap_time_us(10, u32::MAX), u64::from(u32::MAX));
-        // Nearest would be beyond u64: the next one down.
-        assert_eq!(unwrap_time_us(u64::MAX, 5), u64::MAX - WRAP + 6);
-    }
-
-    #[test]
     fn counter_must_advance() {
         assert!(counter_advances(0, 1));
         assert!(counter_advances(255, 0), "wraps");
@@ -877,12 +846,6 @@ mod tests {
             let mut d = f.data().to_vec();
             d[byte % CLOCK_LEN] ^= 1 << bit;
             prop_assert!(decode(&Frame::new(f.id(), &d).unwrap()).is_err());
-        }
-
-        #[test]
-        fn unwrap_time_us_recovers_times_within_half_a_wrap(base in 0u64..(1 << 50), delta in -(1i64 << 31) + 1..(1i64 << 31)) {
-            let Some(t) = base.checked_add_signed(delta) else { return Ok(()) };
-            prop_assert_eq!(unwrap_time_us(base, t as u32), t);
         }
 
         #[test]
