@@ -566,7 +566,7 @@ pub fn run<B: Plant + ?Sized>(
                 period_p99_us: p99,
                 period_max_us: max,
                 overruns: second_overruns,
-                dropped: lp.writer.dropped(),
+                dropped: lp.writer.dropped() + backend.edges_dropped(),
                 queue_depth: lp.writer.queue_depth() as u64,
                 cost: Some(meter.close_second()),
             };

@@ -227,6 +227,10 @@ impl<A: AnalogInput, B: CanBus> Backend for HardwareBackend<A, B> {
         self.boosters.flush_edges();
     }
 
+    fn edges_dropped(&self) -> u64 {
+        self.boosters.edges_dropped()
+    }
+
     fn health(&self) -> Health {
         match &self.failed {
             Some(m) => Health::Failed(m.clone()),

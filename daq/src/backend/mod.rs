@@ -120,6 +120,11 @@ pub trait Backend {
     /// Release the edges held back until the board clock's fit covered them (the run
     /// ends); [`Backend::next_edge`] then returns them.
     fn flush_edges(&mut self) {}
+    /// Valve edges lost so far (a full edge queue, or a board clock without any fit):
+    /// counted into `/bench/health`'s `dropped`, which must stay 0.
+    fn edges_dropped(&self) -> u64 {
+        0
+    }
     /// Current health.
     fn health(&self) -> Health;
 }

@@ -211,6 +211,10 @@ impl Backend for CanSimBackend {
         self.client.flush_edges();
     }
 
+    fn edges_dropped(&self) -> u64 {
+        self.client.edges_dropped()
+    }
+
     fn health(&self) -> Health {
         match &self.failed {
             Some(m) => Health::Failed(m.clone()),
