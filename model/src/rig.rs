@@ -756,7 +756,7 @@ pub mod reference {
             relief: ReliefParams { p_set: 210e5, k: 1e-9 },
             check: u.anticavitation_check,
             tank_pressure: 10e5,
-            controller: EhaControllerParams { period: 0.001, k_p: 1.2, k_i: 0.05, speed_gain: 400.0 },
+            controller: EhaControllerParams { period: 0.001, k_p: 1.2, k_i: 0.5, speed_gain: 400.0 },
         }
     }
 }

@@ -11,6 +11,7 @@ use std::sync::OnceLock;
 
 struct Runs {
     cfg: ClosedLoopConfig,
+    friction: model::rig::Friction,
     deha: ActuatorRun,
     eha: ActuatorRun,
     sha: ActuatorRun,
@@ -29,6 +30,7 @@ fn runs() -> &'static Runs {
             deha: run_deha(&rig, &cfg).expect("deha"),
             eha: run_eha(&e, &cfg, true).expect("eha"),
             sha: run_sha(&s, &cfg, true).expect("sha"),
+            friction: rig.friction,
             cfg,
         }
     })
@@ -98,15 +100,23 @@ fn the_deha_and_the_sha_hold_every_position_within_2_mm() {
     check_tracking(&r.sha, &r.cfg.reference);
 }
 
-/// Fails with the gains of MODEL.md §8 (2.2, 2.8, 1.6, 3.9 mm): at rest the pump must
-/// replace the leakage k_l·F/A, the proportional error that drives it is
-/// e_P = k_l·(F/A)/(D·G·K_p) = 3.5 mm at 7 kN, and with K_i/K_p = 1/24 s the integral
-/// removes only part of it in a 10–15 s hold. Kept, ignored, until the gains are decided.
+/// With the source's K_i = 0.05 1/s the holds end 2.2, 2.8, 1.6 and 3.9 mm off: at rest
+/// the pump must replace the leakage k_l·F/A, the proportional error that drives it is
+/// e_P = k_l·(F/A)/(D·G·K_p) = 3.5 mm at 7 kN, and an integral time K_p/K_i = 24 s
+/// removes only part of it in a 10–15 s hold. The rig's K_i = 0.5 1/s (rigs/eha.toml,
+/// marked as an assumption) removes it within a hold; this test fails with the source's.
 #[test]
-#[ignore = "the EHA with the source's gains misses 2 mm on four holds (see the doc comment)"]
 fn the_eha_holds_every_position_within_2_mm() {
     let r = runs();
     check_tracking(&r.eha, &r.cfg.reference);
+    // The reason for the assumption, checked: the source's integral gain misses 2 mm.
+    let mut e = eha();
+    e.friction = r.friction;
+    e.controller.k_i = 0.05;
+    let source = run_eha(&e, &r.cfg, true).expect("eha with K_i = 0.05");
+    let worst = source.hold_metrics(&r.cfg.reference).iter().map(|h| h.steady_state_error.abs()).fold(0.0, f64::max);
+    eprintln!("EHA with the source's K_i = 0.05 1/s: worst hold error {:.2} mm", worst * 1e3);
+    assert!(worst > 2e-3, "with K_i = 0.05 the worst hold is {:.2} mm", worst * 1e3);
 }
 
 #[test]
