@@ -7,7 +7,12 @@
 //! - `<name>.sensors.toml`: the sensor models — first-order response, white noise,
 //!   mains and inverter interference, ADC resolution — one `[sensors.<name>]` table
 //!   per `[[sensors]]` entry of the truth rig, plus an `[interference]` table with the
-//!   two frequencies.
+//!   two frequencies. A sensor may also have a zero `offset` and a `gain` error
+//!   (defaults 0 and 1): the transmitter reads `offset + gain·(true value)`.
+//!
+//! The truth file may have an `[imperfections]` table (entrained air, gear-pump flow
+//! ripple, friction drift, valve hysteresis: effects the model does not have), read
+//! here and nowhere else; a rig file given as `--rig` with one is rejected.
 //!
 //! [`load`] reads both and returns a [`VirtualRig`]. The measuring range and the
 //! output signal of each sensor come from the truth rig's `[[sensors]]`; the sensor
@@ -51,6 +56,13 @@ pub struct SensorModel {
     pub inverter: Tone,
     /// ADC resolution [bits] over the transmitter's electrical range.
     pub adc_bits: u32,
+    /// Zero offset of the transmitter, in the sensor's quantity (SI): the reading at a
+    /// true value of 0 (`offset`, default 0).
+    pub offset: f64,
+    /// Gain error of the transmitter [-] (`gain`, default 1): the reading is
+    /// `offset + gain·(true value)`, before noise, interference, saturation and
+    /// quantisation.
+    pub gain: f64,
 }
 
 impl SensorModel {
@@ -107,6 +119,9 @@ pub struct VirtualRig {
     pub truth: RigFile,
     /// One model per sensor of the truth rig, in the truth rig's `[[sensors]]` order.
     pub sensors: Vec<SensorModel>,
+    /// The plant's imperfections (the truth file's `[imperfections]`; none when absent):
+    /// the sim backend builds its circuits with them, the model never sees them.
+    pub imperfections: model::rig::Imperfections,
 }
 
 impl VirtualRig {
@@ -126,15 +141,15 @@ pub fn sensors_path(truth: &Path) -> PathBuf {
 /// Read a virtual rig: the truth rig file at `path` and its sensor models at
 /// [`sensors_path`]`(path)`.
 pub fn load(path: &Path) -> Result<VirtualRig, FileError> {
-    let truth = rigfile::load(path)?;
+    let (truth, imperfections) = rigfile::load_truth(path)?;
     let spath = sensors_path(path);
     let text = read_file(&spath, "sensor-model file")?;
     let sensors = parse_sensors(&text, &spath, &truth)?;
-    Ok(VirtualRig { truth, sensors })
+    Ok(VirtualRig { truth, sensors, imperfections })
 }
 
 /// The keys of one `[sensors.<name>]` table.
-const SENSOR_KEYS: [&str; 5] = ["noise", "mains", "inverter", "adc_bits", "response_time"];
+const SENSOR_KEYS: [&str; 7] = ["noise", "mains", "inverter", "adc_bits", "response_time", "offset", "gain"];
 
 /// What `adc_bits` holds.
 const ADC_BITS: &str = "ADC resolution in bits, an integer 1..=32 (e.g. 16)";
@@ -191,6 +206,12 @@ pub fn parse_sensors(text: &str, path: &Path, truth: &RigFile) -> Result<Vec<Sen
             mains: Tone { frequency: f_mains, amplitude: mains },
             inverter: Tone { frequency: f_inv, amplitude: inverter },
             adc_bits: t.integer("adc_bits", 1..=32, ADC_BITS)? as u32,
+            offset: t.quantity_opt("offset", spec.quantity, Rule::Any)?.unwrap_or(0.0),
+            gain: match t.quantity_opt("gain", Kind::Dimensionless, Rule::Positive)? {
+                None => 1.0,
+                Some(g) if (0.5..=2.0).contains(&g) => g,
+                Some(_) => return Err(t.non_physical("gain", "a gain error between 0.5 and 2 (e.g. 1.012)")),
+            },
         });
     }
     Ok(out)

@@ -13,12 +13,15 @@
 //! displacement, energy).
 
 use crate::components::check_valve;
+use crate::components::flow_ripple::Ripple;
 use crate::components::node::{self, effective_bulk_modulus, Volume};
 use crate::components::rod::{Rod, StopState};
 use crate::components::seat_valve::SeatValve;
+use crate::components::{entrained_air, friction_drift};
 use crate::components::{lag, laminar, motor_pump, orifice, pump, relief, servo_valve, variable_pump, Flow};
 use crate::rig::{
-    CheckValveParams, Fluid, MotorPumpParams, PumpLeakage, ReliefParams, ServoValveParams, VariablePumpParams,
+    CheckValveParams, EntrainedAir, Fluid, FrictionDrift, Imperfections, MotorPumpParams, PumpLeakage, ReliefParams,
+    ServoValveParams, Valve, VariablePumpParams,
 };
 use nalgebra::DMatrix;
 
@@ -272,6 +275,13 @@ pub struct Network {
     pub lags: Vec<Lag>,
     /// Reference pressure of the compression energy [Pa] (the circuit's reservoir).
     pub energy_reference: f64,
+    /// Entrained air in every node (a virtual rig's imperfection; `None` = constant β).
+    pub entrained_air: Option<EntrainedAir>,
+    /// Flow ripple of pump elements, `(element index, ripple)` (a virtual rig's
+    /// imperfection; empty = steady delivery).
+    pub pump_ripple: Vec<(usize, Ripple)>,
+    /// Friction drift of the rod (a virtual rig's imperfection; `None` = constant).
+    pub friction_drift: Option<FrictionDrift>,
     n_dyn_checks: usize,
 }
 
@@ -293,8 +303,55 @@ impl Network {
             last_positive: true,
             lags: Vec::new(),
             energy_reference: 0.0,
+            entrained_air: None,
+            pump_ripple: Vec::new(),
+            friction_drift: None,
             n_dyn_checks: 0,
         }
+    }
+
+    /// Give the network a virtual rig's imperfections where this circuit has them:
+    /// entrained air in every node, friction drift on the rod (if any), ripple on the
+    /// pump elements `pumps` (`(element, pump index)`), backlash on the seat valves
+    /// `valves` (`(index into [`Network::valves`], which valve)`). With
+    /// [`Imperfections::default`] the network is unchanged.
+    pub fn add_imperfections(&mut self, imp: &Imperfections, pumps: &[(usize, usize)], valves: &[(usize, Valve)]) {
+        self.entrained_air = imp.entrained_air;
+        if self.rod.is_some() {
+            self.friction_drift = imp.friction_drift;
+        }
+        if let Some(r) = &imp.pump_ripple {
+            self.pump_ripple = pumps
+                .iter()
+                .map(|&(e, i)| {
+                    let phase = r.phases.get(i).copied().unwrap_or(0.0);
+                    (e, Ripple { amplitude: r.amplitude, teeth: f64::from(r.teeth), phase })
+                })
+                .collect();
+        }
+        for &(vi, v) in valves {
+            let b = imp.valve_hysteresis[v.index()];
+            if b > 0.0 {
+                self.valves[vi].set_hysteresis(b);
+            }
+        }
+    }
+
+    /// Effective bulk modulus and ∂β/∂p at node pressure p: the model's
+    /// ([`effective_bulk_modulus`]) or, with entrained air, the mixture's
+    /// ([`entrained_air::bulk_modulus`]).
+    #[inline]
+    fn bulk_modulus(&self, p: f64) -> (f64, f64) {
+        match &self.entrained_air {
+            None => effective_bulk_modulus(self.fluid.bulk_modulus, self.fluid.vapour_pressure, p),
+            Some(air) => entrained_air::bulk_modulus(self.fluid.bulk_modulus, air, self.fluid.vapour_pressure, p),
+        }
+    }
+
+    /// The ripple of pump element `ei` at time t: `(q_th/(D·n), ∂/∂t)`, `None` without.
+    #[inline]
+    fn ripple_of(&self, ei: usize, t: f64) -> Option<(f64, f64)> {
+        self.pump_ripple.iter().find(|(e, _)| *e == ei).map(|(_, r)| r.factor(self.pump_speed, t))
     }
 
     /// Add a node; returns its port.
@@ -491,9 +548,14 @@ impl Network {
                     }
                     (Flow { q, dq_dpa: dq, dq_dpb: -dq }, 0.0)
                 }
-                ElementKind::Pump { displacement, leakage } => {
-                    (pump::flow(*displacement, self.pump_speed, leakage, pa, pb), 0.0)
-                }
+                ElementKind::Pump { displacement, leakage } => match self.ripple_of(ei, t) {
+                    None => (pump::flow(*displacement, self.pump_speed, leakage, pa, pb), 0.0),
+                    Some((r, dr)) => {
+                        // Flow is oriented outlet → suction: −(delivery), so ∂q/∂t = −D·n·∂r/∂t.
+                        let fl = pump::flow(*displacement * r, self.pump_speed, leakage, pa, pb);
+                        (fl, -displacement * self.pump_speed * dr)
+                    }
+                },
                 ElementKind::Relief { params } => (relief::flow(params, pa, pb), 0.0),
                 ElementKind::FlowSource { input } => {
                     (Flow { q: self.flow_inputs[*input], dq_dpa: 0.0, dq_dpb: 0.0 }, 0.0)
@@ -553,7 +615,7 @@ impl Network {
         // Node pressures (components::node::pressure_rate).
         for i in 0..n {
             let (vol, dvol_dx) = self.nodes[i].volume.at(x);
-            let (beta, dbeta) = effective_bulk_modulus(self.fluid.bulk_modulus, self.fluid.vapour_pressure, y[i]);
+            let (beta, dbeta) = self.bulk_modulus(y[i]);
             let r = node::pressure_rate(beta, dbeta, vol, dvol_dx, s.q_net[i], v_eff);
             let c = r.per_inflow;
             f[i] = r.dp_dt;
@@ -581,7 +643,7 @@ impl Network {
         if let Some(j) = jac.as_deref_mut() {
             for &(i, si, d) in &s.dq_ds {
                 let (vol, _) = self.nodes[i].volume.at(x);
-                let (beta, _) = effective_bulk_modulus(self.fluid.bulk_modulus, self.fluid.vapour_pressure, y[i]);
+                let (beta, _) = self.bulk_modulus(y[i]);
                 j[(i, si)] += beta / vol * d;
             }
         }
@@ -591,7 +653,13 @@ impl Network {
         if let (Some(rc), Some(ri)) = (&self.rod, self.rod_index()) {
             f_h = rc.chambers.iter().map(|&(nd, a, sg)| sg * a * y[nd]).sum();
             if rod_free {
-                let ev = rc.rod.eval(v, z, f_h, self.load_force, self.last_positive);
+                let ev = match &self.friction_drift {
+                    None => rc.rod.eval(v, z, f_h, self.load_force, self.last_positive),
+                    Some(d) => {
+                        let fr = friction_drift::at(d, &rc.rod.friction, t);
+                        rc.rod.eval_with(&fr, v, z, f_h, self.load_force, self.last_positive)
+                    }
+                };
                 let m = rc.rod.mass;
                 f[ri] = v;
                 f[ri + 1] = ev.accel;
@@ -666,7 +734,10 @@ impl Network {
                 let dp = self.pressure(y, e.a) - self.pressure(y, e.b);
                 let p_e = s.flows[ei].q * dp;
                 let input = match &e.kind {
-                    ElementKind::Pump { displacement, .. } => displacement * self.pump_speed * dp,
+                    ElementKind::Pump { displacement, .. } => {
+                        let r = self.ripple_of(ei, t).map_or(1.0, |(r, _)| r);
+                        displacement * r * self.pump_speed * dp
+                    }
                     ElementKind::VariablePump { lag, params } => {
                         variable_pump::flows(params, y[self.lag_state(*lag)], dp).theoretical * dp
                     }
@@ -735,7 +806,7 @@ impl Network {
         g.disp_dv.resize(n, 0.0);
         for i in 0..n {
             let (vol, dvdx) = self.nodes[i].volume.at(x);
-            let (beta, dbeta) = effective_bulk_modulus(self.fluid.bulk_modulus, self.fluid.vapour_pressure, y[i]);
+            let (beta, dbeta) = self.bulk_modulus(y[i]);
             g.comp_scale[i] = vol / beta;
             g.comp_dp[i] = -vol * dbeta / (beta * beta) * f[i];
             g.comp_dx[i] = if free { dvdx / beta * f[i] } else { 0.0 };

@@ -428,6 +428,73 @@ impl Rig {
     }
 }
 
+/// Entrained (undissolved) air in the oil, a property of a virtual rig only
+/// ([`crate::components::entrained_air`] has the equations).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EntrainedAir {
+    /// Free-air volume fraction ε0 of the mixture at atmospheric pressure [-].
+    pub fraction: f64,
+    /// Polytropic exponent n of the air (1 isothermal, 1.4 adiabatic) [-].
+    pub polytropic_exponent: f64,
+    /// Atmospheric pressure p0, absolute [Pa]; gauge 0 Pa is this pressure.
+    pub atmospheric_pressure: f64,
+}
+
+/// Kinematic flow ripple of the gear pumps, a property of a virtual rig only
+/// ([`crate::components::flow_ripple`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PumpRipple {
+    /// Relative amplitude a of the delivery ripple (common to the pumps) [-].
+    pub amplitude: f64,
+    /// Number of teeth z (ripple at z × shaft frequency) [-].
+    pub teeth: u32,
+    /// Phase φ of each pump's ripple [rad], in pump order (missing pumps: 0).
+    pub phases: Vec<f64>,
+}
+
+/// Friction that drifts as the oil warms over a run, a property of a virtual rig only
+/// ([`crate::components::friction_drift`]): relative changes reached after a long
+/// time, the same in both directions of motion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrictionDrift {
+    /// Final relative change d of the Coulomb force F_C [-].
+    pub f_c: f64,
+    /// Final relative change d of the breakaway force F_S [-].
+    pub f_s: f64,
+    /// Final relative change d of the viscous coefficient σ2 [-].
+    pub sigma2: f64,
+    /// Time constant τ of the warm-up [s].
+    pub tau: f64,
+    /// Time the virtual rig had already run when the circuit was built [s] (the drift
+    /// is a function of the rig's time, not of one circuit's).
+    pub elapsed_at_start: f64,
+}
+
+/// Effects a real bench has and the identification/validation model does not: part
+/// of a virtual rig only (`[imperfections]` of a virtual-rig file, rigs/README.md),
+/// never of a rig file. `Default` is none, and a circuit built with none is the model
+/// exactly. (The transmitters' offsets and gain errors are the sensor models' part,
+/// in the `daq` sim backend.)
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Imperfections {
+    /// Entrained air: pressure-dependent bulk modulus in every node.
+    pub entrained_air: Option<EntrainedAir>,
+    /// Flow ripple of the fixed-displacement pumps.
+    pub pump_ripple: Option<PumpRipple>,
+    /// Friction drift as the oil warms.
+    pub friction_drift: Option<FrictionDrift>,
+    /// Backlash width b of each seat valve's area stroke [m], by [`Valve::index`];
+    /// 0 = none ([`crate::components::valve_hysteresis`]).
+    pub valve_hysteresis: [f64; 11],
+}
+
+impl Imperfections {
+    /// True when no effect is present (the circuits are then the model exactly).
+    pub fn is_none(&self) -> bool {
+        *self == Imperfections::default()
+    }
+}
+
 /// Servo valve of the SHA (MODEL.md §8): critically centred 4/3 spool, second-order
 /// spool dynamics, one turbulent orifice per metering edge, internal leakage P → T.
 #[derive(Debug, Clone, Copy, PartialEq)]

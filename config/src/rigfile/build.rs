@@ -10,8 +10,8 @@ use crate::error::{FileError, Location};
 use crate::reader::{Rule, Section, Source};
 use crate::units::Kind;
 use model::rig::{
-    CheckValveParams, ControllerParams, Cylinder, DigitalPump, Fluid, Friction, LuGreSet, NodeVolumes, Pump,
-    PumpLeakage, PumpSuction, ReliefParams, SeatValveParams, UnitDelays,
+    CheckValveParams, ControllerParams, Cylinder, DigitalPump, Fluid, Friction, Imperfections, LuGreSet, NodeVolumes,
+    Pump, PumpLeakage, PumpSuction, ReliefParams, SeatValveParams, UnitDelays,
 };
 use model::{Rig, Valve};
 use std::path::Path;
@@ -34,6 +34,7 @@ const ROOT_KEYS: &[&str] = &[
     "sensors",
     "safety",
     "hardware",
+    "imperfections",
 ];
 const RIG_KEYS: &[&str] = &["name", "virtual_twin"];
 const FLUID_KEYS: &[&str] = &["bulk_modulus", "density", "vapour_pressure", "laminar_transition"];
@@ -69,11 +70,16 @@ pub(crate) struct Parts {
     pub hardware: Option<super::HardwareMap>,
     /// The `virtual_twin` path as written, with its location (for the error when a simulated run needs it).
     pub virtual_twin: Option<(String, Box<Location>)>,
+    /// The plant imperfections (`[imperfections]`, virtual rigs only; none otherwise).
+    pub imperfections: Imperfections,
 }
 
-/// Read a whole rig file.
-pub(crate) fn rig_file(src: &Source<'_>, root: &Table) -> Result<Parts, FileError> {
+/// Read a whole rig file; `[imperfections]` is read when `virtual_rig`, an error otherwise.
+pub(crate) fn rig_file(src: &Source<'_>, root: &Table, virtual_rig: bool) -> Result<Parts, FileError> {
     let root = Section::root(src, root, ROOT_KEYS)?;
+    if root.has("imperfections") && !virtual_rig {
+        return Err(super::imperfections::rejected(&root));
+    }
 
     let meta = root.section("rig", RIG_KEYS)?;
     let name = meta.string("name", "the rig's name, e.g. \"ufsc-deha\"")?;
@@ -136,7 +142,11 @@ pub(crate) fn rig_file(src: &Source<'_>, root: &Table) -> Result<Parts, FileErro
     };
     let hw = root.section_opt("hardware", super::hardware::HARDWARE_KEYS)?;
     let hardware = super::hardware::read(hw.as_ref(), &sensors)?;
-    Ok(Parts { rig, sensors, boosters, safety, hardware, virtual_twin })
+    let imperfections = match root.section_opt("imperfections", super::imperfections::SECTIONS)? {
+        Some(s) => super::imperfections::read(&s, &rig.valves, rig.pump.pumps.len())?,
+        None => Imperfections::default(),
+    };
+    Ok(Parts { rig, sensors, boosters, safety, hardware, virtual_twin, imperfections })
 }
 
 /// The `[fluid]` section of any rig file (the DEHA's, the SHA's, the EHA's).

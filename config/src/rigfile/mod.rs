@@ -21,6 +21,7 @@
 mod build;
 pub mod comparison;
 mod hardware;
+mod imperfections;
 mod sensors;
 #[cfg(test)]
 mod tests;
@@ -141,9 +142,19 @@ pub fn load(path: &Path) -> Result<RigFile, FileError> {
 /// Parse and validate rig-file text; `path` names the file in errors and anchors
 /// the relative `virtual_twin` path. Touches no file.
 pub fn parse(text: &str, path: &Path) -> Result<RigFile, FileError> {
+    Ok(parse_as(text, path, false)?.0)
+}
+
+/// Read a virtual rig's truth file: a rig file that may also have `[imperfections]`
+/// (the plant effects only the virtual rig has), returned beside it.
+pub(crate) fn load_truth(path: &Path) -> Result<(RigFile, model::rig::Imperfections), FileError> {
+    parse_as(&reader::read_file(path, "rig file")?, path, true)
+}
+
+fn parse_as(text: &str, path: &Path, virtual_rig: bool) -> Result<(RigFile, model::rig::Imperfections), FileError> {
     let src = reader::Source::new(path, text);
     let doc = src.document()?;
-    let parts = build::rig_file(&src, doc.as_table())?;
+    let parts = build::rig_file(&src, doc.as_table(), virtual_rig)?;
     let (virtual_twin, virtual_twin_at) = match parts.virtual_twin {
         Some((v, at)) => (Some(path.parent().unwrap_or(Path::new("")).join(v)), Some(at)),
         None => (None, None),
@@ -159,5 +170,5 @@ pub fn parse(text: &str, path: &Path) -> Result<RigFile, FileError> {
         path: path.to_path_buf(),
         text: text.to_string(),
     };
-    Ok(rf)
+    Ok((rf, parts.imperfections))
 }

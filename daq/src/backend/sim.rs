@@ -3,11 +3,16 @@
 //!
 //! The time base is the tick count: scan `k` is the bench at `t = k`·1 ms. Per
 //! channel and sample the raw value is: the true physical value → first-order lag
-//! (exact discretisation, input held over the sample) → + white Gaussian noise
+//! (exact discretisation, input held over the sample) → the transmitter's zero
+//! offset and gain error, `offset + gain·(lagged value)` → + white Gaussian noise
 //! (seeded ChaCha8, `rand_distr::Normal`) + mains and inverter sines (phases drawn
 //! from the seed) → linear scaling to 4–20 mA or 0–10 V → saturation of the
 //! transmitter (NAMUR NE 43 for current loops) → quantisation over the electrical
 //! range (`adc_bits`). Same virtual rig, seed and inputs → identical scans.
+//!
+//! The plant is the model's circuit built with the virtual rig's imperfections
+//! (`[imperfections]`: entrained air, pump ripple, friction drift, valve hysteresis;
+//! [`model::rig::Imperfections`]); without them it is the model exactly.
 //!
 //! Fault hooks ([`SimBackend::inject`]) act inside the backend: the layers above see
 //! only raw values and unchanged [`Health`], as they would on the real bench.
@@ -20,8 +25,8 @@ use model::circuits::leakage_bench::{LeakageBench, LeakageBenchSetup};
 use model::circuits::timing_bench::{TimingBench, TimingBenchSetup};
 use model::circuits::DehaBench;
 use model::components::transmitter::FirstOrderLag;
-use model::rig::ReliefParams;
 use model::rig::Valve;
+use model::rig::{Imperfections, ReliefParams};
 use model::solver::SolverOptions;
 use model::Channel;
 use rand_chacha::rand_core::SeedableRng;
@@ -186,8 +191,10 @@ impl SensorChain {
 
     /// One raw sample (mA or V) for the true value `y` (SI) at time `t`.
     pub fn sample(&mut self, y: f64, t: f64, rng: &mut ChaCha8Rng) -> f64 {
-        let s = self.follow(y, t);
+        let lagged = self.follow(y, t);
         let m = &self.model;
+        // Offset 0 and gain 1 leave the value bit for bit (the virtual rigs without).
+        let s = if m.offset == 0.0 && m.gain == 1.0 { lagged } else { m.offset + m.gain * lagged };
         let v = s
             + self.noise.sample(rng)
             + m.mains.amplitude * (TAU * m.mains.frequency * t + self.phase_mains).sin()
@@ -204,6 +211,8 @@ pub struct SimBackend {
     /// Simulated time at which the current circuit was built (its own clock starts at 0).
     t0: f64,
     rig: model::Rig,
+    /// The plant's imperfections (the virtual rig's `[imperfections]`).
+    imperfections: Imperfections,
     opts: SolverOptions,
     family: Family,
     chains: Vec<SensorChain>,
@@ -282,12 +291,14 @@ impl SimBackend {
             channels.push(m.spec.name.clone());
         }
         let caps = Capabilities { channels, valves: [true; 11], period: PERIOD };
-        let circuit = Self::circuit_for(&rig, opts, config, x0, f_load);
+        let imperfections = vr.imperfections.clone();
+        let circuit = Self::circuit_for(&rig, &imperfections, 0.0, opts, config, x0, f_load);
         let lagged = chains.iter().any(SensorChain::lags);
         Ok(SimBackend {
             circuit,
             t0: 0.0,
             rig,
+            imperfections,
             opts,
             family,
             chains,
@@ -318,22 +329,50 @@ impl SimBackend {
         }
     }
 
-    fn circuit_for(rig: &model::Rig, opts: SolverOptions, config: Configuration, x0: f64, f_load: f64) -> Circuit {
+    /// The circuit of a configuration, built at the rig's time `t0` [s] (the friction
+    /// drift runs on the rig's clock, not the circuit's).
+    fn circuit_for(
+        rig: &model::Rig,
+        imperfections: &Imperfections,
+        t0: f64,
+        opts: SolverOptions,
+        config: Configuration,
+        x0: f64,
+        f_load: f64,
+    ) -> Circuit {
+        let mut imp = imperfections.clone();
+        if let Some(d) = &mut imp.friction_drift {
+            d.elapsed_at_start = t0;
+        }
+        let imp = &imp;
         match config {
-            Configuration::Deha => Circuit::Deha(Box::new(DehaBench::new(rig, x0, f_load, opts))),
-            Configuration::FrictionMap { supply_k } => {
-                Circuit::Friction(Box::new(FrictionBench::new(rig, FrictionBenchSetup { supply_k }, x0, 0.0, opts)))
-            }
-            Configuration::FlowCoefficient { valve, from_port_1 } => {
-                Circuit::Flow(Box::new(FlowBench::new(rig, valve, from_port_1, FLOW_BENCH, opts)), valve)
-            }
-            Configuration::ValveTiming { valve, flow, bypass_pressure } => Circuit::Timing(
-                Box::new(TimingBench::new(rig, valve, Self::timing_setup(flow, bypass_pressure), opts)),
+            Configuration::Deha => Circuit::Deha(Box::new(DehaBench::with_imperfections(rig, imp, x0, f_load, opts))),
+            Configuration::FrictionMap { supply_k } => Circuit::Friction(Box::new(FrictionBench::with_imperfections(
+                rig,
+                imp,
+                FrictionBenchSetup { supply_k },
+                x0,
+                0.0,
+                opts,
+            ))),
+            Configuration::FlowCoefficient { valve, from_port_1 } => Circuit::Flow(
+                Box::new(FlowBench::with_imperfections(rig, imp, valve, from_port_1, FLOW_BENCH, opts)),
                 valve,
             ),
-            Configuration::PumpLeakage { pump } => {
-                Circuit::Leakage(Box::new(LeakageBench::new(rig, pump, LEAKAGE_BENCH, 0.0, opts)), pump)
-            }
+            Configuration::ValveTiming { valve, flow, bypass_pressure } => Circuit::Timing(
+                Box::new(TimingBench::with_imperfections(
+                    rig,
+                    imp,
+                    valve,
+                    Self::timing_setup(flow, bypass_pressure),
+                    opts,
+                )),
+                valve,
+            ),
+            Configuration::PumpLeakage { pump } => Circuit::Leakage(
+                Box::new(LeakageBench::with_imperfections(rig, imp, pump, LEAKAGE_BENCH, 0.0, opts)),
+                pump,
+            ),
         }
     }
 
@@ -555,7 +594,7 @@ impl Plant for SimBackend {
         }
         let t = self.now();
         let x0 = self.truth().x;
-        self.circuit = Self::circuit_for(&self.rig, self.opts, c, x0, 0.0);
+        self.circuit = Self::circuit_for(&self.rig, &self.imperfections, t, self.opts, c, x0, 0.0);
         self.t0 = t;
         self.apply_command();
         Ok(())
@@ -710,6 +749,22 @@ mod tests {
         let sd = (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
         assert!((sd / sigma - 1.0).abs() < 0.10, "sd {sd} vs sigma {sigma}");
         assert!((mean - y).abs() < 3.0 * sigma / (n as f64).sqrt() + 400.0, "mean {mean}");
+    }
+
+    #[test]
+    fn a_transmitter_with_offset_and_gain_error_reads_offset_plus_gain_times_the_value() {
+        let mut m = lag_only("p_A", 0.0);
+        m.offset = 0.35e5;
+        m.gain = 1.012;
+        let cal = Calibration::from_spec(&m.spec).unwrap();
+        let step = m.quantisation_step() / 16.0 * 250e5;
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut ch = SensorChain::new(m, &mut rng).unwrap();
+        for (k, y) in [0.0, 20e5, 100e5].into_iter().enumerate() {
+            let read = cal.to_si(ch.sample(y, k as f64 * PERIOD, &mut rng)).unwrap();
+            let want = 0.35e5 + 1.012 * y;
+            assert!((read - want).abs() <= 0.5 * step + 1e-6, "{y}: {read} vs {want}");
+        }
     }
 
     #[test]

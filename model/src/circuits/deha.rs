@@ -12,7 +12,7 @@ use crate::components::rod::{Rod, StopState};
 use crate::components::seat_valve::SeatValve;
 use crate::energy::Energy;
 use crate::network::{ElementKind, Network, Port, RodCoupling};
-use crate::rig::{Chamber, PumpSuction, Rig, Valve};
+use crate::rig::{Chamber, Imperfections, PumpSuction, Rig, Valve};
 use crate::solver::{Integrator, SolverError, SolverOptions};
 
 /// Snapshot of the bench's physical state.
@@ -96,6 +96,13 @@ impl DehaBench {
     /// Bench at rest with the rod at `x0`, all valves de-energised, and the chamber
     /// pressures in equilibrium with the initial load `f_load` (locked cylinder).
     pub fn new(rig: &Rig, x0: f64, f_load: f64, opts: SolverOptions) -> DehaBench {
+        Self::with_imperfections(rig, &Imperfections::default(), x0, f_load, opts)
+    }
+
+    /// As [`DehaBench::new`], the plant with a virtual rig's imperfections
+    /// ([`Imperfections`]): entrained air in every node, ripple on the three pumps,
+    /// friction drift on the rod, backlash on every seat valve that has one.
+    pub fn with_imperfections(rig: &Rig, imp: &Imperfections, x0: f64, f_load: f64, opts: SolverOptions) -> DehaBench {
         let mut net = Network::new(rig.fluid.clone());
         let cyl = &rig.cylinder;
         for ch in Chamber::ALL {
@@ -178,6 +185,9 @@ impl DehaBench {
         }
         net.pump_speed = rig.pump.speed;
         net.load_force = f_load;
+        let pumps: Vec<(usize, usize)> = pump_elements.iter().copied().zip(0..3).collect();
+        let valves: Vec<(usize, Valve)> = Valve::ALL.iter().map(|&v| (v.index(), v)).collect();
+        net.add_imperfections(imp, &pumps, &valves);
 
         let p_t = rig.tank_pressure;
         let mut y = vec![p_t; net.state_len()];

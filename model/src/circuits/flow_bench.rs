@@ -7,7 +7,7 @@
 use crate::components::node::Volume;
 use crate::components::seat_valve::SeatValve;
 use crate::network::{ElementKind, Network};
-use crate::rig::{Rig, Valve};
+use crate::rig::{Imperfections, Rig, Valve};
 use crate::solver::{Integrator, SolverError, SolverOptions};
 
 /// Bench set-up.
@@ -50,6 +50,19 @@ impl FlowBench {
     /// Bench for `valve` with flow entering port 1 (`forward`) or port 2. The valve is
     /// held open (energised for a normally-closed valve, de-energised otherwise).
     pub fn new(rig: &Rig, valve: Valve, forward: bool, setup: FlowBenchSetup, opts: SolverOptions) -> FlowBench {
+        Self::with_imperfections(rig, &Imperfections::default(), valve, forward, setup, opts)
+    }
+
+    /// As [`FlowBench::new`], with a virtual rig's imperfections where this bench has
+    /// them: entrained air in the port hoses, the valve's backlash.
+    pub fn with_imperfections(
+        rig: &Rig,
+        imp: &Imperfections,
+        valve: Valve,
+        forward: bool,
+        setup: FlowBenchSetup,
+        opts: SolverOptions,
+    ) -> FlowBench {
         let mut net = Network::new(rig.fluid.clone());
         let n1 = net.add_node("port 1", Volume::Fixed(setup.port_volume));
         let n2 = net.add_node("port 2", Volume::Fixed(setup.port_volume));
@@ -62,6 +75,7 @@ impl FlowBench {
         net.flow_inputs.push(0.0);
         net.add_element("flow source", tank, up, ElementKind::FlowSource { input: 0 });
         net.add_element("return line", down, tank, ElementKind::Orifice { k: setup.return_k });
+        net.add_imperfections(imp, &[], &[(0, valve)]);
         let y = vec![setup.tank_pressure; net.state_len()];
         let integ = Integrator::new(&net, 0.0, y, opts);
         FlowBench { net, integ, valve_element }

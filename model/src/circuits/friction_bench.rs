@@ -8,7 +8,7 @@
 use crate::components::node::Volume;
 use crate::components::rod::{Rod, StopState};
 use crate::network::{ElementKind, Network, Port, RodCoupling};
-use crate::rig::{Chamber, Rig};
+use crate::rig::{Chamber, Imperfections, Rig};
 use crate::solver::{Integrator, SolverError, SolverOptions};
 
 /// Bench set-up (not part of the rig under test).
@@ -49,6 +49,19 @@ pub struct FrictionBench {
 impl FrictionBench {
     /// Bench with the rod at `x0` and both sources at `p0`.
     pub fn new(rig: &Rig, setup: FrictionBenchSetup, x0: f64, p0: f64, opts: SolverOptions) -> FrictionBench {
+        Self::with_imperfections(rig, &Imperfections::default(), setup, x0, p0, opts)
+    }
+
+    /// As [`FrictionBench::new`], with a virtual rig's imperfections where this bench
+    /// has them: entrained air in the chambers, friction drift on the rod.
+    pub fn with_imperfections(
+        rig: &Rig,
+        imp: &Imperfections,
+        setup: FrictionBenchSetup,
+        x0: f64,
+        p0: f64,
+        opts: SolverOptions,
+    ) -> FrictionBench {
         let mut net = Network::new(rig.fluid.clone());
         let cyl = &rig.cylinder;
         for ch in Chamber::ALL {
@@ -84,6 +97,7 @@ impl FrictionBench {
                 .map(|&c| (c as usize, cyl.area(c), if c.grows_forward() { 1.0 } else { -1.0 }))
                 .collect(),
         });
+        net.add_imperfections(imp, &[], &[]);
         let mut y = vec![p0; net.state_len()];
         let ri = net.rod_index().expect("rod");
         y[ri] = x0;

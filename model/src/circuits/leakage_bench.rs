@@ -4,7 +4,7 @@
 
 use crate::components::node::Volume;
 use crate::network::{ElementKind, Network};
-use crate::rig::{ReliefParams, Rig};
+use crate::rig::{Imperfections, ReliefParams, Rig};
 use crate::solver::{Integrator, SolverError, SolverOptions};
 
 /// Bench set-up.
@@ -33,11 +33,24 @@ pub struct LeakageBench {
 impl LeakageBench {
     /// Bench for pump `pump` (0-based) with the setting at `p_set` [Pa].
     pub fn new(rig: &Rig, pump: usize, setup: LeakageBenchSetup, p_set: f64, opts: SolverOptions) -> LeakageBench {
+        Self::with_imperfections(rig, &Imperfections::default(), pump, setup, p_set, opts)
+    }
+
+    /// As [`LeakageBench::new`], with a virtual rig's imperfections where this bench
+    /// has them: entrained air at the outlet, the pump's flow ripple.
+    pub fn with_imperfections(
+        rig: &Rig,
+        imp: &Imperfections,
+        pump: usize,
+        setup: LeakageBenchSetup,
+        p_set: f64,
+        opts: SolverOptions,
+    ) -> LeakageBench {
         let mut net = Network::new(rig.fluid.clone());
         let out = net.add_node("outlet", Volume::Fixed(setup.volume));
         let tank = net.add_boundary("tank", setup.tank_pressure);
         let p = &rig.pump.pumps[pump];
-        net.add_element(
+        let pump_element = net.add_element(
             "pump",
             out,
             tank,
@@ -50,6 +63,7 @@ impl LeakageBench {
             ElementKind::Relief { params: ReliefParams { p_set, k: setup.valve_gain } },
         );
         net.pump_speed = rig.pump.speed;
+        net.add_imperfections(imp, &[(pump_element, pump)], &[]);
         let y = vec![setup.tank_pressure + p_set; net.state_len()];
         let integ = Integrator::new(&net, 0.0, y, opts);
         LeakageBench { net, integ, relief, gain: setup.valve_gain, tank_pressure: setup.tank_pressure }

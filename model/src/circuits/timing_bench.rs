@@ -8,7 +8,7 @@
 use crate::components::node::Volume;
 use crate::components::seat_valve::SeatValve;
 use crate::network::{ElementKind, Network};
-use crate::rig::{ReliefParams, Rig, Valve};
+use crate::rig::{Imperfections, ReliefParams, Rig, Valve};
 use crate::solver::{Integrator, SolverError, SolverOptions};
 
 /// Bench set-up.
@@ -36,6 +36,18 @@ pub struct TimingBench {
 impl TimingBench {
     /// Bench for `valve`, de-energised and settled.
     pub fn new(rig: &Rig, valve: Valve, setup: TimingBenchSetup, opts: SolverOptions) -> TimingBench {
+        Self::with_imperfections(rig, &Imperfections::default(), valve, setup, opts)
+    }
+
+    /// As [`TimingBench::new`], with a virtual rig's imperfections where this bench has
+    /// them: entrained air in the port volume, the valve's backlash.
+    pub fn with_imperfections(
+        rig: &Rig,
+        imp: &Imperfections,
+        valve: Valve,
+        setup: TimingBenchSetup,
+        opts: SolverOptions,
+    ) -> TimingBench {
         let mut net = Network::new(rig.fluid.clone());
         let n1 = net.add_node("port 1", Volume::Fixed(setup.volume));
         let tank = net.add_boundary("tank", setup.tank_pressure);
@@ -43,6 +55,7 @@ impl TimingBench {
         net.flow_inputs.push(setup.flow);
         net.add_element("flow source", tank, n1, ElementKind::FlowSource { input: 0 });
         net.add_element("bypass relief", n1, tank, ElementKind::Relief { params: setup.bypass });
+        net.add_imperfections(imp, &[], &[(0, valve)]);
         let y = vec![setup.tank_pressure; net.state_len()];
         let integ = Integrator::new(&net, 0.0, y, opts);
         TimingBench { net, integ }

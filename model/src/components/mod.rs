@@ -5,6 +5,9 @@
 
 pub mod check_valve;
 pub mod cylinder;
+pub mod entrained_air;
+pub mod flow_ripple;
+pub mod friction_drift;
 pub mod lag;
 pub mod laminar;
 pub mod lugre;
@@ -17,6 +20,7 @@ pub mod rod;
 pub mod seat_valve;
 pub mod servo_valve;
 pub mod transmitter;
+pub mod valve_hysteresis;
 pub mod variable_pump;
 
 /// A flow from port a to port b with its partial derivatives.

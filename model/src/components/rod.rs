@@ -49,7 +49,22 @@ impl Rod {
     /// (positive opposes forward motion).
     #[inline]
     pub fn eval(&self, v: f64, z: f64, f_h: f64, f_load: f64, last_positive: bool) -> RodEval {
-        let set = lugre::set_for(&self.friction, v, last_positive);
+        self.eval_with(&self.friction, v, z, f_h, f_load, last_positive)
+    }
+
+    /// As [`Rod::eval`] with the friction parameters `friction` in place of the rod's
+    /// own (a virtual rig's friction drift, [`super::friction_drift`]).
+    #[inline]
+    pub fn eval_with(
+        &self,
+        friction: &Friction,
+        v: f64,
+        z: f64,
+        f_h: f64,
+        f_load: f64,
+        last_positive: bool,
+    ) -> RodEval {
+        let set = lugre::set_for(friction, v, last_positive);
         let lu = lugre::eval(set, v, z);
         RodEval { accel: (f_h - f_load - lu.force) / self.mass, lugre: lu }
     }

@@ -12,8 +12,11 @@
 //!   edge, so the valve adds no state to the stiff solver and its timing is exact.
 //! - Opening: NC valve `x_v`, NO valve `x_vmax − x_v`; area `A_v = π·d·opening·f`;
 //!   flow `q = c_d·A_v·sqrt(2|Δp|/ρ)·sgn(Δp)` with `c_d12` for flow 1→2, `c_d21` for 2→1.
+//! - Optionally (a virtual rig only) a backlash between the opening stroke and the
+//!   stroke that sets the area ([`super::valve_hysteresis`], [`SeatValve::set_hysteresis`]).
 
 use super::orifice::signed_sqrt;
+use super::valve_hysteresis::Play;
 use super::Flow;
 use crate::rig::SeatValveParams;
 
@@ -88,6 +91,8 @@ pub struct SeatValve {
     pending: Vec<(f64, bool)>,
     seg: Segment,
     energised: bool,
+    /// Area hysteresis (virtual rig only); `None` = the area follows the stroke.
+    play: Option<Play>,
 }
 
 impl SeatValve {
@@ -99,6 +104,7 @@ impl SeatValve {
             pending: Vec::with_capacity(4),
             seg: Segment::at_rest(0.0, 0.0),
             energised: false,
+            play: None,
         }
     }
 
@@ -111,6 +117,29 @@ impl SeatValve {
             pending: Vec::with_capacity(4),
             seg: Segment::at_rest(t, x),
             energised,
+            play: None,
+        }
+    }
+
+    /// Give the valve a backlash of width `b` [m] between its opening stroke and the
+    /// stroke that sets the flow area ([`super::valve_hysteresis`]), starting from its
+    /// position now; `b = 0` removes it.
+    ///
+    /// # Panics
+    /// When `b` is not in [0, x_vmax) (the rig reader rejects such a width).
+    pub fn set_hysteresis(&mut self, b: f64) {
+        assert!((0.0..self.params.x_vmax).contains(&b), "backlash {b} m outside [0, x_vmax)");
+        self.play = (b > 0.0).then(|| Play::new(b, self.params.x_vmax, self.stroke_opening(self.seg.t0).0));
+    }
+
+    /// Opening stroke u [m] (NC: x_v, NO: x_vmax − x_v) and du/dt at time t.
+    #[inline]
+    fn stroke_opening(&self, t: f64) -> (f64, f64) {
+        let (x, v) = self.position_velocity(t);
+        if self.params.normally_open {
+            (self.params.x_vmax - x, -v)
+        } else {
+            (x, v)
         }
     }
 
@@ -164,6 +193,13 @@ impl SeatValve {
                 _ => break,
             }
         }
+        // The play's memory follows the accepted trajectory (idempotent at a given t).
+        if self.play.is_some() {
+            let (u, _) = self.stroke_opening(t);
+            if let Some(p) = &mut self.play {
+                p.commit(u);
+            }
+        }
     }
 
     fn start_motion(&mut self, t: f64, energise: bool) {
@@ -198,6 +234,12 @@ impl SeatValve {
     /// Opening fraction in [0, 1] and its time derivative.
     #[inline]
     pub fn opening(&self, t: f64) -> (f64, f64) {
+        if let Some(p) = &self.play {
+            let (u, du) = self.stroke_opening(t);
+            let (s, ds) = p.area_stroke(u);
+            let xm = self.params.x_vmax;
+            return (s / xm, ds * du / xm);
+        }
         let (x, v) = self.position_velocity(t);
         let xm = self.params.x_vmax;
         if self.params.normally_open {
