@@ -9,6 +9,12 @@ use common::{daq, ufsc, workspace_root};
 use predicates::str::contains;
 use recording::{EventKind, Recording};
 
+/// A 20 mm step with the reference experiments' controller (dT_min = 144 ms). With
+/// the rig's default dT_min ("auto", shorter than the pump valves' energise delay plus
+/// motion) this bench can stall on such a step: the rod sticks (F_S = 740 N) and the
+/// selector then alternates between two neighbouring entries faster than the pump
+/// valves close, so no pump ever delivers — a limit cycle of controller and truth C,
+/// not what this test is about.
 const SHORT: &str = r#"
 kind = "position"
 name = "short-step"
@@ -21,6 +27,10 @@ hold = { duration = "0.5 s" }
 step = { to = "70 mm" }
 [[reference]]
 hold = { duration = "2.5 s" }
+[controller]
+K_p = 1
+K_i = "0 1/s"
+dT_min = "144 ms"
 "#;
 
 #[test]
