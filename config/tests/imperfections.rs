@@ -61,7 +61,7 @@ fn the_rig_file_reader_rejects_imperfections_with_file_line_and_key() {
 }
 
 /// A copy of truth C (and its sensor file) with one replacement, in `dir`.
-fn variant(dir: &Path, truth: Option<(&str, &str)>, sensors: Option<(&str, &str)>) -> PathBuf {
+fn variant(dir: &Path, truth: Edit<'_>, sensors: Edit<'_>) -> PathBuf {
     let mut t = std::fs::read_to_string(repo(TRUTH_C)).unwrap();
     let mut s = std::fs::read_to_string(repo("rigs/virtual/mismatch-deha.sensors.toml")).unwrap();
     if let Some((a, b)) = truth {
@@ -78,6 +78,9 @@ fn variant(dir: &Path, truth: Option<(&str, &str)>, sensors: Option<(&str, &str)
     p
 }
 
+/// A replacement `(from, to)` in one of the two files.
+type Edit<'a> = Option<(&'a str, &'a str)>;
+
 fn key_of(e: &FileError) -> String {
     e.location().unwrap().key.clone()
 }
@@ -85,7 +88,7 @@ fn key_of(e: &FileError) -> String {
 #[test]
 fn bad_imperfections_and_sensor_errors_name_their_key() {
     let dir = tempfile::tempdir().unwrap();
-    let cases: [(Option<(&str, &str)>, Option<(&str, &str)>, &str); 9] = [
+    let cases: [(Edit<'_>, Edit<'_>, &str); 9] = [
         (Some(("V_RD = \"0.08 mm\"", "V_RD = \"0.5 mm\"")), None, "imperfections.valve_hysteresis.V_RD"),
         (Some(("V_RD = \"0.08 mm\"", "V_XX = \"0.08 mm\"")), None, "imperfections.valve_hysteresis.V_XX"),
         (
