@@ -114,10 +114,10 @@ mod tests {
         assert!((bulk_modulus(BETA, &AIR, -1e5, -0.5e5).0 / b0 - 0.5).abs() < 1e-12);
     }
 
-    /// A closed node of fixed volume V fed at a constant flow q: the mass balance
-    /// says the mixture that now fills V filled V·exp(q·t/V)·… — precisely,
-    /// `relative_volume(p(t)) = relative_volume(p(0))·exp(−q·t/V)` (the volume of the
-    /// enclosed mass shrinks by the inflow's share). The network, integrating
+    /// A closed node of fixed volume V fed at a constant flow q: with
+    /// dp/β_eff = −dV_m/V_m for the mixture's own volume V_m (the definition of β_eff)
+    /// and dp/β_eff = q·dt/V (the node law), `relative_volume(p(t)) =
+    /// relative_volume(p(0))·exp(−q·t/V)` in closed form. The network, integrating
     /// dp/dt = β_eff(p)/V·q, must land on the pressure this closed form gives.
     #[test]
     fn a_closed_volume_filled_at_a_constant_rate_follows_the_mixture_volume_law() {
