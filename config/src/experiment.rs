@@ -22,6 +22,10 @@
 //! K_p = 1.2
 //! ```
 //!
+//! Every identification kind takes `tare = "1 s"` (the default; `"0 s"` = none): the
+//! tare phase the sequence starts with, over which `identify` measures the zero
+//! offsets of the transmitters at rest ([`DEFAULT_TARE`]).
+//!
 //! Quantities are unit strings ([`crate::units`]) or bare SI numbers. Unknown keys are
 //! errors; errors name the file, the line and the key.
 
@@ -160,6 +164,8 @@ pub struct FrictionMapExperiment {
     pub return_drive: f64,
     /// Supply restriction [m³/(s·Pa^0.5)] (`supply_k`, default 2e-7).
     pub supply_k: f64,
+    /// Tare phase before the sequence [s] (`tare`, [`DEFAULT_TARE`]; 0 = none).
+    pub tare: f64,
 }
 
 /// The driving forces of a friction map: a fixed list, or placed above the
@@ -217,6 +223,8 @@ pub struct FlowCoefficientExperiment {
     pub hold: f64,
     /// Valve open with no flow before each set-up [s] (`rest`, default 0.2 s).
     pub rest: f64,
+    /// Tare phase before the sequence [s] (`tare`, [`DEFAULT_TARE`]; 0 = none).
+    pub tare: f64,
 }
 
 /// Valve response times (`kind = "valve-timing"`).
@@ -236,6 +244,8 @@ pub struct ValveTimingExperiment {
     pub off_time: f64,
     /// Settling before the first edge [s] (`settle`, default 0.3 s).
     pub settle: f64,
+    /// Tare phase before the sequence [s] (`tare`, [`DEFAULT_TARE`]; 0 = none).
+    pub tare: f64,
 }
 
 /// Pump leakage (`kind = "pump-leakage"`).
@@ -249,6 +259,8 @@ pub struct PumpLeakageExperiment {
     pub hold: f64,
     /// Run-in before the first window of a pump [s] (`rest`, default 0.5 s).
     pub rest: f64,
+    /// Tare phase before the sequence [s] (`tare`, [`DEFAULT_TARE`]; 0 = none).
+    pub tare: f64,
 }
 
 /// What an experiment does.
@@ -339,12 +351,13 @@ fn keys_of(kind: &str) -> &'static [&'static str] {
             "travel",
             "return_drive",
             "supply_k",
+            "tare",
         ],
-        "flow-coefficient" => &["kind", "name", "valves", "directions", "flows", "hold", "rest"],
+        "flow-coefficient" => &["kind", "name", "valves", "directions", "flows", "hold", "rest", "tare"],
         "valve-timing" => {
-            &["kind", "name", "valves", "flow", "bypass_pressure", "cycles", "on_time", "off_time", "settle"]
+            &["kind", "name", "valves", "flow", "bypass_pressure", "cycles", "on_time", "off_time", "settle", "tare"]
         }
-        _ => &["kind", "name", "pumps", "pressures", "hold", "rest"],
+        _ => &["kind", "name", "pumps", "pressures", "hold", "rest", "tare"],
     }
 }
 
@@ -458,6 +471,33 @@ fn travel(root: &Section<'_>) -> Result<(f64, f64), FileError> {
     }
 }
 
+/// Default length of the tare phase [s].
+pub const DEFAULT_TARE: f64 = 1.0;
+
+/// Shortest tare phase that is not "none" [s]: identification measures a
+/// transmitter's zero on the steady part of the phase, and needs a few hundred
+/// samples of it for a standard error well below the noise.
+pub const MIN_TARE: f64 = 0.2;
+
+/// Longest tare phase [s]: a zero needs seconds, not minutes; a longer value is a
+/// unit slip (`"1 min"` for `"1 s"`).
+pub const MAX_TARE: f64 = 60.0;
+
+/// `tare = "1 s"`: the tare phase every identification sequence starts with — the
+/// bench at zero flow and zero load, valves venting the transmitters to tank, the rod
+/// at rest — over which `identify` measures the zero offsets of the channels at rest.
+/// `"0 s"` runs without one; otherwise [`MIN_TARE`]..=[`MAX_TARE`].
+fn tare(root: &Section<'_>) -> Result<f64, FileError> {
+    match root.quantity_opt("tare", Kind::Time, Rule::NonNegative)? {
+        None => Ok(DEFAULT_TARE),
+        Some(t) if t == 0.0 || (MIN_TARE..=MAX_TARE).contains(&t) => Ok(t),
+        Some(_) => Err(root.non_physical(
+            "tare",
+            format!("\"0 s\" (no tare phase) or a time from {MIN_TARE} s to {MAX_TARE} s, e.g. \"1 s\""),
+        )),
+    }
+}
+
 /// `valves = ["V_PA", ...]`, required.
 fn valves(root: &Section<'_>) -> Result<Vec<Valve>, FileError> {
     let names: Vec<(&str, Valve)> = Valve::ALL.iter().map(|v| (v.name(), *v)).collect();
@@ -518,6 +558,7 @@ fn sequence(root: &Section<'_>, kind: &str) -> Result<ExperimentKind, FileError>
                 travel: travel(root)?,
                 return_drive: positive_or(root, "return_drive", Kind::Force, 800.0)?,
                 supply_k: positive_or(root, "supply_k", Kind::OrificeCoefficient, 2e-7)?,
+                tare: tare(root)?,
             })
         }
         "flow-coefficient" => {
@@ -533,6 +574,7 @@ fn sequence(root: &Section<'_>, kind: &str) -> Result<ExperimentKind, FileError>
                 flows,
                 hold: positive_or(root, "hold", Kind::Time, 1.0)?,
                 rest: positive_or(root, "rest", Kind::Time, 0.2)?,
+                tare: tare(root)?,
             })
         }
         "valve-timing" => {
@@ -549,6 +591,7 @@ fn sequence(root: &Section<'_>, kind: &str) -> Result<ExperimentKind, FileError>
                 on_time: positive_or(root, "on_time", Kind::Time, 0.2)?,
                 off_time: positive_or(root, "off_time", Kind::Time, 0.2)?,
                 settle: positive_or(root, "settle", Kind::Time, 0.3)?,
+                tare: tare(root)?,
             })
         }
         _ => {
@@ -563,6 +606,7 @@ fn sequence(root: &Section<'_>, kind: &str) -> Result<ExperimentKind, FileError>
                 pressures,
                 hold: positive_or(root, "hold", Kind::Time, 1.0)?,
                 rest: positive_or(root, "rest", Kind::Time, 0.5)?,
+                tare: tare(root)?,
             })
         }
     })
@@ -700,6 +744,43 @@ mod tests {
         let excess: Vec<f64> = (0..13).map(BreakawaySearch::excess).collect();
         assert_eq!(&excess[..11], &BreakawaySearch::EXCESS);
         assert!((excess[11] - 1.5).abs() < 1e-12 && (excess[12] - 2.25).abs() < 1e-12, "{excess:?}");
+    }
+
+    #[test]
+    fn tare_defaults_to_one_second_zero_disables_and_bad_values_name_the_key() {
+        let kinds = [
+            "kind = \"friction-map\"\nname = \"f\"\np_AC = \"20 bar\"\nbreakaway_ramp = \"50 N/s\"\n",
+            "kind = \"flow-coefficient\"\nname = \"q\"\nvalves = [\"V_PA\"]\nflows = [\"5 L/min\"]\n",
+            "kind = \"valve-timing\"\nname = \"v\"\nvalves = [\"V_PA\"]\n",
+            "kind = \"pump-leakage\"\nname = \"p\"\npressures = [\"10 bar\"]\n",
+        ];
+        let tare_of = |e: &Experiment| match &e.kind {
+            ExperimentKind::FrictionMap(f) => f.tare,
+            ExperimentKind::FlowCoefficient(f) => f.tare,
+            ExperimentKind::ValveTiming(v) => v.tare,
+            ExperimentKind::PumpLeakage(p) => p.tare,
+            _ => panic!("an identification kind"),
+        };
+        for base in kinds {
+            let p = Path::new("t.toml");
+            assert_eq!(tare_of(&parse(base, p).unwrap()), DEFAULT_TARE, "{base}");
+            assert_eq!(tare_of(&parse(&format!("{base}tare = \"0 s\"\n"), p).unwrap()), 0.0, "{base}");
+            assert_eq!(tare_of(&parse(&format!("{base}tare = \"500 ms\"\n"), p).unwrap()), 0.5, "{base}");
+            let line = base.lines().count() + 1;
+            for bad in ["\"-1 s\"", "\"50 ms\"", "\"2 min\"", "\"1 bar\""] {
+                let e = parse(&format!("{base}tare = {bad}\n"), p).unwrap_err();
+                let at = e.location().unwrap();
+                assert_eq!((at.line, at.key.as_str()), (line, "tare"), "{bad}: {e}");
+            }
+        }
+        // Not a key of the closed-loop kinds.
+        let e = parse("kind = \"velocity-open-loop\"\nname = \"v\"\ntare = \"1 s\"\n", Path::new("v.toml")).unwrap_err();
+        assert!(e.to_string().contains("v.toml:3: key tare: unknown key"), "{e}");
+        // The archived experiment files keep the default.
+        for f in ["friction-map", "flow-coefficient", "valve-timing", "pump-leakage"] {
+            let e = load(&dir().join(format!("experiments/{f}.toml"))).unwrap();
+            assert_eq!(tare_of(&e), 1.0, "{f}");
+        }
     }
 
     #[test]
