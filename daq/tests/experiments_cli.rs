@@ -71,6 +71,11 @@ fn windows(rec: &Recording) -> Vec<(Event, Event)> {
         }
     }
     assert!(open.is_none(), "a window was left open");
+    // The identification sequences start with their tare phase; the windows follow.
+    if let Some(i) = out.iter().position(|(s, _)| s.name == "tare") {
+        assert_eq!(i, 0, "the tare phase comes first");
+        out.remove(0);
+    }
     out
 }
 

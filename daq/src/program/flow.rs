@@ -1,13 +1,16 @@
 //! Valve flow coefficient (MODEL.md §7): for each valve under test and flow direction
 //! the bench is re-plumbed, the valve opened with no flow, then the flow set in steps;
 //! each step is one window (`data`: experiment, valve, direction, q_set). Setpoint
-//! `q_set`.
+//! `q_set`. A tare phase comes first ([`super::tare`]): the first valve under test
+//! open with no flow, `p_v1`, `p_v2` and `q_m` at rest (0).
 
+use super::tare::{TarePhase, TareState, Tared};
 use super::timeline::{Step, TimelineProgram};
+use super::Program;
 use crate::backend::Configuration;
 use crate::data;
 use config::experiment::FlowCoefficientExperiment;
-use model::Valve;
+use model::{Channel, Valve};
 use recording as rec;
 
 /// Valve commands holding `v` open (normally-open pump valves: de-energised).
@@ -17,8 +20,27 @@ pub(crate) fn held_open(v: Valve) -> [bool; 11] {
     c
 }
 
-/// The sequence.
-pub fn flow_coefficient(s: &FlowCoefficientExperiment) -> TimelineProgram {
+/// The sequence after its tare phase.
+pub fn flow_coefficient(s: &FlowCoefficientExperiment) -> Tared<TimelineProgram> {
+    let sequence = windows(s);
+    let configuration = sequence.configuration();
+    let valve = match configuration {
+        Configuration::FlowCoefficient { valve, .. } => valve,
+        _ => Valve::PA,
+    };
+    let rest = [(Channel::ValvePort1, 0.0), (Channel::ValvePort2, 0.0), (Channel::FlowMeter, 0.0)];
+    let state = TareState {
+        configuration,
+        commands: held_open(valve),
+        apparatus: Default::default(),
+        setpoint: rec::Setpoint { q_set: Some(0.0), ..Default::default() },
+        close_after: 0.0,
+    };
+    Tared::after(TarePhase::new(s.tare, &rest), state, sequence)
+}
+
+/// The sequence proper (after the tare).
+fn windows(s: &FlowCoefficientExperiment) -> TimelineProgram {
     let mut steps = Vec::new();
     for &valve in &s.valves {
         for &from_port_1 in &s.directions {

@@ -18,13 +18,18 @@
 //! [`BreakawaySearch::excess`] — dense just above F_b (Stribeck region), then
 //! geometric — until a window's velocity (over its last 0.2 s) reaches
 //! `max_velocity` or the force reaches `max_drive` (default: p_BD = 0).
+//!
+//! A tare phase comes first ([`super::tare`]): both sources at tank, no hydraulic
+//! force, the rod at rest; `p_A p_B p_C p_D` at rest (0).
 
+use super::tare::{TarePhase, TareState, Tared};
 use super::{phase_end, phase_start, Clock, HeldChannel, Output, Program};
 use crate::backend::Configuration;
 use crate::data;
 use config::experiment::{BreakawaySearch, DriveForces, FrictionMapExperiment};
 use model::rig::Chamber;
 use model::Channel;
+use model::Channel::{ChamberA, ChamberB, ChamberC, ChamberD};
 use model::Rig;
 use recording as rec;
 
@@ -48,8 +53,26 @@ enum Step {
     Done,
 }
 
-/// The friction-map sequence.
-pub struct FrictionMapProgram {
+/// The friction-map program: the tare phase, then [`FrictionSequence`].
+pub type FrictionMapProgram = Tared<FrictionSequence>;
+
+impl FrictionMapProgram {
+    /// The program for the documented rig's areas.
+    pub fn new(s: FrictionMapExperiment, rig: &Rig) -> FrictionMapProgram {
+        let rest = [ChamberA, ChamberB, ChamberC, ChamberD].map(|c| (c, 0.0));
+        let state = TareState {
+            configuration: Configuration::FrictionMap { supply_k: s.supply_k },
+            commands: [false; 11],
+            apparatus: Default::default(),
+            setpoint: rec::Setpoint { p_ac_set: Some(0.0), p_bd_set: Some(0.0), ..Default::default() },
+            close_after: 0.0,
+        };
+        Tared::after(TarePhase::new(s.tare, &rest), state, FrictionSequence::new(s, rig))
+    }
+}
+
+/// The friction-map sequence proper (after the tare).
+pub struct FrictionSequence {
     s: FrictionMapExperiment,
     area_ac: f64,
     area_bd: f64,
@@ -104,9 +127,9 @@ fn dir_name(d: usize) -> &'static str {
     }
 }
 
-impl FrictionMapProgram {
+impl FrictionSequence {
     /// The sequence for the documented rig's areas.
-    pub fn new(s: FrictionMapExperiment, rig: &Rig) -> FrictionMapProgram {
+    pub fn new(s: FrictionMapExperiment, rig: &Rig) -> FrictionSequence {
         let a = |c: Chamber| rig.cylinder.area(c);
         let area_ac = a(Chamber::A) + a(Chamber::C);
         let f_max = match &s.forces {
@@ -118,7 +141,7 @@ impl FrictionMapProgram {
             DriveForces::Fixed(_) => Step::Return(0, Then::Window(0)),
             DriveForces::Breakaway(_) => Step::Return(0, Then::Search),
         };
-        FrictionMapProgram {
+        FrictionSequence {
             area_ac,
             area_bd: a(Chamber::B) + a(Chamber::D),
             f_max,
@@ -243,7 +266,7 @@ impl FrictionMapProgram {
     }
 }
 
-impl Program for FrictionMapProgram {
+impl Program for FrictionSequence {
     fn configuration(&self) -> Configuration {
         Configuration::FrictionMap { supply_k: self.s.supply_k }
     }

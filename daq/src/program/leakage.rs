@@ -2,8 +2,12 @@
 //! by the pressure-setting valve in steps; each step is one window (`data`:
 //! experiment, pump 1-based, speed rev/s, D_nominal m³/rev from the documented rig,
 //! p_set). The pump's valve is energised (pump to system) throughout. Setpoint `p_set`.
+//! A tare phase comes first ([`super::tare`]): every pump valve de-energised, the
+//! pressure-setting valve fully open; the pumps keep turning, so only `p_T` is at rest.
 
+use super::tare::{TarePhase, TareState, Tared};
 use super::timeline::{Step, TimelineProgram};
+use super::Program;
 use crate::backend::Configuration;
 use crate::data;
 use config::experiment::PumpLeakageExperiment;
@@ -11,8 +15,22 @@ use model::Channel;
 use model::{Rig, Valve};
 use recording as rec;
 
-/// The sequence; speed and nominal displacement from the documented rig.
-pub fn pump_leakage(s: &PumpLeakageExperiment, rig: &Rig) -> TimelineProgram {
+/// The sequence after its tare phase; speed and nominal displacement from the
+/// documented rig.
+pub fn pump_leakage(s: &PumpLeakageExperiment, rig: &Rig) -> Tared<TimelineProgram> {
+    let sequence = windows(s, rig);
+    let state = TareState {
+        configuration: sequence.configuration(),
+        commands: [false; 11],
+        apparatus: Default::default(),
+        setpoint: rec::Setpoint { p_set: Some(0.0), ..Default::default() },
+        close_after: 0.0,
+    };
+    Tared::after(TarePhase::new(s.tare, &[(Channel::Tank, 0.0)]), state, sequence)
+}
+
+/// The sequence proper (after the tare).
+fn windows(s: &PumpLeakageExperiment, rig: &Rig) -> TimelineProgram {
     let mut steps = Vec::new();
     for &pump in &s.pumps {
         let mut commands = [false; 11];

@@ -3,7 +3,9 @@
 //! `experiments/*.toml`): the closed-loop position experiment runs the model's
 //! controller; the open-loop velocity test and the four identification sequences
 //! step through their windows and mark each with `phase_start`/`phase_end`
-//! (FORMAT.md). The loop enforces safety whatever a program asks for.
+//! (FORMAT.md). The identification sequences start with a tare phase ([`tare`]):
+//! the bench at rest, the channels at a known value listed in its `data`. The loop
+//! enforces safety whatever a program asks for.
 
 use crate::backend::{Apparatus, Configuration};
 use model::Channel;
@@ -13,14 +15,16 @@ mod flow;
 mod friction;
 mod leakage;
 mod position;
+pub mod tare;
 pub mod timeline;
 mod timing;
 mod velocity;
 
 pub use flow::flow_coefficient;
-pub use friction::FrictionMapProgram;
+pub use friction::{FrictionMapProgram, FrictionSequence};
 pub use leakage::pump_leakage;
 pub use position::PositionProgram;
+pub use tare::{TarePhase, TareState, Tared};
 pub use timeline::{Step, Timeline, TimelineProgram};
 pub use timing::valve_timing;
 pub use velocity::VelocityOpenLoopProgram;

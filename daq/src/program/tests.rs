@@ -43,6 +43,7 @@ fn flow_sequence_opens_the_valve_before_the_flow_and_marks_every_step() {
         flows: vec![1e-4, 2e-4],
         hold: 0.01,
         rest: 0.005,
+        tare: 0.0,
     };
     let mut p = flow_coefficient(&s);
     let n = (p.planned_duration() / 1e-3).round() as usize + 2;
@@ -84,6 +85,7 @@ fn friction_search_without_motion_warns_and_skips_the_direction() {
         travel: (0.02, 0.18),
         return_drive: 2000.0,
         supply_k: 2e-7,
+        tare: 0.0,
     };
     let mut p = FrictionMapProgram::new(s, &rig);
     p.bind(&["x".to_string()]).unwrap();
@@ -117,4 +119,184 @@ fn friction_search_without_motion_warns_and_skips_the_direction() {
     let hi = p_bd.iter().copied().fold(f64::MIN, f64::max);
     assert!((lo - (20e5 * a_ac - 3000.0) / a_bd).abs() < 1.0, "{lo}");
     assert!((hi - (20e5 * a_ac + 3000.0) / a_bd).abs() < 1.0, "{hi}");
+}
+
+fn events(outs: &[Output]) -> Vec<recording::Event> {
+    outs.iter().flat_map(|o| o.events.clone()).collect()
+}
+
+/// With a tare of `d` the program's outputs after the tare are those without one,
+/// `d` (plus the closing step) later: same commands, apparatus, setpoints, events
+/// (names, kinds, data) and configure requests; before it the bench is at rest and
+/// the tare phase is marked with its rest channels.
+fn tare_shifts_the_sequence(
+    untared: &mut dyn Program,
+    tared: &mut dyn Program,
+    shift_ticks: usize,
+    tare_ticks: usize,
+    values: &[f64],
+    channels: &[&str],
+) -> Vec<Output> {
+    let names: Vec<String> = channels.iter().map(|c| c.to_string()).collect();
+    untared.bind(&names).unwrap();
+    tared.bind(&names).unwrap();
+    assert_eq!(untared.configuration().family(), tared.configuration().family());
+    let n = (untared.planned_duration() / 1e-3).round() as usize + 2;
+    let a = play(untared, values, n);
+    let b = play(tared, values, n + shift_ticks);
+    assert!(((tared.planned_duration() - untared.planned_duration()) - shift_ticks as f64 * 1e-3).abs() < 1e-9);
+    for k in 0..n {
+        let (x, y) = (&a[k], &b[k + shift_ticks]);
+        assert_eq!(x.commands, y.commands, "tick {k}");
+        assert_eq!(x.apparatus, y.apparatus, "tick {k}");
+        assert_eq!(x.setpoint, y.setpoint, "tick {k}");
+        assert_eq!(x.configure, y.configure, "tick {k}");
+        assert_eq!(x.done, y.done, "tick {k}");
+        let strip = |o: &Output| o.events.iter().map(|e| (e.kind, e.name.clone(), e.data.clone())).collect::<Vec<_>>();
+        let mut want = strip(x);
+        if k == 0 && shift_ticks == tare_ticks {
+            // The tare's phase_end comes in the same tick as the sequence's first.
+            want.insert(0, (recording::EventKind::PhaseEnd, "tare".into(), Default::default()));
+            let mut got = strip(y);
+            got[0].2 = Default::default();
+            assert_eq!(want, got, "tick {k}");
+        } else {
+            assert_eq!(want, strip(y), "tick {k}");
+        }
+        for e in &y.events {
+            assert_eq!(e.t, (k + shift_ticks) as f64 * 1e-3, "events at their tick's time");
+        }
+    }
+    let tare: Vec<recording::Event> = events(&b).into_iter().filter(|e| e.name == "tare").collect();
+    assert_eq!(tare.len(), 2);
+    assert_eq!((tare[0].kind, tare[0].t), (recording::EventKind::PhaseStart, 0.0));
+    assert_eq!(tare[1].kind, recording::EventKind::PhaseEnd);
+    assert!((tare[1].t - tare_ticks as f64 * 1e-3).abs() < 1e-12);
+    assert_eq!(tare[0].data, tare[1].data);
+    assert_eq!(tare[0].data["experiment"], "tare");
+    b[..tare_ticks].to_vec()
+}
+
+fn rest_of(p: &[Output]) -> (Vec<String>, Vec<f64>) {
+    let e = &p[0].events[0];
+    let names = e.data["rest_channels"].as_array().unwrap().iter().map(|v| v.as_str().unwrap().to_string()).collect();
+    let values = e.data["rest_values"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    (names, values)
+}
+
+#[test]
+fn flow_tare_holds_the_first_valve_open_without_flow_then_the_sequence_runs_unchanged() {
+    let mut s = config::experiment::FlowCoefficientExperiment {
+        valves: vec![model::Valve::RB, model::Valve::P2],
+        directions: vec![false, true],
+        flows: vec![1e-4, 2e-4],
+        hold: 0.01,
+        rest: 0.005,
+        tare: 0.0,
+    };
+    let mut a = flow_coefficient(&s);
+    s.tare = 0.02;
+    let mut b = flow_coefficient(&s);
+    // The run records no q_m: the tare lists the pressures only.
+    let tare = tare_shifts_the_sequence(&mut a, &mut b, 20, 20, &[], &["p_v1", "p_v2", "x"]);
+    assert_eq!(rest_of(&tare), (vec!["p_v1".to_string(), "p_v2".to_string()], vec![0.0, 0.0]));
+    assert_eq!(
+        b.configuration(),
+        crate::backend::Configuration::FlowCoefficient { valve: model::Valve::RB, from_port_1: false }
+    );
+    for o in &tare {
+        assert_eq!(o.apparatus.flow, 0.0);
+        assert_eq!(o.commands, flow::held_open(model::Valve::RB));
+        assert_eq!(o.setpoint.q_set, Some(0.0));
+    }
+}
+
+#[test]
+fn timing_tare_vents_port_1_without_flow_then_closes_the_valve_before_the_sequence() {
+    let mut s = config::experiment::ValveTimingExperiment {
+        valves: vec![model::Valve::PC],
+        flow: 2e-4,
+        bypass_pressure: 40e5,
+        cycles: 2,
+        on_time: 0.01,
+        off_time: 0.01,
+        settle: 0.01,
+        tare: 0.0,
+    };
+    let mut a = valve_timing(&s);
+    s.tare = 0.03;
+    let mut b = valve_timing(&s);
+    let close = (tare::TIMING_VENT_CLOSE / 1e-3).round() as usize;
+    let tare = tare_shifts_the_sequence(&mut a, &mut b, 30 + close, 30, &[], &["p_v1"]);
+    assert_eq!(rest_of(&tare), (vec!["p_v1".to_string()], vec![0.0]));
+    let crate::backend::Configuration::ValveTiming { valve, flow, .. } = b.configuration() else { panic!("timing") };
+    assert_eq!((valve, flow), (model::Valve::PC, 0.0), "no flow during the tare");
+    for o in &tare {
+        assert!(o.commands[model::Valve::PC.index()], "the valve under test vents port 1");
+        assert_eq!(o.setpoint.valve_cmd, Some(1));
+    }
+    // Then de-energised, still unplumbed, until the sequence re-plumbs with its flow.
+    let outs = play(&mut valve_timing(&s), &[], 30 + close + 1);
+    for o in &outs[31..30 + close] {
+        assert_eq!((o.commands, o.configure), ([false; 11], None));
+    }
+    assert!(matches!(
+        outs[30 + close].configure,
+        Some(crate::backend::Configuration::ValveTiming { flow, .. }) if flow == 2e-4
+    ));
+}
+
+#[test]
+fn leakage_tare_lists_only_the_reservoir_pressure_and_zero_disables_it() {
+    let rig = config::rigfile::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../rigs/ufsc-deha.toml"))
+        .unwrap()
+        .rig;
+    let mut s = config::experiment::PumpLeakageExperiment {
+        pumps: vec![1, 2],
+        pressures: vec![10e5, 30e5],
+        hold: 0.01,
+        rest: 0.005,
+        tare: 0.0,
+    };
+    let mut a = pump_leakage(&s, &rig);
+    s.tare = 0.01;
+    let mut b = pump_leakage(&s, &rig);
+    let chans = ["p_1", "p_2", "p_3", "p_T", "q_m", "n_p"];
+    let tare = tare_shifts_the_sequence(&mut a, &mut b, 10, 10, &[], &chans);
+    assert_eq!(rest_of(&tare), (vec!["p_T".to_string()], vec![0.0]));
+    for o in &tare {
+        assert_eq!((o.commands, o.apparatus.p_set), ([false; 11], 0.0), "pumps unloaded, valve fully open");
+    }
+    // tare = 0: no tare phase, the sequence from the first tick.
+    s.tare = 0.0;
+    let outs = play(&mut pump_leakage(&s, &rig), &[], 30);
+    assert!(outs[0].events.is_empty() && outs[0].commands[model::Valve::P2.index()], "the run-in at once");
+    assert!(events(&outs).iter().all(|e| e.name != "tare"));
+}
+
+#[test]
+fn friction_tare_puts_both_sources_at_tank_then_maps_as_before() {
+    use config::experiment::{DriveForces, FrictionMapExperiment};
+    let rig = config::rigfile::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../rigs/ufsc-deha.toml"))
+        .unwrap()
+        .rig;
+    let mut s = FrictionMapExperiment {
+        p_ac: 20e5,
+        forces: DriveForces::Fixed(vec![500.0]),
+        hold: 0.05,
+        travel: (0.02, 0.18),
+        return_drive: 2000.0,
+        supply_k: 2e-7,
+        tare: 0.0,
+    };
+    let mut a = FrictionMapProgram::new(s.clone(), &rig);
+    s.tare = 0.04;
+    let mut b = FrictionMapProgram::new(s, &rig);
+    // A rod at the low end: the forward return is done at once, the backward times out.
+    let tare = tare_shifts_the_sequence(&mut a, &mut b, 40, 40, &[0.01, 1e5], &["x", "p_A", "p_B", "p_C", "p_D"]);
+    let want: Vec<String> = ["p_A", "p_B", "p_C", "p_D"].iter().map(|c| c.to_string()).collect();
+    assert_eq!(rest_of(&tare), (want, vec![0.0; 4]));
+    for o in &tare {
+        assert_eq!((o.apparatus.p_ac, o.apparatus.p_bd), (0.0, 0.0));
+    }
 }
