@@ -774,7 +774,8 @@ mod tests {
             }
         }
         // Not a key of the closed-loop kinds.
-        let e = parse("kind = \"velocity-open-loop\"\nname = \"v\"\ntare = \"1 s\"\n", Path::new("v.toml")).unwrap_err();
+        let e =
+            parse("kind = \"velocity-open-loop\"\nname = \"v\"\ntare = \"1 s\"\n", Path::new("v.toml")).unwrap_err();
         assert!(e.to_string().contains("v.toml:3: key tare: unknown key"), "{e}");
         // The archived experiment files keep the default.
         for f in ["friction-map", "flow-coefficient", "valve-timing", "pump-leakage"] {

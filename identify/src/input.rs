@@ -1,9 +1,12 @@
 //! Reading an identification run: the recording, the rig constants it needs (from
 //! `--rig`, else the recording's `rig.toml` attachment — never `virtual-rig.toml`,
-//! which holds the truth a virtual run was simulated with), and the measurement
-//! windows of one experiment with the channels they need, checked for finiteness.
+//! which holds the truth a virtual run was simulated with), the transmitter zero
+//! offsets measured in its tare phase and removed ([`crate::tare`]), and the
+//! measurement windows of one experiment with the channels they need, checked for
+//! finiteness.
 
 use crate::error::{IdentifyError, Result};
+use crate::tare::TareReport;
 use config::rigfile::RigFile;
 use recording::{Phase, Recording, Table};
 use std::path::{Path, PathBuf};
@@ -11,19 +14,32 @@ use std::path::{Path, PathBuf};
 /// A recording together with the rig file that supplies areas, geometry and fluid.
 #[derive(Debug)]
 pub struct Dataset {
-    /// The recording.
+    /// The recording, its sensor channels corrected by the tare's zero offsets
+    /// ([`Dataset::tare`]).
     pub rec: Recording,
     /// The rig file used for constants.
     pub rig: RigFile,
     /// Where the rig came from (`--rig` path or `<recording>#rig.toml`), for reports.
     pub rig_source: String,
+    /// The zero offsets the tare phase measured, and which were removed from `rec`
+    /// (empty, with [`TareReport::phase`] `None`, for a recording without one).
+    pub tare: TareReport,
 }
 
 impl Dataset {
-    /// Opens `path` and resolves the rig: `rig` wins over the `rig.toml` attachment,
-    /// because a user who names a rig file means it (e.g. a corrected one).
+    /// Opens `path`, resolves the rig and removes the zero offsets the tare phase
+    /// measures ([`crate::tare`]): every tool fits on corrected channels. `rig` wins
+    /// over the `rig.toml` attachment, because a user who names a rig file means it
+    /// (e.g. a corrected one).
     pub fn open(path: &Path, rig: Option<&Path>) -> Result<Dataset> {
-        let rec = Recording::open(path)?;
+        Self::open_with(path, rig, true)
+    }
+
+    /// [`Dataset::open`], removing the measured offsets only if `remove_offsets`
+    /// (they are measured and reported either way): for comparing a fit with and
+    /// without the correction.
+    pub fn open_with(path: &Path, rig: Option<&Path>, remove_offsets: bool) -> Result<Dataset> {
+        let mut rec = Recording::open(path)?;
         let (rig, rig_source) = match rig {
             Some(r) => (config::rigfile::load(r)?, r.display().to_string()),
             None => {
@@ -40,7 +56,11 @@ impl Dataset {
                 (config::rigfile::parse(&text, &name)?, name.display().to_string())
             }
         };
-        Ok(Dataset { rec, rig, rig_source })
+        let tare = TareReport::measure(&rec, &rig)?;
+        if remove_offsets {
+            tare.apply(&mut rec);
+        }
+        Ok(Dataset { rec, rig, rig_source, tare })
     }
 
     /// The file name of the recording (for messages).

@@ -5,7 +5,10 @@
 //! [`leakage`] (pump leakage), [`timing`] (valve response times) — each reading the
 //! measurement windows its `phase_start` events announce, reducing each to steady
 //! levels or edge times ([`stats`]), fitting ([`fit`]) and reporting, plotting
-//! ([`plot`]) and writing back into a rig file ([`config::rigwrite`]). The tools rely only
+//! ([`plot`]) and writing back into a rig file ([`config::rigwrite`]). Before any of
+//! them, [`input::Dataset::open`] measures the transmitters' zero offsets in the
+//! recording's tare phase and removes them ([`tare`]); the `identify` binary prints
+//! them with every report (a `"tare"` object in `--json`). The tools rely only
 //! on what FORMAT.md guarantees (topics, fields, phase events and their `data`),
 //! never on window lengths, order or settle times of this project's sequences: the
 //! transient at the start of each window is found from the data. Rig constants
@@ -47,6 +50,7 @@ pub mod input;
 pub mod leakage;
 pub mod plot;
 pub mod stats;
+pub mod tare;
 pub mod timing;
 pub mod timing_match;
 

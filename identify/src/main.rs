@@ -119,6 +119,7 @@ fn run(cli: Cli) -> Result<(), IdentifyError> {
         }
     };
     eprint!("{}", out.text());
+    eprint!("{}", ds.tare.text());
     if let Some(p) = &common.plot {
         out.plot(p)?;
         eprintln!("plot: {}", p.display());
@@ -150,6 +151,7 @@ fn run(cli: Cli) -> Result<(), IdentifyError> {
     if common.json {
         let mut j = out.to_json();
         if let Some(o) = j.as_object_mut() {
+            o.insert("tare".into(), ds.tare.to_json());
             if common.write_rig.is_some() {
                 let ch: Vec<_> =
                     changes.iter().map(|c| serde_json::json!({"key": c.key, "old": c.old, "new": c.new})).collect();

@@ -229,3 +229,19 @@ fn flow_leakage_and_timing_json() {
         assert_eq!(&std::fs::read(dir.path().join(f)).unwrap()[1..4], b"PNG");
     }
 }
+
+#[test]
+fn a_recording_without_a_tare_phase_says_its_offsets_were_not_removed() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = write_friction(dir.path(), "f.mcap", |_, _| {});
+    let out = bin()
+        .args(["friction", rec.to_str().unwrap(), "--json"])
+        .assert()
+        .success()
+        .stderr(predicate::str::contains(format!("note: {}", identify::tare::NO_TARE)))
+        .get_output()
+        .clone();
+    let j: serde_json::Value = serde_json::from_str(String::from_utf8(out.stdout).unwrap().trim()).unwrap();
+    assert_eq!(j["tare"]["note"], identify::tare::NO_TARE);
+    assert!(j["tare"]["phase"].is_null());
+}

@@ -204,6 +204,14 @@ impl Table {
     pub fn f64(&self, name: &str) -> Option<&[f64]> {
         self.column(name).and_then(Column::as_f64)
     }
+    /// Number values of field `name` to correct in place (`None` if absent or
+    /// text): a reader that removes a measured sensor offset before analysing.
+    pub fn f64_mut(&mut self, name: &str) -> Option<&mut [f64]> {
+        match &mut self.columns.iter_mut().find(|c| c.name == name)?.data {
+            ColumnData::Num(v) => Some(v),
+            ColumnData::Text(_) => None,
+        }
+    }
     /// Number values of field `name`, or an error naming the file, topic and the
     /// columns that do exist (for analysis code that needs a channel).
     pub fn require(&self, name: &str) -> Result<&[f64], RecordingError> {

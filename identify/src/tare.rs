@@ -1,0 +1,292 @@
+//! Transmitter zero offsets from the recording's tare phase, removed before any fit.
+//!
+//! The daemon starts every identification sequence with a phase named `tare`
+//! (`data = {"experiment": "tare", "rest_channels": [...], "rest_values": [...]}`,
+//! docs/recording-format.md): the bench at zero flow and zero load with those
+//! channels at a known true value (0 Pa gauge at tank, 0 m³/s, 0 N). A channel's zero
+//! offset is then
+//!
+//! ```text
+//! offset = mean(y over the steady part of the phase) − rest value
+//! se     = the mean's standard error (noise, corrected for correlated samples)
+//! ```
+//!
+//! ([`crate::stats::steady_part`], [`crate::stats::fit_line`]), and `offset` is
+//! subtracted from the channel's samples over the whole recording before the tool
+//! fits. Every tool passes through it ([`crate::input::Dataset::open`]); its reports
+//! carry the [`TareReport`] (`identify` prints it and adds `"tare"` to `--json`).
+//!
+//! An offset is *not* removed, with a warning naming the channel, when it is
+//! implausible: larger than [`PLAUSIBLE_FRACTION`] of the transmitter's range (from
+//! the rig file's `[[sensors]]`), or the channel was not steady during the tare
+//! (steady part shorter than [`STEADY_FRACTION`] of the phase). Either means the
+//! bench was not at rest or the transmitter is faulty: subtracting such a number
+//! would shift the whole recording by an error, not remove one. A tare measures
+//! offsets only: a gain error is invisible at zero.
+
+use crate::error::{IdentifyError, Result};
+use crate::stats::{self, Steady};
+use config::rigfile::RigFile;
+use recording::{Phase, Recording};
+use serde_json::json;
+
+/// Phase name and `data.experiment` of the tare phase.
+pub const PHASE: &str = "tare";
+
+/// Largest plausible offset, as a fraction of the transmitter's range (max − min).
+pub const PLAUSIBLE_FRACTION: f64 = 0.05;
+
+/// Shortest steady part, as a fraction of the tare phase, for a channel to count as
+/// at rest.
+pub const STEADY_FRACTION: f64 = 0.5;
+
+/// The report's note when the recording has no tare phase.
+pub const NO_TARE: &str = "no tare phase: transmitter zero offsets not removed";
+
+/// The zero offset of one channel at rest.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChannelOffset {
+    /// Channel (field of `/bench/sensors`).
+    pub channel: String,
+    /// Its true value during the tare (SI).
+    pub rest_value: f64,
+    /// Mean over the steady part minus the rest value (SI).
+    pub offset: f64,
+    /// Standard error of `offset` (SI).
+    pub se: f64,
+    /// Noise (residual standard deviation) over the steady part (SI).
+    pub noise: f64,
+    /// Samples averaged.
+    pub samples: usize,
+    /// Whether the channel was steady over the phase.
+    pub steady: bool,
+    /// Whether the offset was subtracted from the recording.
+    pub applied: bool,
+}
+
+/// What the tare phase measured and what was done with it.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TareReport {
+    /// The tare phase (start, end) [s]; `None` when the recording has none.
+    pub phase: Option<(f64, f64)>,
+    /// One entry per rest channel measured.
+    pub offsets: Vec<ChannelOffset>,
+    /// Warnings (implausible offsets, unsteady channels, channels not recorded).
+    pub warnings: Vec<String>,
+}
+
+impl TareReport {
+    /// Finds the tare phase of `rec` and measures its rest channels' offsets (ranges
+    /// from `rig`'s sensors). Nothing is changed yet: [`TareReport::apply`].
+    pub fn measure(rec: &Recording, rig: &RigFile) -> Result<TareReport> {
+        let Some(phase) = rec.phases().into_iter().find(|p| p.name == PHASE || p.experiment() == Some(PHASE)) else {
+            return Ok(TareReport::default());
+        };
+        let file = rec.path.as_path();
+        let field = |k: &str| format!("tare phase at t = {:.3} s data.{k}", phase.t_start);
+        let list = |k: &str| {
+            phase.data.get(k).and_then(|v| v.as_array()).ok_or_else(|| {
+                IdentifyError::input(file, field(k), "missing or not a list (docs/recording-format.md, phase \"tare\")")
+            })
+        };
+        let names = list("rest_channels")?;
+        let values = list("rest_values")?;
+        if names.len() != values.len() {
+            return Err(IdentifyError::input(
+                file,
+                field("rest_values"),
+                format!("{} values for {} rest_channels", values.len(), names.len()),
+            ));
+        }
+        let t_end = phase.t_end.unwrap_or_else(|| rec.sensors.t().last().copied().unwrap_or(phase.t_start));
+        let mut report = TareReport { phase: Some((phase.t_start, t_end)), ..TareReport::default() };
+        for (i, (n, v)) in names.iter().zip(values).enumerate() {
+            let (Some(channel), Some(rest)) = (n.as_str(), v.as_f64()) else {
+                return Err(IdentifyError::input(
+                    file,
+                    field(&format!("rest_channels[{i}]")),
+                    format!("expected a channel name and an SI number, got {n} and {v}"),
+                ));
+            };
+            if rec.sensors.f64(channel).is_none() {
+                report.warnings.push(format!("tare: {channel} is listed at rest but not recorded; skipped"));
+                continue;
+            }
+            match measure_channel(rec, &phase, channel, rest) {
+                Ok(mut o) => {
+                    let span = rig.sensors.iter().find(|s| s.name == channel).map(|s| s.max - s.min);
+                    let limit = span.map(|s| PLAUSIBLE_FRACTION * s.abs());
+                    let plausible = limit.is_none_or(|l| o.offset.abs() <= l);
+                    if !o.steady {
+                        report.warnings.push(format!(
+                            "tare: {channel} was not steady during the tare (steady over {} of the phase's samples): \
+                             offset {} not removed — was the bench at rest?",
+                            o.samples,
+                            show(channel, o.offset)
+                        ));
+                    } else if !plausible {
+                        report.warnings.push(format!(
+                            "tare: {channel} offset {} exceeds {:.0} % of the transmitter's range ({}): not removed — \
+                             check the transmitter and that the bench was at rest",
+                            show(channel, o.offset),
+                            100.0 * PLAUSIBLE_FRACTION,
+                            show(channel, limit.unwrap_or(0.0)),
+                        ));
+                    }
+                    o.applied = o.steady && plausible;
+                    report.offsets.push(o);
+                }
+                Err(e) => report.warnings.push(format!("tare: {channel}: {e}; offset not measured")),
+            }
+        }
+        Ok(report)
+    }
+
+    /// Subtracts every applied offset from its channel's samples, whole recording.
+    pub fn apply(&self, rec: &mut Recording) {
+        for o in self.offsets.iter().filter(|o| o.applied) {
+            if let Some(y) = rec.sensors.f64_mut(&o.channel) {
+                y.iter_mut().for_each(|v| *v -= o.offset);
+            }
+        }
+    }
+
+    /// The offset measured on `channel`, if any.
+    pub fn offset(&self, channel: &str) -> Option<&ChannelOffset> {
+        self.offsets.iter().find(|o| o.channel == channel)
+    }
+
+    /// The `"tare"` object of a `--json` report: per channel `offset`, `se`, `noise`,
+    /// `rest_value` (SI), `samples`, `steady`, `applied`; plus `phase` [t0, t1] and
+    /// `warnings`; or `{"phase": null, "note": ...}` without a tare phase.
+    pub fn to_json(&self) -> serde_json::Value {
+        let Some((t0, t1)) = self.phase else { return json!({ "phase": null, "note": NO_TARE }) };
+        let mut channels = serde_json::Map::new();
+        for o in &self.offsets {
+            channels.insert(
+                o.channel.clone(),
+                json!({
+                    "offset": o.offset, "se": o.se, "noise": o.noise, "rest_value": o.rest_value,
+                    "samples": o.samples, "steady": o.steady, "applied": o.applied,
+                }),
+            );
+        }
+        json!({ "phase": [t0, t1], "channels": channels, "warnings": self.warnings })
+    }
+
+    /// The text block of a report.
+    pub fn text(&self) -> String {
+        let Some((t0, t1)) = self.phase else { return format!("note: {NO_TARE}\n") };
+        let mut s = format!("tare phase t = {t0:.3}..{t1:.3} s: zero offsets (mean − rest value ± standard error)\n");
+        if self.offsets.is_empty() {
+            s.push_str("  no channel at rest measured\n");
+        }
+        for o in &self.offsets {
+            s.push_str(&format!(
+                "  {:<5} {} ± {} (rest {}, noise {}, {} samples) {}\n",
+                o.channel,
+                show(&o.channel, o.offset),
+                show(&o.channel, o.se),
+                show(&o.channel, o.rest_value),
+                show(&o.channel, o.noise),
+                o.samples,
+                if o.applied { "removed" } else { "NOT removed" }
+            ));
+        }
+        for w in &self.warnings {
+            s.push_str(&format!("warning: {w}\n"));
+        }
+        s
+    }
+}
+
+/// The offset of one channel over the tare phase (not yet judged plausible).
+fn measure_channel(rec: &Recording, phase: &Phase, channel: &str, rest: f64) -> Result<ChannelOffset> {
+    let w = crate::input::window(&rec.sensors, phase, &[channel])?;
+    let y = &w.cols[0];
+    let (range, steady) = match stats::steady_part(&w.t, &[(y, Steady::Level)]) {
+        Ok(r) if r.len() as f64 >= STEADY_FRACTION * w.t.len() as f64 => (r, true),
+        Ok(r) => (r, false),
+        Err(_) => (0..w.t.len(), false),
+    };
+    let f = stats::fit_line(&w.t[range.clone()], &y[range.clone()], false);
+    Ok(ChannelOffset {
+        channel: channel.to_string(),
+        rest_value: rest,
+        offset: f.level - rest,
+        se: f.se_level,
+        noise: f.sigma,
+        samples: range.len(),
+        steady,
+        applied: false,
+    })
+}
+
+/// A value of `channel` in the unit a technician reads it in.
+fn show(channel: &str, v: f64) -> String {
+    use model::channel::Quantity;
+    match model::Channel::from_name(channel).map(|c| c.quantity()) {
+        Some(Quantity::Pressure) => format!("{:+.4} bar", v / 1e5),
+        Some(Quantity::Flow) => format!("{:+.4} L/min", v * 60_000.0),
+        Some(Quantity::Force) => format!("{v:+.2} N"),
+        Some(Quantity::Position) => format!("{:+.4} mm", v * 1e3),
+        Some(Quantity::RotationalSpeed) => format!("{v:+.4} rev/s"),
+        None => format!("{v:+.6e}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The offset estimate on synthetic noise: a known offset in white noise of σ
+    /// comes back within 4 standard errors, and the standard error is σ/√n.
+    #[test]
+    fn offset_of_a_level_in_white_noise_is_the_mean_with_its_standard_error() {
+        // Gaussian noise by Box–Muller from a 64-bit LCG (no dependency for a test).
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut uniform = move || {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let (sigma, offset, n) = (2000.0, 3500.0, 1000);
+        let t: Vec<f64> = (0..n).map(|i| i as f64 * 1e-3).collect();
+        let y: Vec<f64> = (0..n)
+            .map(|_| {
+                let (u1, u2) = (uniform(), uniform());
+                offset + sigma * (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+            })
+            .collect();
+        let r = stats::steady_part(&t, &[(&y, Steady::Level)]).unwrap();
+        assert!(r.len() as f64 >= STEADY_FRACTION * n as f64, "white noise is steady: {r:?}");
+        let f = stats::fit_line(&t[r.clone()], &y[r.clone()], false);
+        let want_se = sigma / (r.len() as f64).sqrt();
+        assert!((f.se_level / want_se - 1.0).abs() < 0.2, "se {} vs {want_se}", f.se_level);
+        assert!((f.level - offset).abs() < 4.0 * f.se_level, "{} vs {offset}", f.level);
+    }
+
+    #[test]
+    fn a_decaying_pressure_is_not_steady() {
+        let t: Vec<f64> = (0..1000).map(|i| i as f64 * 1e-3).collect();
+        let y: Vec<f64> = t.iter().map(|t| 5e5 * (-t / 0.3).exp() + 100.0 * (t * 7919.0).sin()).collect();
+        let steady = match stats::steady_part(&t, &[(&y, Steady::Level)]) {
+            Ok(r) => r.len() as f64 >= STEADY_FRACTION * t.len() as f64,
+            Err(_) => false,
+        };
+        assert!(!steady);
+    }
+
+    #[test]
+    fn values_read_in_the_channels_units() {
+        assert_eq!(show("p_A", 1e5), "+1.0000 bar");
+        assert_eq!(show("q_m", 1.0 / 60_000.0), "+1.0000 L/min");
+        assert_eq!(show("F_L", -3.0), "-3.00 N");
+    }
+
+    #[test]
+    fn without_a_tare_phase_the_report_says_so() {
+        let r = TareReport::default();
+        assert_eq!(r.text(), format!("note: {NO_TARE}\n"));
+        assert_eq!(r.to_json()["note"], NO_TARE);
+    }
+}
