@@ -130,7 +130,7 @@ impl TareReport {
                              check the transmitter and that the bench was at rest",
                             show(channel, o.offset),
                             100.0 * PLAUSIBLE_FRACTION,
-                            show(channel, limit.unwrap_or(0.0)),
+                            show(channel, limit.unwrap_or(0.0)).trim_start_matches('+'),
                         ));
                     }
                     o.applied = o.steady && plausible;
@@ -186,9 +186,9 @@ impl TareReport {
                 "  {:<5} {} ± {} (rest {}, noise {}, {} samples) {}\n",
                 o.channel,
                 show(&o.channel, o.offset),
-                show(&o.channel, o.se),
-                show(&o.channel, o.rest_value),
-                show(&o.channel, o.noise),
+                show(&o.channel, o.se).trim_start_matches('+'),
+                show(&o.channel, o.rest_value).trim_start_matches('+'),
+                show(&o.channel, o.noise).trim_start_matches('+'),
                 o.samples,
                 if o.applied { "removed" } else { "NOT removed" }
             ));
