@@ -179,7 +179,9 @@ fn pump_leakage_tare_removes_a_reservoir_offset_and_a_recording_without_tare_say
     c.args(["pump-leakage", "--json", "--rig"]).arg(ufsc()).arg(&old_path);
     let j = run_json(&mut c, "identify pump-leakage (no tare)");
     assert_eq!(j["tare"]["note"], NO_TARE);
-    assert_eq!(j["pumps"], j0["pumps"], "the same fit as the clean recording, whose offsets are ≈ 0");
+    let uncorrected = Dataset::open_with(&clean_path, Some(&ufsc()), false).unwrap();
+    let j3 = identify::leakage::identify(&uncorrected).unwrap().to_json();
+    assert_eq!(j["pumps"], j3["pumps"], "the fit of the recording as it is, nothing removed");
 }
 
 #[test]
@@ -200,13 +202,16 @@ fn flow_coefficient_tare_removes_port_and_flow_meter_offsets() {
     let j0 = identify::flow::identify(&clean).unwrap().to_json();
     let j1 = identify::flow::identify(&dirty).unwrap().to_json();
     let raw = Dataset::open_with(&dirty_path, Some(&ufsc()), false).unwrap();
-    let j2 = identify::flow::identify(&raw).unwrap().to_json();
+    // Uncorrected, a 1 bar error on the smallest drops (0.2 bar) may leave no fit at all.
+    let j2 = identify::flow::identify(&raw).ok().map(|r| r.to_json());
     let mut worst_uncorrected: f64 = 0.0;
     for v in [Valve::PA, Valve::RB, Valve::P2] {
         for (forward, key) in [(true, "k_v_12"), (false, "k_v_21")] {
             let want = t.valve(v).k_v(forward, t.fluid.density);
             let e = |j: &Value| rel(&j["valves"][v.name()][key], want);
-            let (e0, e1, e2) = (e(&j0), e(&j1), e(&j2));
+            let (e0, e1) = (e(&j0), e(&j1));
+            let e2 =
+                j2.as_ref().and_then(|j| j["valves"][v.name()][key].as_f64()).map_or(f64::INFINITY, |k| k / want - 1.0);
             eprintln!(
                 "{} {key}: clean {:+.3} %, offsets removed {:+.3} %, not removed {:+.3} %",
                 v.name(),
