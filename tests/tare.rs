@@ -155,7 +155,10 @@ fn pump_leakage_tare_removes_a_reservoir_offset_and_a_recording_without_tare_say
     assert_eq!(o["applied"], true);
     let out = command("identify").args(["pump-leakage", "--rig"]).arg(ufsc()).arg(&dirty_path).output().unwrap();
     let text = String::from_utf8_lossy(&out.stderr);
-    assert!(text.contains("tare phase t = 0.000..1.000 s") && text.contains("p_T   +3.0"), "{text}");
+    assert!(
+        text.contains("tare phase t = 0.000..1.000 s") && text.contains("p_T   +2.99") && text.contains("removed"),
+        "{text}"
+    );
 
     // An offset larger than 5 % of the 250 bar range: a warning naming the channel,
     // not removed.
