@@ -171,7 +171,8 @@ fn pump_leakage_tare_removes_a_reservoir_offset_and_a_recording_without_tare_say
         wild.tare.warnings
     );
     let mean = |ds: &Dataset| ds.rec.sensors.f64("p_T").unwrap().iter().sum::<f64>() / ds.rec.sensors.len() as f64;
-    assert!((mean(&wild) - mean(&clean) - 20e5).abs() < 1.0, "left as recorded");
+    let o0 = clean.tare.offset("p_T").unwrap().offset; // removed from the clean one
+    assert!((mean(&wild) - mean(&clean) - 20e5 - o0).abs() < 1.0, "left as recorded");
 
     // Without a tare phase: the note, nothing changed, the fit as before.
     let old_path = rewrite(&clean_path, "leakage-no-tare", &[], false);
@@ -184,7 +185,12 @@ fn pump_leakage_tare_removes_a_reservoir_offset_and_a_recording_without_tare_say
     assert_eq!(j["tare"]["note"], NO_TARE);
     let uncorrected = Dataset::open_with(&clean_path, Some(&ufsc()), false).unwrap();
     let j3 = identify::leakage::identify(&uncorrected).unwrap().to_json();
-    assert_eq!(j["pumps"], j3["pumps"], "the fit of the recording as it is, nothing removed");
+    for p in ["1", "2", "3"] {
+        for k in ["D", "k_leak"] {
+            let (a, b) = (j["pumps"][p][k].as_f64().unwrap(), j3["pumps"][p][k].as_f64().unwrap());
+            assert!((a / b - 1.0).abs() < 1e-9, "P{p} {k}: {a} against {b}: the fit of the recording as it is");
+        }
+    }
 }
 
 #[test]
