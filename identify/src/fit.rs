@@ -255,3 +255,178 @@ mod tests {
         assert!(r.stderr.iter().all(|s| *s > 0.0 && s.is_finite()));
     }
 }
+
+/// Bounds, scales and the free mask of a [`levenberg_marquardt`] problem.
+#[derive(Debug, Clone, Copy)]
+pub struct LmProblem<'a> {
+    /// Lower bounds.
+    pub lower: &'a [f64],
+    /// Upper bounds.
+    pub upper: &'a [f64],
+    /// Typical magnitude of each parameter (difference steps, damping scale).
+    pub scale: &'a [f64],
+    /// Which parameters move (the others stay at their start value).
+    pub free: &'a [bool],
+}
+
+/// The result of [`levenberg_marquardt`].
+#[derive(Debug, Clone)]
+pub struct LmResult {
+    /// Parameters at the optimum.
+    pub theta: Vec<f64>,
+    /// Whitened residuals there.
+    pub residuals: Vec<f64>,
+    /// Jacobian of the residuals there (n × p; zero columns for fixed parameters).
+    pub jacobian: DMatrix<f64>,
+    /// The free mask of the fit.
+    pub free: Vec<bool>,
+    /// Iterations taken.
+    pub iterations: usize,
+}
+
+impl LmResult {
+    /// Number of free parameters.
+    pub fn free_count(&self) -> usize {
+        self.free.iter().filter(|&&f| f).count()
+    }
+
+    /// (JᵀJ)⁻¹ over the free parameters (zero rows/columns for the fixed), the
+    /// covariance for whitened residuals of unit variance; `None` when singular.
+    pub fn covariance(&self) -> Option<DMatrix<f64>> {
+        let idx: Vec<usize> = (0..self.free.len()).filter(|&k| self.free[k]).collect();
+        let p = self.free.len();
+        let mut out = DMatrix::zeros(p, p);
+        if idx.is_empty() {
+            return Some(out);
+        }
+        let js = self.jacobian.select_columns(&idx);
+        let inv = (js.transpose() * &js).try_inverse()?;
+        for (a, &i) in idx.iter().enumerate() {
+            for (b, &j) in idx.iter().enumerate() {
+                out[(i, j)] = inv[(a, b)];
+            }
+        }
+        Some(out)
+    }
+
+    /// Variance inflation factor of every free parameter's Jacobian column: 1/(1 − R²)
+    /// of its regression on the other free columns (1 = independent, ∞ = a linear
+    /// combination of them, or a zero column). 1 for fixed parameters.
+    pub fn vif(&self) -> Vec<f64> {
+        let idx: Vec<usize> = (0..self.free.len()).filter(|&k| self.free[k]).collect();
+        let mut out = vec![1.0; self.free.len()];
+        if idx.is_empty() {
+            return out;
+        }
+        let js = self.jacobian.select_columns(&idx);
+        let norms: Vec<f64> = (0..idx.len()).map(|k| js.column(k).norm()).collect();
+        let mut c = js.transpose() * &js;
+        for a in 0..idx.len() {
+            for b in 0..idx.len() {
+                let d = norms[a] * norms[b];
+                c[(a, b)] = if d > 0.0 { c[(a, b)] / d } else if a == b { 0.0 } else { 0.0 };
+            }
+        }
+        match c.clone().try_inverse() {
+            Some(inv) => {
+                for (a, &k) in idx.iter().enumerate() {
+                    out[k] = if norms[a] > 0.0 && inv[(a, a)] > 0.0 { inv[(a, a)] } else { f64::INFINITY };
+                }
+            }
+            None => {
+                for &k in &idx {
+                    out[k] = f64::INFINITY;
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Bounded Levenberg–Marquardt on whitened residuals `residuals(θ)` (None where the
+/// model cannot be evaluated, e.g. a diverging simulation: the step is rejected).
+///
+/// For models whose every evaluation is a simulation (the dynamic friction fit), where
+/// argmin's trust-region [`fit`] would need its model as a function of one abscissa:
+/// forward-difference Jacobian (step 10⁻⁵·scale, taken inward at a bound), Marquardt's
+/// diagonal damping, steps projected onto the box. Stops when the cost falls by less
+/// than 10⁻¹⁰ relative or after `max_iter` iterations.
+pub fn levenberg_marquardt(
+    residuals: &dyn Fn(&[f64]) -> Option<Vec<f64>>,
+    theta0: &[f64],
+    pr: &LmProblem<'_>,
+    max_iter: usize,
+) -> Result<LmResult, String> {
+    let p = theta0.len();
+    let clamp = |k: usize, v: f64| v.clamp(pr.lower[k], pr.upper[k]);
+    let mut th: Vec<f64> = (0..p).map(|k| clamp(k, theta0[k])).collect();
+    let mut r = residuals(&th).ok_or("the model cannot be evaluated at the start values")?;
+    let cost = |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>();
+    let mut c = cost(&r);
+    let jac = |th: &[f64], r: &[f64]| -> Option<DMatrix<f64>> {
+        let mut j = DMatrix::zeros(r.len(), p);
+        for k in 0..p {
+            if !pr.free[k] {
+                continue;
+            }
+            let mut h = 1e-5 * pr.scale[k];
+            if th[k] + h > pr.upper[k] {
+                h = -h;
+            }
+            let mut t2 = th.to_vec();
+            t2[k] += h;
+            let r2 = residuals(&t2)?;
+            for i in 0..r.len() {
+                j[(i, k)] = (r2[i] - r[i]) / h;
+            }
+        }
+        Some(j)
+    };
+    let mut j = jac(&th, &r).ok_or("the model cannot be evaluated next to the start values")?;
+    let mut lambda = 1e-3;
+    let mut it = 0;
+    while it < max_iter {
+        it += 1;
+        let idx: Vec<usize> = (0..p).filter(|&k| pr.free[k]).collect();
+        if idx.is_empty() {
+            break;
+        }
+        let js = j.select_columns(&idx);
+        let a = js.transpose() * &js;
+        let g = js.transpose() * DVector::from_column_slice(&r);
+        let mut improved = false;
+        for _ in 0..12 {
+            let mut m = a.clone();
+            for q in 0..idx.len() {
+                let s = pr.scale[idx[q]];
+                m[(q, q)] += lambda * a[(q, q)].max(1e-12 / (s * s));
+            }
+            let Some(step) = m.lu().solve(&(-&g)) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let mut cand = th.clone();
+            for (q, &k) in idx.iter().enumerate() {
+                cand[k] = clamp(k, th[k] + step[q]);
+            }
+            match residuals(&cand) {
+                Some(rc) if cost(&rc) < c => {
+                    let rel = (c - cost(&rc)) / c.max(1e-300);
+                    th = cand;
+                    r = rc;
+                    c = cost(&r);
+                    lambda = (lambda / 3.0).max(1e-12);
+                    improved = rel > 1e-10;
+                    break;
+                }
+                _ => lambda *= 4.0,
+            }
+        }
+        if !improved {
+            break;
+        }
+        j = jac(&th, &r).ok_or("the model cannot be evaluated next to the optimum")?;
+    }
+    // Final Jacobian at the optimum (possibly after an unimproved last pass).
+    Ok(LmResult { theta: th, residuals: r, jacobian: j, free: pr.free.to_vec(), iterations: it })
+}

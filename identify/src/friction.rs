@@ -151,6 +151,9 @@ pub struct Report {
     pub negative: Option<DirectionFit>,
     /// All usable points.
     pub points: Vec<Point>,
+    /// The dynamic LuGre fit (σ0, σ1, F_S per direction) of the transients
+    /// ([`crate::friction_dynamic`]); `None` when it could not be made (a warning says why).
+    pub dynamic: Option<crate::friction_dynamic::DynamicFit>,
     /// Warnings (windows rejected, parameters not determined, ...).
     pub warnings: Vec<String>,
 }
@@ -456,7 +459,38 @@ pub fn identify(ds: &Dataset, opts: &Options) -> Result<Report> {
             p.weight = *w;
         }
     }
-    Ok(Report { breakaways, positive, negative, points: pts, warnings })
+    let dynamic = dynamic_fit(ds, [positive.as_ref(), negative.as_ref()], &mut warnings)?;
+    Ok(Report { breakaways, positive, negative, points: pts, dynamic, warnings })
+}
+
+/// The dynamic fit on the steady-state result, its failure a warning.
+fn dynamic_fit(
+    ds: &Dataset,
+    fits: [Option<&DirectionFit>; 2],
+    warnings: &mut Vec<String>,
+) -> Result<Option<crate::friction_dynamic::DynamicFit>> {
+    use crate::friction_dynamic as dy;
+    let base = dy::base_friction(&ds.rig.rig.friction, fits);
+    let segs = dy::segments(ds, &base, warnings)?;
+    match dy::fit(segs, ds.rig.rig.mass, &base) {
+        Ok(f) => {
+            for (d, dd) in [("positive", &f.positive), ("negative", &f.negative)] {
+                for (name, p) in [("sigma0", &dd.sigma0), ("sigma1", &dd.sigma1)] {
+                    if let Some(r) = &p.reason {
+                        warnings.push(format!(
+                            "{d}: {name} not identifiable from the transients ({r}); the rig's {:.4e} is kept",
+                            p.value
+                        ));
+                    }
+                }
+            }
+            Ok(Some(f))
+        }
+        Err(e) => {
+            warnings.push(format!("dynamic LuGre fit not made: {e}"));
+            Ok(None)
+        }
+    }
 }
 
 impl Report {
@@ -512,6 +546,7 @@ impl crate::Report for Report {
                 "window": p.window, "direction": p.direction.name(), "v": p.v, "se_v": p.se_v,
                 "F": p.f, "se_F": p.se_f, "t_steady": [p.t_steady.0, p.t_steady.1], "weight": p.weight,
             })).collect::<Vec<_>>(),
+            "dynamic": self.dynamic.as_ref().map_or(Value::Null, |d| d.to_json()),
             "warnings": self.warnings,
         })
     }
@@ -552,6 +587,9 @@ impl crate::Report for Report {
                 "critical damping 2·√(σ0·m) − σ2, or as given"
             );
         }
+        if let Some(d) = &self.dynamic {
+            s += &d.text();
+        }
         for w in &self.warnings {
             s += &format!("warning: {w}\n");
         }
@@ -586,10 +624,16 @@ impl crate::Report for Report {
             y: "friction force F [N]",
             residual: "residual [N]",
         };
-        fit_plot(path, &l, &series)
+        fit_plot(path, &l, &series)?;
+        if let Some(d) = &self.dynamic {
+            crate::friction_dynamic::plot(d, &crate::friction_dynamic::plot_path(path))?;
+        }
+        Ok(())
     }
 
-    /// Writes F_S, F_C, v_s, σ2 (and α when fitted) per direction into the rig file.
+    /// Writes F_S, F_C, v_s, σ2 (and α when fitted) per direction into the rig file,
+    /// and σ0, σ1 of the dynamic fit where they were identified (the rig's values stay
+    /// otherwise; the report's warnings say so).
     fn write_rig_reporting(&self, path: &Path, _: &mut crate::Progress<'_>) -> Result<Vec<Change>> {
         let mut e = RigEdit::open(path)?;
         for f in self.fits() {
@@ -604,6 +648,15 @@ impl crate::Report for Report {
                     "alpha",
                     toml_edit::Value::from(config::rigwrite::sig(f.alpha, 5).parse::<f64>().unwrap_or(f.alpha)),
                 );
+            }
+            if let Some(d) = &self.dynamic {
+                let dd = d.direction(f.direction);
+                if dd.sigma0.identified {
+                    e.set(&t, "sigma0", quantity(dd.sigma0.value, "N/m"));
+                }
+                if dd.sigma1.identified {
+                    e.set(&t, "sigma1", quantity(dd.sigma1.value, "N*s/m"));
+                }
             }
         }
         Ok(e.save()?)

@@ -43,6 +43,7 @@ pub mod error;
 pub mod fit;
 pub mod flow;
 pub mod friction;
+pub mod friction_dynamic;
 pub mod input;
 pub mod leakage;
 pub mod plot;
