@@ -348,7 +348,9 @@ impl LmResult {
 ///
 /// For models whose every evaluation is a simulation (the dynamic friction fit), where
 /// argmin's trust-region [`fit`] would need its model as a function of one abscissa:
-/// forward-difference Jacobian (step 10⁻⁵·scale, taken inward at a bound), Marquardt's
+/// forward-difference Jacobian (step 10⁻³·scale, taken inward at a bound: a simulated
+/// trajectory carries a little ringing whose phase moves with the parameters, and a
+/// smaller step would read that jitter as sensitivity), Marquardt's
 /// diagonal damping, steps projected onto the box. Stops when the cost falls by less
 /// than 10⁻¹⁰ relative or after `max_iter` iterations.
 pub fn levenberg_marquardt(
@@ -369,7 +371,7 @@ pub fn levenberg_marquardt(
             if !pr.free[k] {
                 continue;
             }
-            let mut h = 1e-5 * pr.scale[k];
+            let mut h = 1e-3 * pr.scale[k];
             if th[k] + h > pr.upper[k] {
                 h = -h;
             }

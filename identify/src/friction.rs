@@ -2,14 +2,18 @@
 //! map (MODEL.md §2, §7).
 //!
 //! Each `friction` window gives one point: the steady velocity (slope of `x` over
-//! the steady part of the window) and the friction force, which at a steady velocity
+//! the steady part of the window, wherever in the window it lies: the whole window
+//! after the start-up transient, its second half, or a middle part of a window that
+//! also ends in a transient — [`crate::stats::steady_part_anywhere`]) and the friction force, which at a steady velocity
 //! without load equals the hydraulic force `F_h = A_A p_A − A_B p_B + A_C p_C − A_D p_D`
 //! (areas from the rig). Per direction, `|F| = F_C + (F_S − F_C)·exp(−(|v|/v_s)^α) + σ2·|v|`
 //! is fitted by weighted robust least squares ([`crate::fit`]); each point's weight is
 //! 1/σ² with σ² = se(F)² + (dF/dv·se(v))² (effective variance: both coordinates are
-//! measured). σ0 is not identifiable from a static map and comes from the rig (or
-//! `--sigma0`); σ1 from the critical-damping rule σ1 = 2√(σ0·m) − σ2 (rig mass)
-//! unless given.
+//! measured). σ0 is not identifiable from a static map: the `sigma0`/`sigma1` of a
+//! direction's fit are the rig's σ0 (or `--sigma0`) and the critical-damping rule
+//! σ1 = 2√(σ0·m) − σ2 (rig mass) unless given. The bristle parameters themselves are
+//! identified from the transients by [`crate::friction_dynamic`] (the report's
+//! `dynamic`), and `--write-rig` writes those where they were identified.
 //!
 //! A recording whose friction map searched the breakaway force (`friction-breakaway`
 //! phases, one force ramp per direction) also gets the breakaway force per
@@ -21,7 +25,7 @@ use crate::error::{IdentifyError, Result};
 use crate::fit::{fit, FitResult, Transform};
 use crate::input::{label, window, Dataset};
 use crate::plot::{fit_plot, Labels, Series};
-use crate::stats::{fit_line, steady_part, Steady};
+use crate::stats::{fit_line, steady_part_anywhere, Steady};
 use config::rigwrite::{quantity, Change, RigEdit};
 use model::Channel;
 use serde_json::{json, Value};
@@ -248,7 +252,7 @@ pub fn points(ds: &Dataset, warnings: &mut Vec<String>) -> Result<Vec<Point>> {
         let fh: Vec<f64> = (0..w.t.len())
             .map(|i| a[0] * w.cols[1][i] - a[1] * w.cols[2][i] + a[2] * w.cols[3][i] - a[3] * w.cols[4][i])
             .collect();
-        let r = match steady_part(&w.t, &[(x, Steady::Line), (&fh, Steady::Level)]) {
+        let r = match steady_part_anywhere(&w.t, &[(x, Steady::Line), (&fh, Steady::Level)]) {
             Ok(r) => r,
             Err(n) => {
                 warnings.push(format!(
@@ -471,7 +475,7 @@ fn dynamic_fit(
 ) -> Result<Option<crate::friction_dynamic::DynamicFit>> {
     use crate::friction_dynamic as dy;
     let base = dy::base_friction(&ds.rig.rig.friction, fits);
-    let segs = dy::segments(ds, &base, warnings)?;
+    let segs = dy::segments(ds, &base, false, warnings)?;
     match dy::fit(segs, ds.rig.rig.mass, &base) {
         Ok(f) => {
             for (d, dd) in [("positive", &f.positive), ("negative", &f.negative)] {

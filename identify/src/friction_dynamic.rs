@@ -22,13 +22,24 @@
 //!   σ0 = 5e6 N/m) until it breaks away. The segment runs from the phase start until
 //!   the rod has moved [`BREAKAWAY_SPAN`] beyond its rest position (or the phase end).
 //!   Initial state at rest: v = 0, z from the force balance σ0·z = F_h − F_L.
-//! * **window starts** (`friction` phases): the rod slides back at the velocity of the
+//! * **window starts** (`friction` phases; available, but not used by
+//!   `identify friction`, see below): the rod slides back at the velocity of the
 //!   return move, the force steps to the window's, the rod stops, its bristles take
 //!   the new load (a damped oscillation of ω = √(σ0/M), damping ratio
 //!   (σ1 + σ2)/(2√(σ0·M)): what σ1 shows in) and it starts off the other way. The
-//!   segment runs from [`PRE_SAMPLES`] samples before the phase start (steady
-//!   sliding: v from the slope of x there, z = sgn(v)·g(v)/σ0) until the rod has
+//!   segment runs from the last sample before the phase start (steady sliding: v
+//!   from the slope of x over the [`PRE_SAMPLES`] samples before, z = sgn(v)·g(v)/σ0) until the rod has
 //!   moved [`START_SPAN`] beyond its turning point, at most [`START_MAX`] s.
+//!
+//! **Window starts are left out** of the tool's fit. On the daemon's friction map
+//! (return moves at 2000 N, windows at F_b·1.005 and above) the rod reverses within
+//! 5–8 ms, so a start segment holds 6–8 samples, almost all of them sliding; the
+//! open-loop simulation of a sliding rod from a velocity measured over 20 noisy
+//! samples drifts by 12–20 µm RMS there (3× the noise), and the first window after a
+//! breakaway search (a 1 mm return, not a steady slide) by 90 µm. Fitted with them, σ0
+//! moved 10 % off the truth, F_S 15 %, and σ1 = 0.1 N·s/m came out "identified" at
+//! 2.5e4 N·s/m: the drift, not the bristles, decided the fit. The breakaway ramps
+//! alone are simulated to within the position noise (RMSE 5–6 µm against σ_x ≈ 6 µm).
 //!
 //! Beyond those spans the open-loop simulation of a sliding rod drifts (on the falling
 //! Stribeck branch it is unstable without the hydraulic feedback, which the measured
@@ -88,7 +99,7 @@
 use crate::fit::{levenberg_marquardt, LmProblem};
 use crate::friction::{Direction, DirectionFit};
 use crate::input::{label, Dataset};
-use crate::stats::{fit_line, inflation, noise_from_differences};
+use crate::stats::{fit_line, inflation};
 use model::components::rod::Rod;
 use model::rig::{Friction, LuGreSet};
 use model::Channel;
@@ -97,11 +108,20 @@ use serde_json::{json, Value};
 /// How far past its rest position a breakaway segment follows the rod [m].
 pub const BREAKAWAY_SPAN: f64 = 0.3e-3;
 /// How far past its turning point a window-start segment follows the rod [m].
-pub const START_SPAN: f64 = 0.2e-3;
+pub const START_SPAN: f64 = 0.15e-3;
 /// Longest window-start segment after the phase start [s].
 pub const START_MAX: f64 = 0.3;
 /// Samples of steady return motion before a window start (initial velocity).
 pub const PRE_SAMPLES: usize = 20;
+/// Half-width [samples] of the centred moving average applied to the measured F_h of a
+/// breakaway ramp. The pressure noise on F_h (a few newtons a sample, white) would
+/// shake the simulated rod at its bristle resonance, and the LuGre model turns such a
+/// vibration into a creep (the |v| in dz/dt relaxes z whatever the sign of v): over a
+/// 15 s ramp that creep grows to millimetres the real rod, pushed by the smooth true
+/// force, never makes. Two passes of a zero-phase 101-sample average (≈ 0.1 s: whole
+/// periods of 20 Hz inverter and 50 Hz mains interference) leave a 50 N/s ramp
+/// unchanged and take the noise below what the creep can pick up.
+pub const RAMP_SMOOTHING: usize = 50;
 /// Largest relative standard error of an identified parameter.
 pub const MAX_RSE: f64 = 0.5;
 /// Largest variance inflation factor 1/(1 − R²) of a Jacobian column on the others.
@@ -302,6 +322,21 @@ pub fn simulate(seg: &Segment, mass: f64, fr: &Friction) -> Option<Vec<f64>> {
     Some(out)
 }
 
+/// Centred moving average of half-width `h` (shrinking at the ends; `h = 0`: a copy).
+pub fn centred_average(y: &[f64], h: usize) -> Vec<f64> {
+    let n = y.len();
+    let mut cs = vec![0.0; n + 1];
+    for i in 0..n {
+        cs[i + 1] = cs[i] + y[i];
+    }
+    (0..n)
+        .map(|i| {
+            let w = h.min(i).min(n - 1 - i);
+            (cs[i + w + 1] - cs[i - w]) / (2 * w + 1) as f64
+        })
+        .collect()
+}
+
 /// The residuals of one segment with the offset profiled out.
 fn residuals_of(seg: &Segment, sim: &[f64]) -> Vec<f64> {
     let r: Vec<f64> = seg.x.iter().zip(sim).map(|(m, s)| m - s).collect();
@@ -310,7 +345,15 @@ fn residuals_of(seg: &Segment, sim: &[f64]) -> Vec<f64> {
 }
 
 /// Finds the transient segments of the recording.
-pub fn segments(ds: &Dataset, base: &Friction, warnings: &mut Vec<String>) -> crate::error::Result<Vec<Segment>> {
+///
+/// `window_starts`: also the starts of the `friction` windows. [`crate::friction`]
+/// leaves them out (see the module doc, "Window starts").
+pub fn segments(
+    ds: &Dataset,
+    base: &Friction,
+    window_starts: bool,
+    warnings: &mut Vec<String>,
+) -> crate::error::Result<Vec<Segment>> {
     let s = &ds.rec.sensors;
     let names = [Channel::Position, Channel::ChamberA, Channel::ChamberB, Channel::ChamberC, Channel::ChamberD];
     for c in names {
@@ -331,7 +374,8 @@ pub fn segments(ds: &Dataset, base: &Friction, warnings: &mut Vec<String>) -> cr
     let mass = ds.rig.rig.mass;
     let mut out = Vec::new();
     let make = |kind, dir: Direction, lab: String, r: std::ops::Range<usize>, start: Start| -> Option<Segment> {
-        if r.len() < crate::input::MIN_SAMPLES || !r.clone().all(finite) {
+        let min = if kind == SegmentKind::Breakaway { crate::input::MIN_SAMPLES } else { 6 };
+        if r.len() < min || !r.clone().all(finite) {
             return None;
         }
         let tt = t[r.clone()].to_vec();
@@ -346,11 +390,12 @@ pub fn segments(ds: &Dataset, base: &Friction, warnings: &mut Vec<String>) -> cr
             Direction::Positive => &base.positive,
             Direction::Negative => &base.negative,
         };
+        let half = if kind == SegmentKind::Breakaway { RAMP_SMOOTHING } else { 0 };
         Some(Segment {
             kind,
             direction: dir,
             label: lab,
-            f_h: fh[r.clone()].to_vec(),
+            f_h: centred_average(&centred_average(&fh[r.clone()], half), half),
             f_l: fl.map_or(vec![0.0; r.len()], |f| f[r.clone()].to_vec()),
             t: tt,
             x: xs,
@@ -384,7 +429,7 @@ pub fn segments(ds: &Dataset, base: &Friction, warnings: &mut Vec<String>) -> cr
                     )),
                 }
             }
-            Some("friction") => {
+            Some("friction") if window_starts => {
                 if i0 < PRE_SAMPLES {
                     continue;
                 }
@@ -411,7 +456,9 @@ pub fn segments(ds: &Dataset, base: &Friction, warnings: &mut Vec<String>) -> cr
                         break;
                     }
                 }
-                if let Some(s) = make(SegmentKind::WindowStart, dir, label(&ph), p0..end, start) {
+                // From the last sample before the window (the return move's velocity
+                // measured over the samples before it).
+                if let Some(s) = make(SegmentKind::WindowStart, dir, label(&ph), i0 - 1..end, start) {
                     out.push(s);
                 }
             }
@@ -446,13 +493,22 @@ pub fn fit(segs: Vec<Segment>, mass: f64, base: &Friction) -> std::result::Resul
     if segs.is_empty() {
         return Err("no transient segment (no breakaway search, no window start) in the recording".into());
     }
+    // Position noise from the first differences (stats::noise_from_differences,
+    // pooled): of the breakaway ramps where there are some — the rod is (nearly) at
+    // rest there, so the differences are noise alone — else of every segment.
     let sigma_x = {
-        let mut all = Vec::new();
-        for s in &segs {
-            let d: Vec<f64> = s.x.windows(2).map(|w| w[1] - w[0]).collect();
-            all.extend(d);
+        let pick = |k: Option<SegmentKind>| {
+            let mut all = Vec::new();
+            for s in segs.iter().filter(|s| k.is_none_or(|k| s.kind == k)) {
+                all.extend(s.x.windows(2).map(|w| w[1] - w[0]));
+            }
+            all
+        };
+        let mut d = pick(Some(SegmentKind::Breakaway));
+        if d.len() < 100 {
+            d = pick(None);
         }
-        (crate::stats::mad_sigma(&all) / std::f64::consts::SQRT_2).max(noise_from_differences(&segs[0].x) * 0.0).max(1e-9)
+        (crate::stats::mad_sigma(&d) / std::f64::consts::SQRT_2).max(1e-9)
     };
     let has = [Direction::Positive, Direction::Negative].map(|d| segs.iter().any(|s| s.direction == d));
     // Initial σ0 from the creep of the breakaway ramps: x − x0 against F_h below half
@@ -476,7 +532,7 @@ pub fn fit(segs: Vec<Segment>, mass: f64, base: &Friction) -> std::result::Resul
         let crit = 2.0 * (s0 * mass).sqrt();
         th0.extend([s0, (0.1 * crit).max(set.sigma1), set.f_s]);
         lo.extend([1e4, 0.0, 0.7 * set.f_s]);
-        hi.extend([1e10, 20.0 * crit, 1.3 * set.f_s]);
+        hi.extend([1e10, 5.0 * crit, 1.3 * set.f_s]);
         scale.extend([s0, crit, set.f_s]);
     }
     let mut free = vec![true; 6];
@@ -510,7 +566,7 @@ pub fn fit(segs: Vec<Segment>, mass: f64, base: &Friction) -> std::result::Resul
     let mut theta = th0.clone();
     let mut result = None;
     let mut first: Option<Vec<f64>> = None;
-    for _round in 0..3 {
+    for _round in 0..7 {
         let pr = LmProblem { lower: &lo, upper: &hi, scale: &scale, free: &free };
         let r = levenberg_marquardt(&residuals, &theta, &pr, 40)?;
         theta = r.theta.clone();
@@ -530,6 +586,7 @@ pub fn fit(segs: Vec<Segment>, mass: f64, base: &Friction) -> std::result::Resul
         let tau = tau_sum / off.max(1) as f64;
         let cov = r.covariance().map(|c| c * (chi2_red * tau));
         let vif = r.vif();
+        let mut worst: Option<(f64, usize, String)> = None;
         for k in 0..6 {
             if !free[k] {
                 continue;
@@ -554,11 +611,21 @@ pub fn fit(segs: Vec<Segment>, mass: f64, base: &Friction) -> std::result::Resul
             } else {
                 None
             };
-            if reason.is_some() {
-                reasons[k] = reason;
-                free[k] = false;
-                changed = true;
+            if let Some(reason) = reason {
+                // Badness: a parameter at a bound first, then the largest relative
+                // standard error (of two parameters that explain the same, the one
+                // the data determine worse is the one to hold).
+                let rse = se.map_or(f64::INFINITY, |se| se / theta[k].abs().max(1e-300));
+                let bad = if at_bound { f64::INFINITY } else { rse };
+                if worst.as_ref().is_none_or(|(b, _, _)| bad > *b) {
+                    worst = Some((bad, k, reason));
+                }
             }
+        }
+        if let Some((_, k, reason)) = worst {
+            reasons[k] = Some(reason);
+            free[k] = false;
+            changed = true;
         }
         result = Some((r, cov, chi2_red, tau));
         if !changed {

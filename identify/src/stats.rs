@@ -206,6 +206,42 @@ pub fn steady_part(t: &[f64], signals: &[(&[f64], Steady)]) -> std::result::Resu
     }
 }
 
+/// The steady part of a window that may be steady only in a part of it — its
+/// second half after a slow start, or a middle part when the window also ends in a
+/// transient (a set point changing before the window's end, as other acquisition
+/// programs do). [`steady_range`] takes the second half as its reference, so a
+/// transient at the end spoils the reference and the steady middle is lost. Here the
+/// window is also searched with its end cut back (to 85, 70, 55 and 40 % of its
+/// length), and the longest steady part any of the searches finds wins; a window
+/// that is steady to its end gives the same range as [`steady_part`].
+pub fn steady_part_anywhere(
+    t: &[f64],
+    signals: &[(&[f64], Steady)],
+) -> std::result::Result<std::ops::Range<usize>, usize> {
+    let n = t.len();
+    let min = crate::input::MIN_SAMPLES.max(n / 10);
+    let mut best = steady_range(t, signals, 0.0);
+    if best.len() >= n / 2 && best.end + n / 20 >= n {
+        return Ok(best);
+    }
+    for frac in [0.85, 0.7, 0.55, 0.4] {
+        let end = (n as f64 * frac) as usize;
+        if end < 2 * crate::input::MIN_SAMPLES {
+            continue;
+        }
+        let cut: Vec<(&[f64], Steady)> = signals.iter().map(|(y, k)| (&y[..end], *k)).collect();
+        let r = steady_range(&t[..end], &cut, 0.0);
+        if r.len() > best.len() {
+            best = r;
+        }
+    }
+    if best.len() < min {
+        Err(best.len())
+    } else {
+        Ok(best)
+    }
+}
+
 /// Huber weight of a standardised residual: 1 inside ±c, c/|u| outside, so an
 /// outlying window pulls the fit linearly rather than quadratically.
 pub fn huber(u: f64, c: f64) -> f64 {

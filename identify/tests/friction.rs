@@ -59,6 +59,9 @@ fn recovers_both_truths_for_two_seeds() {
             for w in &r.warnings {
                 eprintln!("truth {ti} seed {seed} warning: {w}");
             }
+            // No breakaway search in these maps: no dynamic fit, and a warning says why.
+            assert!(r.dynamic.is_none());
+            assert!(r.warnings.iter().any(|w| w.contains("dynamic LuGre fit not made")), "{:?}", r.warnings);
             let pos = r.positive.as_ref().expect("positive fit");
             let neg = r.negative.as_ref().expect("negative fit");
             check(&truth.friction.positive, pos, &format!("truth {ti} seed {seed} +"));
