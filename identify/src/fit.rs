@@ -324,7 +324,7 @@ impl LmResult {
         for a in 0..idx.len() {
             for b in 0..idx.len() {
                 let d = norms[a] * norms[b];
-                c[(a, b)] = if d > 0.0 { c[(a, b)] / d } else if a == b { 0.0 } else { 0.0 };
+                c[(a, b)] = if d > 0.0 { c[(a, b)] / d } else { 0.0 };
             }
         }
         match c.clone().try_inverse() {
@@ -348,7 +348,7 @@ impl LmResult {
 ///
 /// For models whose every evaluation is a simulation (the dynamic friction fit), where
 /// argmin's trust-region [`fit`] would need its model as a function of one abscissa:
-/// forward-difference Jacobian (step 10⁻³·scale, taken inward at a bound: a simulated
+/// forward-difference Jacobian (step 10⁻²·scale, taken inward at a bound: a simulated
 /// trajectory carries a little ringing whose phase moves with the parameters, and a
 /// smaller step would read that jitter as sensitivity), Marquardt's
 /// diagonal damping, steps projected onto the box. Stops when the cost falls by less
@@ -371,7 +371,7 @@ pub fn levenberg_marquardt(
             if !pr.free[k] {
                 continue;
             }
-            let mut h = 1e-3 * pr.scale[k];
+            let mut h = 1e-2 * pr.scale[k];
             if th[k] + h > pr.upper[k] {
                 h = -h;
             }

@@ -240,7 +240,8 @@ const NAMES: [&str; 3] = ["sigma0", "sigma1", "F_S"];
 
 /// Sub-steps per sample of `dt` so that h·max(√(σ0/M), σ0·|v|max/F_C, (σ1+σ2)/M) ≤ 0.25.
 pub fn substeps(dt: f64, mass: f64, set: &LuGreSet, v_max: f64) -> usize {
-    let rate = (set.sigma0 / mass).sqrt().max(set.sigma0 * v_max / set.f_c.max(1.0)).max((set.sigma1 + set.sigma2) / mass);
+    let rate =
+        (set.sigma0 / mass).sqrt().max(set.sigma0 * v_max / set.f_c.max(1.0)).max((set.sigma1 + set.sigma2) / mass);
     ((dt * rate / 0.25).ceil() as usize).clamp(1, 40)
 }
 
@@ -362,14 +363,18 @@ pub fn segments(
     let a = ds.rig.rig.cylinder.areas;
     let t = s.t();
     let col = |c: Channel| s.f64(c.name()).unwrap_or(&[]);
-    let (x, pa, pb, pc, pd) =
-        (col(Channel::Position), col(Channel::ChamberA), col(Channel::ChamberB), col(Channel::ChamberC), col(Channel::ChamberD));
+    let (x, pa, pb, pc, pd) = (
+        col(Channel::Position),
+        col(Channel::ChamberA),
+        col(Channel::ChamberB),
+        col(Channel::ChamberC),
+        col(Channel::ChamberD),
+    );
     let fl = s.f64(Channel::LoadForce.name());
     let n = t.len();
     let fh: Vec<f64> = (0..n).map(|i| a[0] * pa[i] - a[1] * pb[i] + a[2] * pc[i] - a[3] * pd[i]).collect();
-    let finite = |i: usize| {
-        t[i].is_finite() && x[i].is_finite() && fh[i].is_finite() && fl.is_none_or(|f| f[i].is_finite())
-    };
+    let finite =
+        |i: usize| t[i].is_finite() && x[i].is_finite() && fh[i].is_finite() && fl.is_none_or(|f| f[i].is_finite());
     let idx = |time: f64| t.partition_point(|&v| v < time);
     let mass = ds.rig.rig.mass;
     let mut out = Vec::new();
@@ -380,7 +385,8 @@ pub fn segments(
         }
         let tt = t[r.clone()].to_vec();
         let xs = x[r.clone()].to_vec();
-        let v_max = xs.windows(2).zip(tt.windows(2)).map(|(p, q)| ((p[1] - p[0]) / (q[1] - q[0])).abs()).fold(0.0, f64::max);
+        let v_max =
+            xs.windows(2).zip(tt.windows(2)).map(|(p, q)| ((p[1] - p[0]) / (q[1] - q[0])).abs()).fold(0.0, f64::max);
         let v_max = match start {
             Start::Sliding(v) => v_max.min(3.0 * v.abs()).max(v.abs()),
             Start::Rest => v_max.min(0.05),
@@ -446,10 +452,10 @@ pub fn segments(
                 let cap = i1.min(i0 + (START_MAX / (t[i0 + 1] - t[i0]).max(1e-6)) as usize);
                 let mut turn = x[i0];
                 let mut end = cap;
-                for i in i0..cap {
-                    let xi = sign(dir) * x[i];
+                for (i, &xv) in x.iter().enumerate().take(cap).skip(i0) {
+                    let xi = sign(dir) * xv;
                     if xi < turn * sign(dir) {
-                        turn = x[i];
+                        turn = xv;
                     }
                     if xi - sign(dir) * turn > START_SPAN {
                         end = i;
@@ -798,7 +804,12 @@ pub fn plot(d: &DynamicFit, path: &std::path::Path) -> crate::error::Result<()> 
                     ),
                     points: g.t.iter().zip(&g.x).map(|(t, x)| (t - g.t[0], (x - x0) * 1e6)).collect(),
                     curve: g.t.iter().zip(&s.x_sim).map(|(t, x)| (t - g.t[0], (x - x0) * 1e6)).collect(),
-                    residuals: g.t.iter().zip(g.x.iter().zip(&s.x_sim)).map(|(t, (m, x))| (t - g.t[0], (m - x) * 1e6)).collect(),
+                    residuals: g
+                        .t
+                        .iter()
+                        .zip(g.x.iter().zip(&s.x_sim))
+                        .map(|(t, (m, x))| (t - g.t[0], (m - x) * 1e6))
+                        .collect(),
                 }],
             }
         })
@@ -829,7 +840,15 @@ mod tests {
         let t: Vec<f64> = (0..n).map(|i| i as f64 * dt).collect();
         let f_h: Vec<f64> = t
             .iter()
-            .map(|&t| if t < 0.4 { 1750.0 * t } else if t < 0.6 { 900.0 } else { -1200.0 })
+            .map(|&t| {
+                if t < 0.4 {
+                    1750.0 * t
+                } else if t < 0.6 {
+                    900.0
+                } else {
+                    -1200.0
+                }
+            })
             .collect();
         Segment {
             kind: SegmentKind::Breakaway,

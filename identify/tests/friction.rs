@@ -155,3 +155,140 @@ fn one_direction_missing_and_end_stop_windows_are_reported() {
     assert!(all.contains("end stop") || all.contains("does not move"), "{all}");
     assert!(all.contains(&format!("t = {:.3} s", first as f64 * 1e-3)), "window named: {all}");
 }
+
+#[path = "../../tests/baselines/friction.rs"]
+mod friction_baseline;
+
+/// How a window of the foreign recording is driven.
+#[derive(Clone, Copy, PartialEq, Debug)]
+enum Shape {
+    Whole,
+    SecondHalf,
+    Middle,
+}
+
+/// A friction map as another acquisition program records it: other window lengths
+/// (0.6–1.6 s, 120 ms of rest between), several windows steady only in their second
+/// half (the force creeps up over the first half) or only in a middle part (up over
+/// the first 30 %, down again over the last 30 %).
+fn partly_steady_trace(truth: &Rig) -> Trace {
+    use model::circuits::friction_bench::{FrictionBench, FrictionBenchSetup};
+    use model::components::lugre::steady_state_force;
+    use recording::Setpoint;
+    const WINDOWS: [(f64, f64, Shape); 11] = [
+        (0.004, 1.6, Shape::Whole),
+        (0.007, 1.4, Shape::SecondHalf),
+        (0.011, 1.2, Shape::Whole),
+        (0.017, 1.2, Shape::Middle),
+        (0.025, 1.0, Shape::SecondHalf),
+        (0.035, 0.9, Shape::Whole),
+        (0.05, 0.9, Shape::Middle),
+        (0.07, 0.8, Shape::SecondHalf),
+        (0.09, 0.8, Shape::Whole),
+        (0.12, 0.7, Shape::Middle),
+        (0.16, 0.6, Shape::Whole),
+    ];
+    let ch = ["p_A", "p_B", "p_C", "p_D", "x"];
+    let mut tr = Trace::new(&ch, &[PRESSURE, PRESSURE, PRESSURE, PRESSURE, POSITION]);
+    let a = truth.cylinder.areas;
+    let (a_f, a_b) = (a[0] + a[2], a[1] + a[3]);
+    let s3: f64 = a.iter().map(|x| x.powi(3)).sum();
+    let p0 = 20e5;
+    for (w, &(speed, dur, shape)) in WINDOWS.iter().flat_map(|w| [w, w]).enumerate() {
+        let dir = if w % 2 == 0 { 1.0 } else { -1.0 };
+        let v = dir * speed;
+        let k = a[0] * speed / 4e5f64.sqrt();
+        let f = steady_state_force(&truth.friction, v);
+        let (p_ac, p_bd) = if dir > 0.0 {
+            ((f + a_b * p0 + s3 * (v / k).powi(2)) / a_f, p0)
+        } else {
+            (p0, (a_f * p0 + s3 * (v / k).powi(2) - f) / a_b)
+        };
+        let rest = (p0, p0 * a_f / a_b);
+        let x0 = 0.1 - dir * 0.045;
+        let mut b = FrictionBench::new(truth, FrictionBenchSetup { supply_k: k }, x0, p0, Default::default());
+        let row = |b: &FrictionBench| {
+            let s = b.state();
+            vec![s.p_chambers[0], s.p_chambers[1], s.p_chambers[2], s.p_chambers[3], s.x]
+        };
+        b.set_pressures(rest.0, rest.1);
+        let sp0 = Setpoint { p_ac_set: Some(rest.0), p_bd_set: Some(rest.1), ..Default::default() };
+        for _ in 0..120 {
+            let t = b.integ.t + 1e-3;
+            b.advance(t).unwrap();
+            tr.push(row(&b), [0; 11], sp0);
+        }
+        tr.phase_start(
+            "map point",
+            serde_json::json!({"experiment": "friction", "direction": if dir > 0.0 { "+" } else { "-" }}),
+        );
+        let n = (dur * 1000.0) as usize;
+        for j in 0..n {
+            let u = j as f64 / n as f64;
+            let l = match shape {
+                Shape::Whole => 1.0,
+                Shape::SecondHalf => (0.6 + 0.4 * u / 0.5).min(1.0),
+                Shape::Middle if u < 0.3 => 0.6 + 0.4 * u / 0.3,
+                Shape::Middle if u < 0.7 => 1.0,
+                Shape::Middle => 1.0 - 0.35 * (u - 0.7) / 0.3,
+            };
+            let (pa, pb) =
+                if dir > 0.0 { (rest.0 + l * (p_ac - rest.0), p_bd) } else { (p_ac, rest.1 + l * (p_bd - rest.1)) };
+            b.set_pressures(pa, pb);
+            let t = b.integ.t + 1e-3;
+            b.advance(t).unwrap();
+            tr.push(row(&b), [0; 11], Setpoint { p_ac_set: Some(pa), p_bd_set: Some(pb), ..Default::default() });
+        }
+        tr.phase_end("map point");
+    }
+    tr
+}
+
+/// The acceptance on a partly-steady foreign recording: every window gives
+/// its steady part, and per parameter the worst error over the directions is at most
+/// half the plain baseline's, or within the tolerance where the baseline is already
+/// within a quarter of it.
+#[test]
+fn partly_steady_windows_contribute_their_steady_part() {
+    let truth = truth_a();
+    let tr = partly_steady_trace(&truth);
+    let dir = tempfile::tempdir().unwrap();
+    let tol = [0.03, 0.03, 0.10, 0.05];
+    let names = ["F_S", "F_C", "v_s", "sigma2"];
+    let mut failures = Vec::new();
+    for seed in [1, 2] {
+        let p = dir.path().join(format!("foreign-{seed}.mcap"));
+        tr.write(&p, seed, "friction-map", |_, _| {});
+        let ds = dataset(&p);
+        let r = identify(&ds, &Options::default()).unwrap();
+        let skipped: Vec<&String> = r.warnings.iter().filter(|w| w.contains("skipped")).collect();
+        assert!(skipped.is_empty(), "seed {seed}: {skipped:?}");
+        assert_eq!(r.points.len(), 22, "seed {seed}: every window contributes");
+        let base = friction_baseline::fit(&ds);
+        let sets = [truth.friction.positive, truth.friction.negative];
+        let fits = [r.positive.as_ref().unwrap(), r.negative.as_ref().unwrap()];
+        for k in 0..4 {
+            let (mut tool, mut bl) = (0.0f64, 0.0f64);
+            for d in 0..2 {
+                let s = sets[d];
+                let want = [s.f_s, s.f_c, s.v_s, s.sigma2][k];
+                let f = fits[d];
+                let got = [f.f_s, f.f_c, f.v_s, f.sigma2][k];
+                let b = [base[d].0, base[d].1, base[d].2, base[d].3][k];
+                tool = tool.max(((got - want) / want).abs());
+                bl = bl.max(((b - want) / want).abs());
+            }
+            eprintln!("foreign seed {seed} {}: tool {:.2} %, baseline {:.2} %", names[k], 100.0 * tool, 100.0 * bl);
+            let ok = tool <= 0.5 * bl || (bl <= 0.25 * tol[k] && tool <= tol[k]);
+            if !ok {
+                failures.push(format!(
+                    "seed {seed} {}: tool {:.2} % against {:.2} %",
+                    names[k],
+                    100.0 * tool,
+                    100.0 * bl
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
