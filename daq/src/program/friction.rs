@@ -19,6 +19,12 @@
 //! geometric — until a window's velocity (over its last 0.2 s) reaches
 //! `max_velocity` or the force reaches `max_drive` (default: p_BD = 0).
 //!
+//! In search mode each direction ends with a repeat window: the window nearest
+//! F_b·1.25 (the middle of the map, where both Coulomb and viscous friction carry the
+//! force) run again at the same force, its phase data marked `"repeat": true`. Its
+//! velocity against the first run's tells whether the friction changed during the run
+//! (the oil warming, seals bedding in); `identify friction` compares the two.
+//!
 //! A tare phase comes first ([`super::tare`]): both sources at tank, no hydraulic
 //! force, the rod at rest; `p_A p_B p_C p_D` at rest (0).
 
@@ -93,6 +99,10 @@ pub struct FrictionSequence {
     /// Ramp: consecutive samples beyond the threshold and the force at the first.
     beyond: u32,
     f_onset: f64,
+    /// Index of the last regular window per direction, once it has run.
+    last_window: [Option<usize>; 2],
+    /// The current window is the direction's repeat window.
+    repeating: bool,
     /// Recent (t, x) of the current window, a ring of [`RING`] samples.
     ring: Vec<(f64, f64)>,
     ring_n: usize,
@@ -110,6 +120,8 @@ const MAX_WINDOWS: usize = 30;
 const RING: usize = 256;
 /// Span of the final velocity [s].
 const VELOCITY_SPAN: f64 = 0.2;
+/// Excess over F_b of the window each direction repeats at its end.
+const REPEAT_EXCESS: f64 = 0.25;
 
 fn sign(d: usize) -> f64 {
     if d == 0 {
@@ -156,6 +168,8 @@ impl FrictionSequence {
             threshold: 0.0,
             beyond: 0,
             f_onset: 0.0,
+            last_window: [None; 2],
+            repeating: false,
             ring: vec![(0.0, 0.0); RING],
             ring_n: 0,
         }
@@ -192,12 +206,28 @@ impl FrictionSequence {
     }
 
     fn data(&self, d: usize) -> serde_json::Map<String, serde_json::Value> {
-        data! {
+        let mut m = data! {
             "experiment": "friction",
             "direction": dir_name(d),
             "p_AC": self.s.p_ac,
             "p_BD": self.p_bd(sign(d) * self.force),
+        };
+        if self.repeating {
+            m.insert("repeat".into(), true.into());
         }
+        m
+    }
+
+    /// The window direction `d` repeats after its last regular window `last`: the
+    /// one whose excess is nearest [`REPEAT_EXCESS`].
+    fn repeat_index(last: usize) -> usize {
+        (0..=last)
+            .min_by(|&a, &b| {
+                let da = (BreakawaySearch::excess(a) - REPEAT_EXCESS).abs();
+                let db = (BreakawaySearch::excess(b) - REPEAT_EXCESS).abs();
+                da.total_cmp(&db)
+            })
+            .unwrap_or(0)
     }
 
     fn breakaway_data(&self, d: usize) -> serde_json::Map<String, serde_json::Value> {
@@ -236,6 +266,7 @@ impl FrictionSequence {
 
     /// Starts window `k` of direction `d` at `t`.
     fn start_window(&mut self, t: f64, d: usize, k: usize, out: &mut Output) {
+        self.repeating = self.last_window[d].is_some();
         self.force = self.window_force(d, k).expect("a window to start");
         self.step = Step::Window(d, k);
         self.ring_n = 0;
@@ -289,7 +320,7 @@ impl Program for FrictionSequence {
             // Typically about 14 windows a direction and a ramp to a quarter of the
             // largest force.
             DriveForces::Breakaway(b) => {
-                2.0 * (1.0 + SETTLE + (0.25 * self.f_max - b.from).max(0.0) / b.ramp + 14.0 * (self.s.hold + 1.0))
+                2.0 * (1.0 + SETTLE + (0.25 * self.f_max - b.from).max(0.0) / b.ramp + 15.0 * (self.s.hold + 1.0))
             }
         }
     }
@@ -299,7 +330,7 @@ impl Program for FrictionSequence {
             DriveForces::Fixed(d) => 2.0 * d.len() as f64 * (self.s.hold + RETURN_TIMEOUT) + 1.0,
             DriveForces::Breakaway(_) => {
                 let ramp = self.ramp_time() + 2.0;
-                2.0 * (RETURN_TIMEOUT + SETTLE + ramp + MAX_WINDOWS as f64 * (self.s.hold + RETURN_TIMEOUT)) + 1.0
+                2.0 * (RETURN_TIMEOUT + SETTLE + ramp + (MAX_WINDOWS + 1) as f64 * (self.s.hold + RETURN_TIMEOUT)) + 1.0
             }
         }
     }
@@ -400,7 +431,13 @@ impl Program for FrictionSequence {
                         None => false,
                     };
                     match self.window_force(d, k + 1) {
+                        _ if self.repeating => self.next_direction(d, out),
                         Some(_) if !fast => self.step = Step::Return(d, Then::Window(k + 1)),
+                        // The map is done: repeat one window (search mode), then on.
+                        _ if self.search().is_some() => {
+                            self.last_window[d] = Some(k);
+                            self.step = Step::Return(d, Then::Window(Self::repeat_index(k)));
+                        }
                         _ => self.next_direction(d, out),
                     }
                 }
