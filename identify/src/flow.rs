@@ -155,6 +155,26 @@ fn fit_dir(
     Some(DirFit { k_v: k, se_k_v: cov_k.max(0.0).sqrt(), c_d, a_v, n, se_n, points, rel_rmse, chi2_red: chi2 })
 }
 
+/// The flow meter against the bench's set flow: every window's q/q_set off by the same
+/// amount (> 1 %, scatter under a third of it) points at the meter's gain — a tare
+/// removes only its zero — or at the bench's flow setting; k_v scales with the meter.
+fn meter_gain_warning(ratio: &[f64]) -> Option<String> {
+    if ratio.len() < 3 {
+        return None;
+    }
+    let (m, sd) = crate::stats::mean_std(ratio);
+    ((m - 1.0).abs() > 0.01 && sd < (m - 1.0).abs() / 3.0).then(|| {
+        format!(
+            "the flow meter reads {:+.2} % (scatter {:.2} %) against the bench's set flow q_set in all {} windows: \
+             its gain is off (a tare removes only its zero) or the bench's flow setting is; every k_v scales with the \
+             meter's gain, so check its calibration",
+            100.0 * (m - 1.0),
+            100.0 * sd,
+            ratio.len()
+        )
+    })
+}
+
 /// Runs the identification over all flow-coefficient windows.
 pub fn identify(ds: &Dataset) -> Result<Report> {
     let file = ds.file().to_path_buf();
@@ -162,6 +182,8 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
     let mut warnings = Vec::new();
     // Keyed by name: the report lists valves in name order.
     let mut groups: BTreeMap<(String, bool), (Valve, Vec<Point>)> = BTreeMap::new();
+    // Measured flow over the bench's set flow, per window: the flow meter's gain check.
+    let mut meter_ratio = Vec::new();
     for ph in &phases {
         let valve = phase_valve(&file, ph)?;
         let forward = match ph.str("direction") {
@@ -201,6 +223,9 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
             ));
             continue;
         }
+        if let Some(q_set) = ph.f64("q_set").filter(|q| *q > 0.0) {
+            meter_ratio.push(fq.level / q_set);
+        }
         groups.entry((valve.name().to_string(), forward)).or_insert_with(|| (valve, Vec::new())).1.push(Point {
             window: label(ph),
             dp: fd.level,
@@ -208,6 +233,9 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
             q: fq.level,
             se_q: fq.se_level.max(1e-15),
         });
+    }
+    if let Some(w) = meter_gain_warning(&meter_ratio) {
+        warnings.push(w);
     }
     let mut valves: BTreeMap<String, ValveFit> = BTreeMap::new();
     for ((name, forward), (valve, pts)) in groups {

@@ -12,8 +12,15 @@
 //! measured). σ0 is not identifiable from a static map: the `sigma0`/`sigma1` of a
 //! direction's fit are the rig's σ0 (or `--sigma0`) and the critical-damping rule
 //! σ1 = 2√(σ0·m) − σ2 (rig mass) unless given. The bristle parameters themselves are
-//! identified from the transients by [`crate::friction_dynamic`] (the report's
-//! `dynamic`), and `--write-rig` writes those where they were identified.
+//! identified from the breakaway ramps by [`crate::friction_dynamic`] when asked
+//! (`--dynamic`, the report's `dynamic`; preliminary), and `--write-rig` then writes
+//! those where they were identified.
+//!
+//! A window the daemon ran twice (the map's repeat window, phase data `"repeat": true`,
+//! at the same drive pressure as an earlier window) is kept out of the fit and compared
+//! with its first run: a velocity change beyond the noise means the friction changed
+//! during the run (the oil warming, seals bedding in), and the tool says so — the
+//! fitted curve is then an average over the run's temperatures (`drift` in the JSON).
 //!
 //! A recording whose friction map searched the breakaway force (`friction-breakaway`
 //! phases, one force ramp per direction) also gets the breakaway force per
@@ -40,6 +47,11 @@ pub struct Options {
     pub sigma0: Option<f64>,
     /// σ1 to report (else the critical-damping rule).
     pub sigma1: Option<f64>,
+    /// Also make the dynamic LuGre fit of the breakaway ramps (σ0, σ1;
+    /// [`crate::friction_dynamic`]). Off by default: it is preliminary (its standard
+    /// errors are understated, and σ1 can come out "identified" where the truth has no
+    /// measurable damping), and it takes tens of seconds.
+    pub dynamic: bool,
 }
 
 /// Direction of motion of a window.
@@ -86,6 +98,43 @@ pub struct Point {
     pub t_steady: (f64, f64),
     /// Robust weight the fit gave the point (1 = full, small = outlier).
     pub weight: f64,
+    /// The phase's drive pressure p_BD [Pa], if its data has it (pairs a repeat
+    /// window with its first run).
+    pub p_bd: Option<f64>,
+    /// The window repeats an earlier one (phase data `"repeat": true`).
+    pub repeat: bool,
+}
+
+/// A repeated window against its first run: did the friction change during the run?
+#[derive(Debug, Clone)]
+pub struct DriftCheck {
+    /// Direction.
+    pub direction: Direction,
+    /// The first run and the repeat, (t_mid, v, se_v).
+    pub first: (f64, f64, f64),
+    /// See `first`.
+    pub repeat: (f64, f64, f64),
+    /// Relative velocity change (v_repeat − v_first)/|v_first|.
+    pub change: f64,
+    /// The change exceeds both 4 standard errors and 1 %.
+    pub significant: bool,
+}
+
+impl DriftCheck {
+    /// Compares a repeat window with the earlier window of the same direction and drive.
+    fn of(first: &Point, repeat: &Point) -> DriftCheck {
+        let mid = |p: &Point| 0.5 * (p.t_steady.0 + p.t_steady.1);
+        let dv = repeat.v - first.v;
+        let se = first.se_v.hypot(repeat.se_v);
+        let change = dv / first.v.abs();
+        DriftCheck {
+            direction: first.direction,
+            first: (mid(first), first.v, first.se_v),
+            repeat: (mid(repeat), repeat.v, repeat.se_v),
+            change,
+            significant: dv.abs() > 4.0 * se && change.abs() > 0.01,
+        }
+    }
 }
 
 /// The fitted steady-state curve of one direction.
@@ -153,8 +202,10 @@ pub struct Report {
     pub positive: Option<DirectionFit>,
     /// Negative-direction fit.
     pub negative: Option<DirectionFit>,
-    /// All usable points.
+    /// All usable points (repeat windows not among them: see `drift`).
     pub points: Vec<Point>,
+    /// Repeat windows against their first runs.
+    pub drift: Vec<DriftCheck>,
     /// The dynamic LuGre fit (σ0, σ1, F_S per direction) of the transients
     /// ([`crate::friction_dynamic`]); `None` when it could not be made (a warning says why).
     pub dynamic: Option<crate::friction_dynamic::DynamicFit>,
@@ -305,6 +356,8 @@ pub fn points(ds: &Dataset, warnings: &mut Vec<String>) -> Result<Vec<Point>> {
             se_f: lf.se_level.max(1e-9),
             t_steady: (t[0], t[t.len() - 1]),
             weight: 1.0,
+            p_bd: ph.f64("p_BD"),
+            repeat: ph.data.get("repeat").and_then(|v| v.as_bool()).unwrap_or(false),
         });
     }
     if out.is_empty() {
@@ -441,7 +494,8 @@ fn fit_direction(
 pub fn identify(ds: &Dataset, opts: &Options) -> Result<Report> {
     let mut warnings = Vec::new();
     let breakaways = breakaways(ds, &mut warnings)?;
-    let mut pts = points(ds, &mut warnings)?;
+    let (repeats, mut pts): (Vec<Point>, Vec<Point>) = points(ds, &mut warnings)?.into_iter().partition(|p| p.repeat);
+    let drift = drift_checks(&pts, &repeats, &mut warnings);
     let mut fits = [None, None];
     for (k, dir) in [Direction::Positive, Direction::Negative].into_iter().enumerate() {
         let mine: Vec<&Point> = pts.iter().filter(|p| p.direction == dir).collect();
@@ -463,8 +517,39 @@ pub fn identify(ds: &Dataset, opts: &Options) -> Result<Report> {
             p.weight = *w;
         }
     }
-    let dynamic = dynamic_fit(ds, [positive.as_ref(), negative.as_ref()], &mut warnings)?;
-    Ok(Report { breakaways, positive, negative, points: pts, dynamic, warnings })
+    let dynamic =
+        if opts.dynamic { dynamic_fit(ds, [positive.as_ref(), negative.as_ref()], &mut warnings)? } else { None };
+    Ok(Report { breakaways, positive, negative, points: pts, drift, dynamic, warnings })
+}
+
+/// Each repeat window against the window of the same direction and drive pressure.
+fn drift_checks(pts: &[Point], repeats: &[Point], warnings: &mut Vec<String>) -> Vec<DriftCheck> {
+    let mut out = Vec::new();
+    for r in repeats {
+        let same = |p: &&Point| {
+            p.direction == r.direction
+                && matches!((p.p_bd, r.p_bd), (Some(a), Some(b)) if (a - b).abs() <= 1e-6 * a.abs().max(1.0))
+        };
+        let Some(first) = pts.iter().find(same) else {
+            warnings.push(format!("repeat window {}: no earlier window at the same drive to compare with", r.window));
+            continue;
+        };
+        let c = DriftCheck::of(first, r);
+        if c.significant {
+            warnings.push(format!(
+                "{}: the friction changed during the run: at the same drive the rod moved at {:.4} m/s at t = {:.0} s and {:.4} m/s at t = {:.0} s ({:+.1} %, {:.0}σ) — the oil warming or the seals bedding in? The curve is an average over the run; repeat the map at a steady oil temperature",
+                r.direction.name(),
+                c.first.1,
+                c.first.0,
+                c.repeat.1,
+                c.repeat.0,
+                100.0 * c.change,
+                (c.repeat.1 - c.first.1).abs() / c.first.2.hypot(c.repeat.2)
+            ));
+        }
+        out.push(c);
+    }
+    out
 }
 
 /// The dynamic fit on the steady-state result, its failure a warning.
@@ -550,6 +635,12 @@ impl crate::Report for Report {
                 "window": p.window, "direction": p.direction.name(), "v": p.v, "se_v": p.se_v,
                 "F": p.f, "se_F": p.se_f, "t_steady": [p.t_steady.0, p.t_steady.1], "weight": p.weight,
             })).collect::<Vec<_>>(),
+            "drift": self.drift.iter().map(|c| json!({
+                "direction": c.direction.name(),
+                "first": {"t": c.first.0, "v": c.first.1, "se_v": c.first.2},
+                "repeat": {"t": c.repeat.0, "v": c.repeat.1, "se_v": c.repeat.2},
+                "change": c.change, "significant": c.significant,
+            })).collect::<Vec<_>>(),
             "dynamic": self.dynamic.as_ref().map_or(Value::Null, |d| d.to_json()),
             "warnings": self.warnings,
         })
@@ -589,6 +680,22 @@ impl crate::Report for Report {
                 "",
                 f.sigma1,
                 "critical damping 2·√(σ0·m) − σ2, or as given"
+            );
+        }
+        for c in &self.drift {
+            s += &format!(
+                "{} repeat window: v = {:.4} m/s at t = {:.0} s, {:.4} m/s at t = {:.0} s ({:+.2} %{})\n",
+                c.direction.name(),
+                c.first.1,
+                c.first.0,
+                c.repeat.1,
+                c.repeat.0,
+                100.0 * c.change,
+                if c.significant {
+                    ": the friction changed during the run"
+                } else {
+                    ", within the noise: no drift seen"
+                }
             );
         }
         if let Some(d) = &self.dynamic {

@@ -77,6 +77,28 @@ pub struct Report {
     pub write_table: bool,
 }
 
+/// Every pump's D off its nominal by the same ratio (each > 1 %, the same sign, within
+/// 1 % of each other): one cause common to all pumps is likelier than pumps worn alike —
+/// the flow meter's gain, which a tare cannot see. D and k scale with it.
+fn common_displacement_warning(pumps: &std::collections::BTreeMap<u32, PumpFit>) -> Option<String> {
+    let r: Vec<f64> = pumps.values().filter_map(|p| p.d_nominal.map(|dn| p.d / dn - 1.0)).collect();
+    if r.len() < 2 {
+        return None;
+    }
+    let (lo, hi) = r.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+    let same = (lo > 0.01 || hi < -0.01) && hi - lo < 0.01;
+    same.then(|| {
+        format!(
+            "every pump's D is {:+.2} to {:+.2} % off its nominal: a common cause — most likely the flow meter's gain \
+             (a tare removes only its zero) — rather than {} pumps worn alike; D and k scale with the meter's gain, \
+             so check its calibration",
+            100.0 * lo,
+            100.0 * hi,
+            r.len()
+        )
+    })
+}
+
 /// Runs the identification.
 pub fn identify(ds: &Dataset) -> Result<Report> {
     let file = ds.file().to_path_buf();
@@ -210,6 +232,9 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
             }
         }
         pumps.insert(pump, PumpFit { pump, d: b[0], k: b[1], se, corr, d_nominal, points, chi2_red: fit.chi2_red });
+    }
+    if let Some(w) = common_displacement_warning(&pumps) {
+        warnings.push(w);
     }
     if pumps.is_empty() {
         return Err(IdentifyError::Fit(format!("no pump could be fitted: {}", warnings.join("; "))));

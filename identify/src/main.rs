@@ -52,6 +52,9 @@ enum Cmd {
         /// Bristle damping sigma1 [N*s/m] to report (default: critical damping 2*sqrt(sigma0*m) - sigma2).
         #[arg(long)]
         sigma1: Option<f64>,
+        /// Also fit sigma0 and sigma1 to the breakaway ramps (preliminary: its standard errors are understated; slow).
+        #[arg(long)]
+        dynamic: bool,
     },
     /// Valve response times t_SOD, t_SOR, t_SCD, t_SCR from command edges and the pressure trace.
     ValveTiming {
@@ -97,8 +100,13 @@ fn run(cli: Cli) -> Result<(), IdentifyError> {
         ds.rig_source
     );
     let out: Box<dyn Report> = match &cli.cmd {
-        Cmd::Friction { free_alpha, sigma0, sigma1, .. } => {
-            let o = identify::friction::Options { free_alpha: *free_alpha, sigma0: *sigma0, sigma1: *sigma1 };
+        Cmd::Friction { free_alpha, sigma0, sigma1, dynamic, .. } => {
+            let o = identify::friction::Options {
+                free_alpha: *free_alpha,
+                sigma0: *sigma0,
+                sigma1: *sigma1,
+                dynamic: *dynamic,
+            };
             Box::new(identify::friction::identify(&ds, &o)?)
         }
         Cmd::FlowCoefficient { .. } => Box::new(identify::flow::identify(&ds)?),
