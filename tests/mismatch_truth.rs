@@ -1,0 +1,191 @@
+//! Truth C (`rigs/virtual/mismatch-deha.toml`): a bench with effects the model does not
+//! have — transmitter zero offsets and gain errors, entrained air, gear-pump ripple,
+//! friction drifting as the oil warms, valve hysteresis. The tools run as a technician
+//! runs them (the documented rig, the command line, `--json`) on the daemon's recordings
+//! of that bench. Each identified parameter is either within the tolerance of
+//! `identify_truths.rs` or the tool printed the warning that names the effect it cannot
+//! separate; and `validate --thresholds` still tells the rig identified there from the
+//! documented rig with its friction doubled.
+
+use end_to_end::{command, daq, run_json, run_ok, ufsc, workspace_root as root};
+use model::rig::{PumpLeakage, Rig, Valve};
+use serde_json::Value;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, OnceLock};
+
+const TRUTH: &str = "rigs/virtual/mismatch-deha.toml";
+
+fn truth() -> config::virtual_rig::VirtualRig {
+    config::virtual_rig::load(&root().join(TRUTH)).unwrap()
+}
+
+/// The recording of `experiment` on truth C with `seed`, made once per test run.
+fn recording(experiment: &str, seed: u64) -> PathBuf {
+    type Made = HashMap<(String, u64), Arc<OnceLock<PathBuf>>>;
+    static MADE: OnceLock<Mutex<Made>> = OnceLock::new();
+    let slot = {
+        let mut made = MADE.get_or_init(Default::default).lock().unwrap();
+        Arc::clone(made.entry((experiment.to_string(), seed)).or_default())
+    };
+    slot.get_or_init(|| {
+        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("mismatch_truth");
+        std::fs::create_dir_all(&dir).unwrap();
+        let stem = Path::new(experiment).file_stem().unwrap().to_string_lossy().to_string();
+        let out = dir.join(format!("{stem}-{seed}.mcap"));
+        let _ = std::fs::remove_file(&out);
+        run_ok(
+            daq()
+                .current_dir(root())
+                .args(["run", "--rig", "rigs/ufsc-deha.toml", "--virtual-rig", TRUTH, "--experiment", experiment])
+                .arg("--out")
+                .arg(&out)
+                .args(["--speed", "max", "--seed", &seed.to_string()]),
+            &format!("daq run {experiment} on truth C"),
+        );
+        out
+    })
+    .clone()
+}
+
+/// `identify KIND REC --rig RIG --json [extra]`.
+fn identify(kind: &str, rec: &Path, rig: &Path, extra: &[&str]) -> Value {
+    run_json(command("identify").arg(kind).arg(rec).arg("--rig").arg(rig).arg("--json").args(extra), kind)
+}
+
+fn warnings(j: &Value) -> Vec<String> {
+    j["warnings"].as_array().map(|a| a.iter().filter_map(|w| w.as_str().map(String::from)).collect()).unwrap_or_default()
+}
+
+/// Within `rel` of `want`, or explained by a warning containing `because`. Returns
+/// whether it was a miss.
+fn within_or_warned(what: &str, got: &Value, want: f64, rel: f64, warned: &[String], because: &str) -> bool {
+    let got = got.as_f64().unwrap_or_else(|| panic!("{what}: not a number: {got}"));
+    let e = (got - want) / want;
+    let miss = e.abs() > rel;
+    let explained = warned.iter().any(|w| w.contains(because));
+    eprintln!(
+        "truth C {what}: {got:.5e}, truth {want:.5e} ({:+.2} %, tolerance ±{} %){}",
+        100.0 * e,
+        100.0 * rel,
+        if miss { format!(" MISS, explained by a warning with {because:?}: {explained}") } else { String::new() }
+    );
+    assert!(!miss || explained, "{what}: {:+.2} % off and no warning with {because:?}: {warned:?}", 100.0 * e);
+    miss
+}
+
+const SEEDS: [u64; 2] = [1, 2];
+
+#[test]
+fn friction_on_the_mismatch_truth_is_within_tolerance_or_the_drift_is_named() {
+    let t = truth();
+    let rig: &Rig = &t.truth.rig;
+    let offsets: HashMap<String, f64> = t.sensors.iter().map(|s| (s.spec.name.clone(), s.offset)).collect();
+    for seed in SEEDS {
+        let j = identify("friction", &recording("experiments/friction-map.toml", seed), &ufsc(), &[]);
+        let w = warnings(&j);
+        // The oil warms during the run: the repeat windows must show it, both ways.
+        for dir in ["positive", "negative"] {
+            assert!(
+                w.iter().any(|s| s.starts_with(&format!("{dir}: the friction changed during the run"))),
+                "seed {seed}: the drift of truth C is not reported for {dir}: {w:?}"
+            );
+        }
+        // The tare measured the transmitters' zero offsets (within 0.02 bar).
+        for ch in ["p_A", "p_B", "p_C", "p_D"] {
+            let got = j["tare"]["channels"][ch]["offset"].as_f64().unwrap_or_else(|| panic!("tare {ch}: {}", j["tare"]));
+            eprintln!("truth C seed {seed} tare {ch}: {:+.4} bar, truth {:+.4} bar", got / 1e5, offsets[ch] / 1e5);
+            assert!((got - offsets[ch]).abs() < 2e3, "tare {ch}: {got} Pa against {} Pa", offsets[ch]);
+        }
+        let drift = "the friction changed during the run";
+        for (dir, set) in [("positive", rig.friction.positive), ("negative", rig.friction.negative)] {
+            let p = &j[dir];
+            let name = |k: &str| format!("seed {seed} {dir} {k}");
+            within_or_warned(&name("breakaway (F_h peak)"), &j["breakaway"][dir]["F"], set.f_s, 0.02, &w, drift);
+            within_or_warned(&name("F_S"), &p["F_S"], set.f_s, 0.03, &w, drift);
+            within_or_warned(&name("F_C"), &p["F_C"], set.f_c, 0.03, &w, drift);
+            within_or_warned(&name("sigma2"), &p["sigma2"], set.sigma2, 0.05, &w, drift);
+            within_or_warned(&name("v_s"), &p["v_s"], set.v_s, 0.10, &w, drift);
+        }
+    }
+}
+
+#[test]
+fn flow_coefficients_and_pump_leakage_on_the_mismatch_truth_name_the_flow_meter() {
+    let t = truth();
+    let rig = &t.truth.rig;
+    let gain = t.sensor("q_m").expect("truth C has the flow meter").gain;
+    assert!((gain - 1.0).abs() > 0.01, "truth C's flow meter has a gain error (the test's premise)");
+    for seed in SEEDS {
+        let j = identify("flow-coefficient", &recording("experiments/flow-coefficient.toml", seed), &ufsc(), &[]);
+        let w = warnings(&j);
+        assert!(w.iter().any(|s| s.contains("the flow meter reads")), "seed {seed}: the meter's gain is not named: {w:?}");
+        for v in Valve::ALL {
+            for (forward, key) in [(true, "k_v_12"), (false, "k_v_21")] {
+                let want = rig.valve(v).k_v(forward, rig.fluid.density);
+                let what = format!("seed {seed} {} {key}", v.name());
+                within_or_warned(&what, &j["valves"][v.name()][key], want, 0.02, &w, "the flow meter reads");
+            }
+        }
+        let j = identify("pump-leakage", &recording("experiments/pump-leakage.toml", seed), &ufsc(), &[]);
+        let w = warnings(&j);
+        let because = "most likely the flow meter's gain";
+        assert!(w.iter().any(|s| s.contains(because)), "seed {seed}: the meter's gain is not named: {w:?}");
+        for (i, pump) in rig.pump.pumps.iter().enumerate() {
+            let p = &j["pumps"][(i + 1).to_string()];
+            let what = |k: &str| format!("seed {seed} P{} {k}", i + 1);
+            within_or_warned(&what("D"), &p["D"], pump.displacement, 0.01, &w, because);
+            let PumpLeakage::Laminar(k) = pump.leakage else { panic!("truth C's leakage is laminar") };
+            within_or_warned(&what("k_leak"), &p["k_leak"], k, 0.05, &w, because);
+        }
+    }
+}
+
+#[test]
+fn validate_tells_the_rig_identified_on_the_mismatch_truth_from_a_bad_one() {
+    let dir = tempfile::tempdir().unwrap();
+    // The technician's sequence (rigs/identify-all.sh) on truth C's recordings.
+    let identified = dir.path().join("identified.toml");
+    std::fs::copy(ufsc(), &identified).unwrap();
+    for (kind, experiment, extra) in [
+        ("friction", "experiments/friction-map.toml", vec![]),
+        ("flow-coefficient", "experiments/flow-coefficient.toml", vec![]),
+        ("pump-leakage", "experiments/pump-leakage.toml", vec![]),
+        ("valve-timing", "experiments/valve-timing.toml", vec!["--bench-volume", "5e-5", "--bench-flow", "2.3333e-4"]),
+    ] {
+        let rec = recording(experiment, 1);
+        run_ok(
+            command("identify").arg(kind).arg(&rec).arg("--rig").arg(&identified).arg("--write-rig").arg(&identified).args(extra),
+            &format!("identify {kind} --write-rig on truth C"),
+        );
+    }
+    // The documented rig with every friction force and the viscous friction doubled.
+    let doubled = dir.path().join("friction-doubled.toml");
+    let mut doc: toml_edit::DocumentMut = std::fs::read_to_string(ufsc()).unwrap().parse().unwrap();
+    for set in ["positive", "negative"] {
+        for key in ["F_S", "F_C", "sigma2"] {
+            let item = &mut doc["friction"][set][key];
+            let text = item.as_str().unwrap().to_string();
+            let (value, unit) = text.split_once(' ').unwrap();
+            *item = toml_edit::value(format!("{} {unit}", 2.0 * value.parse::<f64>().unwrap()));
+        }
+    }
+    std::fs::write(&doubled, doc.to_string()).unwrap();
+    let recs = [recording("experiments/position-noload.toml", 1), recording("experiments/position-load.toml", 1)];
+    let validate = |rig: &Path| {
+        command("validate")
+            .args(&recs)
+            .arg("--rig")
+            .arg(rig)
+            .arg("--thresholds")
+            .arg(root().join("datasets/thresholds.toml"))
+            .output()
+            .unwrap()
+    };
+    let good = validate(&identified);
+    eprintln!("identified rig:\n{}", String::from_utf8_lossy(&good.stdout));
+    assert!(good.status.success(), "the rig identified on truth C fails: {}", String::from_utf8_lossy(&good.stderr));
+    let bad = validate(&doubled);
+    eprintln!("friction doubled:\n{}", String::from_utf8_lossy(&bad.stdout));
+    assert!(!bad.status.success(), "the documented rig with friction doubled passes on truth C");
+}
