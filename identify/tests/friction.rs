@@ -55,11 +55,12 @@ fn recovers_both_truths_for_two_seeds() {
         for seed in [1, 2] {
             let p = dir.path().join(format!("f{ti}-{seed}.mcap"));
             tr.write(&p, seed, "friction-map", |_, _| {});
-            let r = identify(&dataset(&p), &Options::default()).unwrap();
+            let r = identify(&dataset(&p), &Options { dynamic: true, ..Default::default() }).unwrap();
             for w in &r.warnings {
                 eprintln!("truth {ti} seed {seed} warning: {w}");
             }
-            // No breakaway search in these maps: no dynamic fit, and a warning says why.
+            // Asked for, but no breakaway search in these maps: no dynamic fit, and a
+            // warning says why.
             assert!(r.dynamic.is_none());
             assert!(r.warnings.iter().any(|w| w.contains("dynamic LuGre fit not made")), "{:?}", r.warnings);
             let pos = r.positive.as_ref().expect("positive fit");
