@@ -54,7 +54,10 @@ fn identify(kind: &str, rec: &Path, rig: &Path, extra: &[&str]) -> Value {
 }
 
 fn warnings(j: &Value) -> Vec<String> {
-    j["warnings"].as_array().map(|a| a.iter().filter_map(|w| w.as_str().map(String::from)).collect()).unwrap_or_default()
+    j["warnings"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|w| w.as_str().map(String::from)).collect())
+        .unwrap_or_default()
 }
 
 /// Within `rel` of `want`, or explained by a warning containing `because`. Returns
@@ -93,7 +96,8 @@ fn friction_on_the_mismatch_truth_is_within_tolerance_or_the_drift_is_named() {
         }
         // The tare measured the transmitters' zero offsets (within 0.02 bar).
         for ch in ["p_A", "p_B", "p_C", "p_D"] {
-            let got = j["tare"]["channels"][ch]["offset"].as_f64().unwrap_or_else(|| panic!("tare {ch}: {}", j["tare"]));
+            let got =
+                j["tare"]["channels"][ch]["offset"].as_f64().unwrap_or_else(|| panic!("tare {ch}: {}", j["tare"]));
             eprintln!("truth C seed {seed} tare {ch}: {:+.4} bar, truth {:+.4} bar", got / 1e5, offsets[ch] / 1e5);
             assert!((got - offsets[ch]).abs() < 2e3, "tare {ch}: {got} Pa against {} Pa", offsets[ch]);
         }
@@ -119,7 +123,10 @@ fn flow_coefficients_and_pump_leakage_on_the_mismatch_truth_name_the_flow_meter(
     for seed in SEEDS {
         let j = identify("flow-coefficient", &recording("experiments/flow-coefficient.toml", seed), &ufsc(), &[]);
         let w = warnings(&j);
-        assert!(w.iter().any(|s| s.contains("the flow meter reads")), "seed {seed}: the meter's gain is not named: {w:?}");
+        assert!(
+            w.iter().any(|s| s.contains("the flow meter reads")),
+            "seed {seed}: the meter's gain is not named: {w:?}"
+        );
         for v in Valve::ALL {
             for (forward, key) in [(true, "k_v_12"), (false, "k_v_21")] {
                 let want = rig.valve(v).k_v(forward, rig.fluid.density);
@@ -155,7 +162,14 @@ fn validate_tells_the_rig_identified_on_the_mismatch_truth_from_a_bad_one() {
     ] {
         let rec = recording(experiment, 1);
         run_ok(
-            command("identify").arg(kind).arg(&rec).arg("--rig").arg(&identified).arg("--write-rig").arg(&identified).args(extra),
+            command("identify")
+                .arg(kind)
+                .arg(&rec)
+                .arg("--rig")
+                .arg(&identified)
+                .arg("--write-rig")
+                .arg(&identified)
+                .args(extra),
             &format!("identify {kind} --write-rig on truth C"),
         );
     }
