@@ -31,7 +31,7 @@ fn truth_c_loads_with_its_imperfections_and_sensor_errors() {
     assert_eq!(imp.valve_hysteresis[Valve::RA.index()], 0.0);
     let f = &vr.truth.rig.friction;
     assert_eq!((f.positive.f_s, f.negative.f_s), (740.0, 720.0));
-    assert_eq!((f.positive.sigma0, f.positive.sigma1, f.negative.sigma1), (3e6, 1.2e4, 1.2e4));
+    assert_eq!((f.positive.sigma0, f.positive.sigma1, f.negative.sigma1), (3e6, 2000.0, 2000.0));
     let s = |n: &str| vr.sensor(n).unwrap();
     assert!((s("p_A").offset - 0.35e5).abs() < 1e-9 && s("p_A").gain == 1.0);
     assert!((s("p_C").offset + 0.25e5).abs() < 1e-9);
