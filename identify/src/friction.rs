@@ -114,28 +114,37 @@ pub struct DriftCheck {
     pub first: (f64, f64, f64),
     /// See `first`.
     pub repeat: (f64, f64, f64),
-    /// Relative velocity change (v_repeat − v_first)/|v_first|.
-    pub change: f64,
-    /// The change exceeds both 4 standard errors and 1 %.
-    pub significant: bool,
 }
 
 impl DriftCheck {
     /// Compares a repeat window with the earlier window of the same direction and drive.
     fn of(first: &Point, repeat: &Point) -> DriftCheck {
         let mid = |p: &Point| 0.5 * (p.t_steady.0 + p.t_steady.1);
-        let dv = repeat.v - first.v;
-        let se = first.se_v.hypot(repeat.se_v);
-        let change = dv / first.v.abs();
         DriftCheck {
             direction: first.direction,
             first: (mid(first), first.v, first.se_v),
             repeat: (mid(repeat), repeat.v, repeat.se_v),
-            change,
-            significant: dv.abs() > 4.0 * se && change.abs() > 0.01,
         }
     }
+
+    /// Relative velocity change (v_repeat − v_first)/|v_first|.
+    pub fn change(&self) -> f64 {
+        (self.repeat.1 - self.first.1) / self.first.1.abs()
+    }
+
+    /// The velocity change in standard errors of the difference.
+    pub fn sigmas(&self) -> f64 {
+        (self.repeat.1 - self.first.1).abs() / self.first.2.hypot(self.repeat.2)
+    }
+
+    /// The change exceeds both 4 standard errors and 1 %: the friction changed.
+    pub fn significant(&self) -> bool {
+        self.sigmas() > 4.0 && self.change().abs() > 0.01
+    }
 }
+
+/// What the report says when a repeat window moved differently.
+const DRIFT: &str = "the friction changed during the run";
 
 /// The fitted steady-state curve of one direction.
 #[derive(Debug, Clone)]
@@ -224,7 +233,7 @@ const PEAK_AVERAGE: usize = 50;
 
 /// The breakaway searches of the recording (`friction-breakaway` phases).
 pub fn breakaways(ds: &Dataset, warnings: &mut Vec<String>) -> Result<Vec<Breakaway>> {
-    let a = ds.rig.rig.cylinder.areas;
+    let cyl = &ds.rig.rig.cylinder;
     let mut out = Vec::new();
     for ph in ds.rec.phases().iter().filter(|p| p.experiment() == Some("friction-breakaway")) {
         let direction = match ph.str("direction") {
@@ -250,12 +259,9 @@ pub fn breakaways(ds: &Dataset, warnings: &mut Vec<String>) -> Result<Vec<Breaka
             ph,
             &[Channel::ChamberA, Channel::ChamberB, Channel::ChamberC, Channel::ChamberD].map(Channel::name),
         )?;
-        let fh: Vec<f64> = (0..w.t.len())
-            .map(|i| {
-                direction.sign()
-                    * (a[0] * w.cols[0][i] - a[1] * w.cols[1][i] + a[2] * w.cols[2][i] - a[3] * w.cols[3][i])
-            })
-            .collect();
+        let c = &w.cols;
+        let fh: Vec<f64> =
+            (0..w.t.len()).map(|i| direction.sign() * cyl.hydraulic_force([c[0][i], c[1][i], c[2][i], c[3][i]])).collect();
         let f_measured = (fh.len() >= PEAK_AVERAGE).then(|| {
             fh.windows(PEAK_AVERAGE).map(|s| s.iter().sum::<f64>() / PEAK_AVERAGE as f64).fold(f64::MIN, f64::max)
         });
@@ -275,8 +281,8 @@ pub fn breakaways(ds: &Dataset, warnings: &mut Vec<String>) -> Result<Vec<Breaka
 pub fn points(ds: &Dataset, warnings: &mut Vec<String>) -> Result<Vec<Point>> {
     let file = ds.file().to_path_buf();
     let phases = ds.phases("friction")?;
-    let a = ds.rig.rig.cylinder.areas;
-    let stroke = ds.rig.rig.cylinder.stroke;
+    let cyl = &ds.rig.rig.cylinder;
+    let stroke = cyl.stroke;
     let mut out = Vec::new();
     for ph in &phases {
         let dir = match ph.str("direction") {
@@ -300,9 +306,8 @@ pub fn points(ds: &Dataset, warnings: &mut Vec<String>) -> Result<Vec<Point>> {
             warnings.push(format!("window {}: {} samples with a missing value left out", label(ph), w.dropped));
         }
         let x = &w.cols[0];
-        let fh: Vec<f64> = (0..w.t.len())
-            .map(|i| a[0] * w.cols[1][i] - a[1] * w.cols[2][i] + a[2] * w.cols[3][i] - a[3] * w.cols[4][i])
-            .collect();
+        let c = &w.cols;
+        let fh: Vec<f64> = (0..w.t.len()).map(|i| cyl.hydraulic_force([c[1][i], c[2][i], c[3][i], c[4][i]])).collect();
         let r = match steady_part_anywhere(&w.t, &[(x, Steady::Line), (&fh, Steady::Level)]) {
             Ok(r) => r,
             Err(n) => {
@@ -535,16 +540,16 @@ fn drift_checks(pts: &[Point], repeats: &[Point], warnings: &mut Vec<String>) ->
             continue;
         };
         let c = DriftCheck::of(first, r);
-        if c.significant {
+        if c.significant() {
             warnings.push(format!(
-                "{}: the friction changed during the run: at the same drive the rod moved at {:.4} m/s at t = {:.0} s and {:.4} m/s at t = {:.0} s ({:+.1} %, {:.0}σ) — the oil warming or the seals bedding in? The curve is an average over the run; repeat the map at a steady oil temperature",
+                "{}: {DRIFT}: at the same drive the rod moved at {:.4} m/s at t = {:.0} s and {:.4} m/s at t = {:.0} s ({:+.1} %, {:.0}σ) — the oil warming or the seals bedding in? The curve is an average over the run; repeat the map at a steady oil temperature",
                 r.direction.name(),
                 c.first.1,
                 c.first.0,
                 c.repeat.1,
                 c.repeat.0,
-                100.0 * c.change,
-                (c.repeat.1 - c.first.1).abs() / c.first.2.hypot(c.repeat.2)
+                100.0 * c.change(),
+                c.sigmas()
             ));
         }
         out.push(c);
@@ -560,7 +565,7 @@ fn dynamic_fit(
 ) -> Result<Option<crate::friction_dynamic::DynamicFit>> {
     use crate::friction_dynamic as dy;
     let base = dy::base_friction(&ds.rig.rig.friction, fits);
-    let segs = dy::segments(ds, &base, false, warnings)?;
+    let segs = dy::segments(ds, &base, warnings)?;
     match dy::fit(segs, ds.rig.rig.mass, &base) {
         Ok(f) => {
             for (d, dd) in [("positive", &f.positive), ("negative", &f.negative)] {
@@ -639,7 +644,7 @@ impl crate::Report for Report {
                 "direction": c.direction.name(),
                 "first": {"t": c.first.0, "v": c.first.1, "se_v": c.first.2},
                 "repeat": {"t": c.repeat.0, "v": c.repeat.1, "se_v": c.repeat.2},
-                "change": c.change, "significant": c.significant,
+                "change": c.change(), "significant": c.significant(),
             })).collect::<Vec<_>>(),
             "dynamic": self.dynamic.as_ref().map_or(Value::Null, |d| d.to_json()),
             "warnings": self.warnings,
@@ -690,11 +695,11 @@ impl crate::Report for Report {
                 c.first.0,
                 c.repeat.1,
                 c.repeat.0,
-                100.0 * c.change,
-                if c.significant {
-                    ": the friction changed during the run"
+                100.0 * c.change(),
+                if c.significant() {
+                    format!(": {DRIFT}")
                 } else {
-                    ", within the noise: no drift seen"
+                    ", within the noise: no drift seen".to_string()
                 }
             );
         }

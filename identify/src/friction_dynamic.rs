@@ -15,35 +15,28 @@
 //!
 //! driven by the *measured* hydraulic force F_h(t) = A_A p_A − A_B p_B + A_C p_C − A_D p_D
 //! (areas from the rig) and the measured load force F_L when the recording has the
-//! `F_L` channel, and the simulated x is compared with the measured x. Segments:
+//! `F_L` channel, and the simulated x is compared with the measured x. The segments
+//! are the **breakaway ramps** (`friction-breakaway` phases): the rod at rest, the
+//! force ramping; x creeps by z ≈ F_h/σ0 (pre-sliding, ≈ 120 µm at 600 N for
+//! σ0 = 5e6 N/m) until it breaks away. A segment runs from the phase start until the
+//! rod has moved [`BREAKAWAY_SPAN`] beyond its rest position (or the phase end).
+//! Initial state at rest: v = 0, z from the force balance σ0·z = F_h − F_L.
 //!
-//! * **breakaway ramps** (`friction-breakaway` phases): the rod at rest, the force
-//!   ramping; x creeps by z ≈ F_h/σ0 (pre-sliding, ≈ 120 µm at 600 N for
-//!   σ0 = 5e6 N/m) until it breaks away. The segment runs from the phase start until
-//!   the rod has moved [`BREAKAWAY_SPAN`] beyond its rest position (or the phase end).
-//!   Initial state at rest: v = 0, z from the force balance σ0·z = F_h − F_L.
-//! * **window starts** (`friction` phases; available, but not used by
-//!   `identify friction`, see below): the rod slides back at the velocity of the
-//!   return move, the force steps to the window's, the rod stops, its bristles take
-//!   the new load (a damped oscillation of ω = √(σ0/M), damping ratio
-//!   (σ1 + σ2)/(2√(σ0·M)): what σ1 shows in) and it starts off the other way. The
-//!   segment runs from the last sample before the phase start (steady sliding: v
-//!   from the slope of x over the [`PRE_SAMPLES`] samples before, z = sgn(v)·g(v)/σ0) until the rod has
-//!   moved [`START_SPAN`] beyond its turning point, at most [`START_MAX`] s.
+//! **Window starts are not used.** At the start of a `friction` window the rod stops
+//! from its return move, its bristles take the new load (a damped oscillation of
+//! ω = √(σ0/M), damping ratio (σ1 + σ2)/(2√(σ0·M)): what σ1 shows in) and it starts
+//! off the other way. But on the daemon's friction map (return moves at 2000 N,
+//! windows at F_b·1.005 and above) the rod reverses within 5–8 ms, so such a segment
+//! holds 6–8 samples, almost all of them sliding; the open-loop simulation of a
+//! sliding rod from a velocity measured over 20 noisy samples drifted by 12–20 µm RMS
+//! there (3× the noise). Fitted with them, σ0 moved 10 % off the truth, F_S 15 %, and
+//! σ1 = 0.1 N·s/m came out "identified" at 2.5e4 N·s/m: the drift, not the bristles,
+//! decided the fit. The breakaway ramps alone are simulated to within the position
+//! noise (RMSE 5–6 µm against σ_x ≈ 6 µm).
 //!
-//! **Window starts are left out** of the tool's fit. On the daemon's friction map
-//! (return moves at 2000 N, windows at F_b·1.005 and above) the rod reverses within
-//! 5–8 ms, so a start segment holds 6–8 samples, almost all of them sliding; the
-//! open-loop simulation of a sliding rod from a velocity measured over 20 noisy
-//! samples drifts by 12–20 µm RMS there (3× the noise), and the first window after a
-//! breakaway search (a 1 mm return, not a steady slide) by 90 µm. Fitted with them, σ0
-//! moved 10 % off the truth, F_S 15 %, and σ1 = 0.1 N·s/m came out "identified" at
-//! 2.5e4 N·s/m: the drift, not the bristles, decided the fit. The breakaway ramps
-//! alone are simulated to within the position noise (RMSE 5–6 µm against σ_x ≈ 6 µm).
-//!
-//! Beyond those spans the open-loop simulation of a sliding rod drifts (on the falling
-//! Stribeck branch it is unstable without the hydraulic feedback, which the measured
-//! F_h does not give back), and sliding carries no bristle information anyway.
+//! Beyond [`BREAKAWAY_SPAN`] the open-loop simulation of a sliding rod drifts (on the
+//! falling Stribeck branch it is unstable without the hydraulic feedback, which the
+//! measured F_h does not give back), and sliding carries no bristle information anyway.
 //!
 //! The position offset of every segment is profiled out (the simulated x starts at 0;
 //! its mean residual is removed: variable projection), so the measured start position
@@ -88,7 +81,7 @@
 //!                 "sigma1": {...}, "F_S": {...} },
 //!   "negative": { ... },
 //!   "x_rmse": m, "sigma_x": m, "chi2_red": -, "inflation": -,
-//!   "segments": [ {"kind": "breakaway"|"window_start", "direction", "t": [t0, t1],
+//!   "segments": [ {"kind": "breakaway", "direction", "t": [t0, t1],
 //!                  "samples", "x_rmse"} ]
 //! }
 //! ```
@@ -107,12 +100,6 @@ use serde_json::{json, Value};
 
 /// How far past its rest position a breakaway segment follows the rod [m].
 pub const BREAKAWAY_SPAN: f64 = 0.3e-3;
-/// How far past its turning point a window-start segment follows the rod [m].
-pub const START_SPAN: f64 = 0.15e-3;
-/// Longest window-start segment after the phase start [s].
-pub const START_MAX: f64 = 0.3;
-/// Samples of steady return motion before a window start (initial velocity).
-pub const PRE_SAMPLES: usize = 20;
 /// Half-width [samples] of the centred moving average applied to the measured F_h of a
 /// breakaway ramp. The pressure noise on F_h (a few newtons a sample, white) would
 /// shake the simulated rod at its bristle resonance, and the LuGre model turns such a
@@ -127,38 +114,10 @@ pub const MAX_RSE: f64 = 0.5;
 /// Largest variance inflation factor 1/(1 − R²) of a Jacobian column on the others.
 pub const MAX_VIF: f64 = 100.0;
 
-/// What a segment is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SegmentKind {
-    /// Breakaway ramp from rest (pre-sliding).
-    Breakaway,
-    /// Start of a friction window (stop, bristle reloading, start).
-    WindowStart,
-}
-
-impl SegmentKind {
-    fn name(self) -> &'static str {
-        match self {
-            SegmentKind::Breakaway => "breakaway",
-            SegmentKind::WindowStart => "window_start",
-        }
-    }
-}
-
-/// Initial state of a segment, from the data.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Start {
-    /// At rest: z from the force balance σ0·z = F_h − F_L.
-    Rest,
-    /// Sliding steadily at velocity v [m/s]: z = sgn(v)·g(v)/σ0.
-    Sliding(f64),
-}
-
-/// One transient of the recording with its measured input and output.
+/// One breakaway ramp of the recording with its measured input and output; the rod
+/// starts at rest.
 #[derive(Debug, Clone)]
 pub struct Segment {
-    /// Kind.
-    pub kind: SegmentKind,
     /// Direction of the phase it belongs to.
     pub direction: Direction,
     /// Phase label (for messages).
@@ -171,8 +130,6 @@ pub struct Segment {
     pub f_l: Vec<f64>,
     /// Measured position [m].
     pub x: Vec<f64>,
-    /// Initial state.
-    pub start: Start,
     /// Sub-steps per sample interval (fixed during the fit).
     pub substeps: usize,
 }
@@ -251,22 +208,11 @@ pub fn simulate(seg: &Segment, mass: f64, fr: &Friction) -> Option<Vec<f64>> {
     let rod = Rod { mass, stroke: f64::INFINITY, friction: *fr };
     let n = seg.t.len();
     let mut out = Vec::with_capacity(n);
-    let (mut v, mut z) = match seg.start {
-        Start::Rest => {
-            let f0 = seg.f_h[0] - seg.f_l[0];
-            let set = if f0 >= 0.0 { &fr.positive } else { &fr.negative };
-            (0.0, f0 / set.sigma0)
-        }
-        Start::Sliding(v0) => {
-            let set = if v0 >= 0.0 { &fr.positive } else { &fr.negative };
-            let (g, _) = model::components::lugre::stribeck(set, v0);
-            (v0, v0.signum() * g / set.sigma0)
-        }
-    };
-    let mut last_positive = match seg.start {
-        Start::Rest => seg.f_h[0] - seg.f_l[0] >= 0.0,
-        Start::Sliding(v0) => v0 > 0.0,
-    };
+    // At rest: the bristles carry the net force.
+    let f0 = seg.f_h[0] - seg.f_l[0];
+    let mut last_positive = f0 >= 0.0;
+    let set = if last_positive { &fr.positive } else { &fr.negative };
+    let (mut v, mut z) = (0.0, f0 / set.sigma0);
     let mut x = 0.0;
     out.push(0.0);
     let m = seg.substeps.max(1);
@@ -281,7 +227,8 @@ pub fn simulate(seg: &Segment, mass: f64, fr: &Friction) -> Option<Vec<f64>> {
             let (fh1, fl1) = (f_at(a1, &seg.f_h), f_at(a1, &seg.f_l));
             let e0 = rod.eval(v, z, fh0, fl0, last_positive);
             let (mut v1, mut z1) = (v + h * e0.accel, z + h * e0.lugre.zdot);
-            let mut converged = false;
+            // Newton; the |v| kink can make it alternate around v = 0 by a hair, and the
+            // last iterate is then as good as the step.
             for _ in 0..40 {
                 let lp = if v1 != 0.0 { v1 > 0.0 } else { last_positive };
                 let e1 = rod.eval(v1, z1, fh1, fl1, lp);
@@ -303,13 +250,8 @@ pub fn simulate(seg: &Segment, mass: f64, fr: &Friction) -> Option<Vec<f64>> {
                     return None;
                 }
                 if dv.abs() <= 1e-13 * (1.0 + v1.abs()) && dz.abs() <= 1e-16 + 1e-12 * z1.abs() {
-                    converged = true;
                     break;
                 }
-            }
-            if !converged {
-                // The |v| kink can make Newton alternate around v = 0 by a hair; the
-                // last iterate is then as good as the step.
             }
             x += 0.5 * h * (v + v1);
             if v1 != 0.0 {
@@ -345,22 +287,14 @@ fn residuals_of(seg: &Segment, sim: &[f64]) -> Vec<f64> {
     r.into_iter().map(|v| v - off).collect()
 }
 
-/// Finds the transient segments of the recording.
-///
-/// `window_starts`: also the starts of the `friction` windows. [`crate::friction`]
-/// leaves them out (see the module doc, "Window starts").
-pub fn segments(
-    ds: &Dataset,
-    base: &Friction,
-    window_starts: bool,
-    warnings: &mut Vec<String>,
-) -> crate::error::Result<Vec<Segment>> {
+/// The breakaway ramps of the recording, as segments.
+pub fn segments(ds: &Dataset, base: &Friction, warnings: &mut Vec<String>) -> crate::error::Result<Vec<Segment>> {
     let s = &ds.rec.sensors;
     let names = [Channel::Position, Channel::ChamberA, Channel::ChamberB, Channel::ChamberC, Channel::ChamberD];
     for c in names {
         s.require(c.name())?;
     }
-    let a = ds.rig.rig.cylinder.areas;
+    let cyl = &ds.rig.rig.cylinder;
     let t = s.t();
     let col = |c: Channel| s.f64(c.name()).unwrap_or(&[]);
     let (x, pa, pb, pc, pd) = (
@@ -372,103 +306,60 @@ pub fn segments(
     );
     let fl = s.f64(Channel::LoadForce.name());
     let n = t.len();
-    let fh: Vec<f64> = (0..n).map(|i| a[0] * pa[i] - a[1] * pb[i] + a[2] * pc[i] - a[3] * pd[i]).collect();
+    let fh: Vec<f64> = (0..n).map(|i| cyl.hydraulic_force([pa[i], pb[i], pc[i], pd[i]])).collect();
     let finite =
         |i: usize| t[i].is_finite() && x[i].is_finite() && fh[i].is_finite() && fl.is_none_or(|f| f[i].is_finite());
     let idx = |time: f64| t.partition_point(|&v| v < time);
     let mass = ds.rig.rig.mass;
-    let mut out = Vec::new();
-    let make = |kind, dir: Direction, lab: String, r: std::ops::Range<usize>, start: Start| -> Option<Segment> {
-        let min = if kind == SegmentKind::Breakaway { crate::input::MIN_SAMPLES } else { 6 };
-        if r.len() < min || !r.clone().all(finite) {
+    let make = |dir: Direction, lab: String, r: std::ops::Range<usize>| -> Option<Segment> {
+        if r.len() < crate::input::MIN_SAMPLES || !r.clone().all(finite) {
             return None;
         }
         let tt = t[r.clone()].to_vec();
         let xs = x[r.clone()].to_vec();
-        let v_max =
-            xs.windows(2).zip(tt.windows(2)).map(|(p, q)| ((p[1] - p[0]) / (q[1] - q[0])).abs()).fold(0.0, f64::max);
-        let v_max = match start {
-            Start::Sliding(v) => v_max.min(3.0 * v.abs()).max(v.abs()),
-            Start::Rest => v_max.min(0.05),
-        };
+        let v_max = xs
+            .windows(2)
+            .zip(tt.windows(2))
+            .map(|(p, q)| ((p[1] - p[0]) / (q[1] - q[0])).abs())
+            .fold(0.0, f64::max)
+            .min(0.05);
         let dt = (tt[tt.len() - 1] - tt[0]) / (tt.len() - 1) as f64;
         let set = match dir {
             Direction::Positive => &base.positive,
             Direction::Negative => &base.negative,
         };
-        let half = if kind == SegmentKind::Breakaway { RAMP_SMOOTHING } else { 0 };
         Some(Segment {
-            kind,
             direction: dir,
             label: lab,
-            f_h: centred_average(&centred_average(&fh[r.clone()], half), half),
+            f_h: centred_average(&centred_average(&fh[r.clone()], RAMP_SMOOTHING), RAMP_SMOOTHING),
             f_l: fl.map_or(vec![0.0; r.len()], |f| f[r.clone()].to_vec()),
             t: tt,
             x: xs,
-            start,
             substeps: substeps(dt, mass, set, v_max),
         })
     };
-    let dir_of = |p: &recording::Phase| match p.str("direction") {
-        Some("+") => Some(Direction::Positive),
-        Some("-") => Some(Direction::Negative),
-        _ => None,
-    };
     let sign = |d: Direction| if d == Direction::Positive { 1.0 } else { -1.0 };
-    for ph in ds.rec.phases() {
-        let Some(dir) = dir_of(&ph) else { continue };
+    let mut out = Vec::new();
+    for ph in ds.rec.phases().iter().filter(|p| p.experiment() == Some("friction-breakaway")) {
+        let dir = match ph.str("direction") {
+            Some("+") => Direction::Positive,
+            Some("-") => Direction::Negative,
+            _ => continue,
+        };
         let i0 = idx(ph.t_start);
         let i1 = ph.t_end.map_or(n, |e| t.partition_point(|&v| v <= e));
         if i1 <= i0 + 2 * crate::input::MIN_SAMPLES {
             continue;
         }
-        match ph.experiment() {
-            Some("friction-breakaway") => {
-                let k = 50.min((i1 - i0) / 4);
-                let x0 = x[i0..i0 + k].iter().sum::<f64>() / k as f64;
-                let end = (i0..i1).find(|&i| sign(dir) * (x[i] - x0) > BREAKAWAY_SPAN).unwrap_or(i1);
-                match make(SegmentKind::Breakaway, dir, label(&ph), i0..end, Start::Rest) {
-                    Some(s) => out.push(s),
-                    None => warnings.push(format!(
-                        "dynamic fit: breakaway search {} has missing samples or is too short; left out",
-                        label(&ph)
-                    )),
-                }
-            }
-            Some("friction") if window_starts => {
-                if i0 < PRE_SAMPLES {
-                    continue;
-                }
-                let p0 = i0 - PRE_SAMPLES;
-                let lf = fit_line(&t[p0..i0], &x[p0..i0], true);
-                // The return move runs the other way; a rod at rest starts at rest.
-                let start = if lf.slope.abs() > 3.0 * lf.se_slope && lf.slope * sign(dir) < 0.0 {
-                    Start::Sliding(lf.slope)
-                } else if lf.slope.abs() <= 3.0 * lf.se_slope {
-                    Start::Rest
-                } else {
-                    continue;
-                };
-                let cap = i1.min(i0 + (START_MAX / (t[i0 + 1] - t[i0]).max(1e-6)) as usize);
-                let mut turn = x[i0];
-                let mut end = cap;
-                for (i, &xv) in x.iter().enumerate().take(cap).skip(i0) {
-                    let xi = sign(dir) * xv;
-                    if xi < turn * sign(dir) {
-                        turn = xv;
-                    }
-                    if xi - sign(dir) * turn > START_SPAN {
-                        end = i;
-                        break;
-                    }
-                }
-                // From the last sample before the window (the return move's velocity
-                // measured over the samples before it).
-                if let Some(s) = make(SegmentKind::WindowStart, dir, label(&ph), i0 - 1..end, start) {
-                    out.push(s);
-                }
-            }
-            _ => {}
+        let k = 50.min((i1 - i0) / 4);
+        let x0 = x[i0..i0 + k].iter().sum::<f64>() / k as f64;
+        let end = (i0..i1).find(|&i| sign(dir) * (x[i] - x0) > BREAKAWAY_SPAN).unwrap_or(i1);
+        match make(dir, label(ph), i0..end) {
+            Some(s) => out.push(s),
+            None => warnings.push(format!(
+                "dynamic fit: breakaway search {} has missing samples or is too short; left out",
+                label(ph)
+            )),
         }
     }
     Ok(out)
@@ -497,23 +388,13 @@ fn apply(base: &Friction, th: &[f64]) -> Friction {
 /// parameters (and the rig's σ0, σ1 as the values held when not identifiable).
 pub fn fit(segs: Vec<Segment>, mass: f64, base: &Friction) -> std::result::Result<DynamicFit, String> {
     if segs.is_empty() {
-        return Err("no transient segment (no breakaway search, no window start) in the recording".into());
+        return Err("no breakaway search in the recording".into());
     }
-    // Position noise from the first differences (stats::noise_from_differences,
-    // pooled): of the breakaway ramps where there are some — the rod is (nearly) at
-    // rest there, so the differences are noise alone — else of every segment.
+    // Position noise from the first differences of the ramps, pooled (as
+    // stats::noise_from_differences): the rod is (nearly) at rest there, so the
+    // differences are noise alone.
     let sigma_x = {
-        let pick = |k: Option<SegmentKind>| {
-            let mut all = Vec::new();
-            for s in segs.iter().filter(|s| k.is_none_or(|k| s.kind == k)) {
-                all.extend(s.x.windows(2).map(|w| w[1] - w[0]));
-            }
-            all
-        };
-        let mut d = pick(Some(SegmentKind::Breakaway));
-        if d.len() < 100 {
-            d = pick(None);
-        }
+        let d: Vec<f64> = segs.iter().flat_map(|s| s.x.windows(2).map(|w| w[1] - w[0])).collect();
         (crate::stats::mad_sigma(&d) / std::f64::consts::SQRT_2).max(1e-9)
     };
     let has = [Direction::Positive, Direction::Negative].map(|d| segs.iter().any(|s| s.direction == d));
@@ -524,7 +405,7 @@ pub fn fit(segs: Vec<Segment>, mass: f64, base: &Friction) -> std::result::Resul
     for (d, set) in [base.positive, base.negative].iter().enumerate() {
         let dir = if d == 0 { Direction::Positive } else { Direction::Negative };
         let mut s0 = set.sigma0;
-        if let Some(s) = segs.iter().find(|s| s.kind == SegmentKind::Breakaway && s.direction == dir) {
+        if let Some(s) = segs.iter().find(|s| s.direction == dir) {
             let keep: Vec<usize> = (0..s.t.len()).filter(|&i| s.f_h[i].abs() < 0.5 * set.f_s).collect();
             if keep.len() > 50 {
                 let f: Vec<f64> = keep.iter().map(|&i| s.f_h[i]).collect();
@@ -565,7 +446,7 @@ pub fn fit(segs: Vec<Segment>, mass: f64, base: &Friction) -> std::result::Resul
     for d in 0..2 {
         if !has[d] {
             for k in 0..3 {
-                reasons[3 * d + k] = Some("no transient segment in this direction".into());
+                reasons[3 * d + k] = Some("no breakaway search in this direction".into());
             }
         }
     }
@@ -734,7 +615,7 @@ impl DynamicFit {
             "chi2_red": self.chi2_red,
             "inflation": self.inflation,
             "segments": self.segments.iter().map(|s| json!({
-                "kind": s.segment.kind.name(), "direction": s.segment.direction.name(),
+                "kind": "breakaway", "direction": s.segment.direction.name(),
                 "window": s.segment.label,
                 "t": [s.segment.t[0], s.segment.t[s.segment.t.len() - 1]],
                 "samples": s.segment.t.len(), "x_rmse": s.rmse,
@@ -744,9 +625,8 @@ impl DynamicFit {
 
     /// The human report's lines.
     pub fn text(&self) -> String {
-        let n_b = self.segments.iter().filter(|s| s.segment.kind == SegmentKind::Breakaway).count();
         let mut s = format!(
-            "dynamic LuGre fit ({} transient segments, {n_b} breakaway ramps; x RMSE {:.2} µm against σ_x {:.2} µm, χ²_red {:.2}, correlation factor {:.1}):\n",
+            "dynamic LuGre fit ({} breakaway ramps; x RMSE {:.2} µm against σ_x {:.2} µm, χ²_red {:.2}, correlation factor {:.1}):\n",
             self.segments.len(),
             self.x_rmse * 1e6,
             self.sigma_x * 1e6,
@@ -787,7 +667,6 @@ pub fn plot(d: &DynamicFit, path: &std::path::Path) -> crate::error::Result<()> 
     let panels: Vec<Panel> = d
         .segments
         .iter()
-        .filter(|s| s.segment.kind == SegmentKind::Breakaway)
         .map(|s| {
             let g = &s.segment;
             let x0 = s.x_sim[0];
@@ -850,17 +729,7 @@ mod tests {
                 }
             })
             .collect();
-        Segment {
-            kind: SegmentKind::Breakaway,
-            direction: Direction::Positive,
-            label: "test".into(),
-            x: vec![0.0; n],
-            f_l: vec![0.0; n],
-            f_h,
-            t,
-            start: Start::Rest,
-            substeps: 1,
-        }
+        Segment { direction: Direction::Positive, label: "test".into(), x: vec![0.0; n], f_l: vec![0.0; n], f_h, t, substeps: 1 }
     }
 
     #[test]

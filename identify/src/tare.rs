@@ -30,8 +30,9 @@ use config::rigfile::RigFile;
 use recording::{Phase, Recording};
 use serde_json::json;
 
-/// Phase name and `data.experiment` of the tare phase.
-pub const PHASE: &str = "tare";
+/// Phase name and `data.experiment` of the tare phase ([`recording::tare`] has its
+/// layout).
+pub const PHASE: &str = recording::tare::PHASE;
 
 /// Largest plausible offset, as a fraction of the transmitter's range (max − min).
 pub const PLAUSIBLE_FRACTION: f64 = 0.05;
@@ -83,31 +84,13 @@ impl TareReport {
             return Ok(TareReport::default());
         };
         let file = rec.path.as_path();
-        let field = |k: &str| format!("tare phase at t = {:.3} s data.{k}", phase.t_start);
-        let list = |k: &str| {
-            phase.data.get(k).and_then(|v| v.as_array()).ok_or_else(|| {
-                IdentifyError::input(file, field(k), "missing or not a list (docs/recording-format.md, phase \"tare\")")
-            })
-        };
-        let names = list("rest_channels")?;
-        let values = list("rest_values")?;
-        if names.len() != values.len() {
-            return Err(IdentifyError::input(
-                file,
-                field("rest_values"),
-                format!("{} values for {} rest_channels", values.len(), names.len()),
-            ));
-        }
+        let rest = recording::tare::rest(&phase).map_err(|e| {
+            IdentifyError::input(file, format!("tare phase at t = {:.3} s data.{}", phase.t_start, e.field), e.reason)
+        })?;
         let t_end = phase.t_end.unwrap_or_else(|| rec.sensors.t().last().copied().unwrap_or(phase.t_start));
         let mut report = TareReport { phase: Some((phase.t_start, t_end)), ..TareReport::default() };
-        for (i, (n, v)) in names.iter().zip(values).enumerate() {
-            let (Some(channel), Some(rest)) = (n.as_str(), v.as_f64()) else {
-                return Err(IdentifyError::input(
-                    file,
-                    field(&format!("rest_channels[{i}]")),
-                    format!("expected a channel name and an SI number, got {n} and {v}"),
-                ));
-            };
+        for (channel, rest) in rest {
+            let channel = channel.as_str();
             if rec.sensors.f64(channel).is_none() {
                 report.warnings.push(format!("tare: {channel} is listed at rest but not recorded; skipped"));
                 continue;
@@ -222,15 +205,16 @@ fn measure_channel(rec: &Recording, phase: &Phase, channel: &str, rest: f64) -> 
     })
 }
 
-/// A value of `channel` in the unit a technician reads it in.
+/// A value of `channel` in the unit a technician reads it in
+/// ([`model::channel::Quantity::reading_unit`]).
 fn show(channel: &str, v: f64) -> String {
     use model::channel::Quantity;
     match model::Channel::from_name(channel).map(|c| c.quantity()) {
-        Some(Quantity::Pressure) => format!("{:+.4} bar", v / 1e5),
-        Some(Quantity::Flow) => format!("{:+.4} L/min", v * 60_000.0),
-        Some(Quantity::Force) => format!("{v:+.2} N"),
-        Some(Quantity::Position) => format!("{:+.4} mm", v * 1e3),
-        Some(Quantity::RotationalSpeed) => format!("{v:+.4} rev/s"),
+        Some(q) => {
+            let (k, unit) = q.reading_unit();
+            let digits = if q == Quantity::Force { 2 } else { 4 };
+            format!("{:+.digits$} {unit}", v * k)
+        }
         None => format!("{v:+.6e}"),
     }
 }

@@ -23,6 +23,20 @@ pub enum Quantity {
     RotationalSpeed,
 }
 
+impl Quantity {
+    /// The unit a technician reads this quantity in, and the factor from SI to it
+    /// (bar, mm, N, L/min, rev/s): one choice for every report that prints a channel.
+    pub const fn reading_unit(self) -> (f64, &'static str) {
+        match self {
+            Quantity::Pressure => (1e-5, "bar"),
+            Quantity::Position => (1e3, "mm"),
+            Quantity::Force => (1.0, "N"),
+            Quantity::Flow => (60_000.0, "L/min"),
+            Quantity::RotationalSpeed => (1.0, "rev/s"),
+        }
+    }
+}
+
 /// A reserved sensor channel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Channel {

@@ -167,6 +167,12 @@ impl Cylinder {
     pub fn area(&self, ch: Chamber) -> f64 {
         self.areas[ch as usize]
     }
+    /// Hydraulic force on the rod `F_h = A_A p_A − A_B p_B + A_C p_C − A_D p_D` [N]
+    /// for the chamber pressures `p` in the order A, B, C, D [Pa] (positive forward).
+    pub fn hydraulic_force(&self, p: [f64; 4]) -> f64 {
+        let a = self.areas;
+        a[0] * p[0] - a[1] * p[1] + a[2] * p[2] - a[3] * p[3]
+    }
     /// Chamber volume at rod position x [m³].
     pub fn volume(&self, ch: Chamber, x: f64) -> f64 {
         let i = ch as usize;

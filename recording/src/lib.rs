@@ -80,6 +80,7 @@ mod recover;
 mod schema;
 pub mod synthetic;
 mod table;
+pub mod tare;
 mod writer;
 
 #[cfg(test)]

@@ -53,13 +53,9 @@ pub const SIGNALS: [Channel; 9] = [
 ];
 
 /// How a compared signal prints: the factor from SI and the unit (mm for the
-/// position, bar for the pressures).
+/// position, bar for the pressures; [`model::channel::Quantity::reading_unit`]).
 pub fn display_scale(signal: &str) -> (f64, &'static str) {
-    if signal == Channel::Position.name() {
-        (1e3, "mm")
-    } else {
-        (1e-5, "bar")
-    }
+    Channel::from_name(signal).map_or(model::channel::Quantity::Pressure, Channel::quantity).reading_unit()
 }
 
 /// How the model is driven on replay.

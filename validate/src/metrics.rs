@@ -372,8 +372,7 @@ pub fn bench_energy(data: &Aligned, rig: &Rig, p_tank: &[f64]) -> Option<Energy>
     let ch = [a?, b?, c?, d?];
     let x = p(Channel::Position)?;
     let n = data.len();
-    let areas = rig.cylinder.areas;
-    let f_h = |k: usize| areas[0] * ch[0][k] - areas[1] * ch[1][k] + areas[2] * ch[2][k] - areas[3] * ch[3][k];
+    let f_h = |k: usize| rig.cylinder.hydraulic_force([ch[0][k], ch[1][k], ch[2][k], ch[3][k]]);
     let power_in = |k: usize| {
         let suction = match rig.pump.suction {
             PumpSuction::Tank => p_tank[k],

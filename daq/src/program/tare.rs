@@ -36,8 +36,8 @@ use model::Channel;
 use recording as rec;
 use serde_json::{Map, Value};
 
-/// Phase name of the tare phase (FORMAT.md phase events).
-pub const PHASE: &str = "tare";
+/// Phase name of the tare phase (FORMAT.md phase events; [`rec::tare`] has its layout).
+pub const PHASE: &str = rec::tare::PHASE;
 
 /// Valve-timing bench: the valve under test closes this long [s] after the tare, still
 /// without flow, before the sequence plumbs its flow in.
@@ -64,15 +64,11 @@ impl TarePhase {
         self.rest.retain(|(c, _)| channels.iter().any(|n| n == c.name()));
     }
 
-    /// The phase's `data`: experiment `"tare"`, `rest_channels`, `rest_values`.
+    /// The phase's `data`: experiment `"tare"`, `rest_channels`, `rest_values`
+    /// ([`rec::tare::data`]).
     pub fn data(&self) -> Map<String, Value> {
-        let names: Vec<Value> = self.rest.iter().map(|(c, _)| Value::from(c.name())).collect();
-        let values: Vec<Value> = self.rest.iter().map(|(_, v)| Value::from(*v)).collect();
-        let mut m = Map::new();
-        m.insert("experiment".into(), PHASE.into());
-        m.insert("rest_channels".into(), names.into());
-        m.insert("rest_values".into(), values.into());
-        m
+        let rest: Vec<(&str, f64)> = self.rest.iter().map(|(c, v)| (c.name(), *v)).collect();
+        rec::tare::data(&rest)
     }
 }
 
