@@ -260,8 +260,9 @@ pub fn breakaways(ds: &Dataset, warnings: &mut Vec<String>) -> Result<Vec<Breaka
             &[Channel::ChamberA, Channel::ChamberB, Channel::ChamberC, Channel::ChamberD].map(Channel::name),
         )?;
         let c = &w.cols;
-        let fh: Vec<f64> =
-            (0..w.t.len()).map(|i| direction.sign() * cyl.hydraulic_force([c[0][i], c[1][i], c[2][i], c[3][i]])).collect();
+        let fh: Vec<f64> = (0..w.t.len())
+            .map(|i| direction.sign() * cyl.hydraulic_force([c[0][i], c[1][i], c[2][i], c[3][i]]))
+            .collect();
         let f_measured = (fh.len() >= PEAK_AVERAGE).then(|| {
             fh.windows(PEAK_AVERAGE).map(|s| s.iter().sum::<f64>() / PEAK_AVERAGE as f64).fold(f64::MIN, f64::max)
         });
@@ -696,11 +697,7 @@ impl crate::Report for Report {
                 c.repeat.1,
                 c.repeat.0,
                 100.0 * c.change(),
-                if c.significant() {
-                    format!(": {DRIFT}")
-                } else {
-                    ", within the noise: no drift seen".to_string()
-                }
+                if c.significant() { format!(": {DRIFT}") } else { ", within the noise: no drift seen".to_string() }
             );
         }
         if let Some(d) = &self.dynamic {

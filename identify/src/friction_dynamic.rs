@@ -729,7 +729,15 @@ mod tests {
                 }
             })
             .collect();
-        Segment { direction: Direction::Positive, label: "test".into(), x: vec![0.0; n], f_l: vec![0.0; n], f_h, t, substeps: 1 }
+        Segment {
+            direction: Direction::Positive,
+            label: "test".into(),
+            x: vec![0.0; n],
+            f_l: vec![0.0; n],
+            f_h,
+            t,
+            substeps: 1,
+        }
     }
 
     #[test]
