@@ -564,6 +564,25 @@ pub struct ShaControllerParams {
     pub displacement_slope: f64,
     /// Displacement law offset [-] (0.3481).
     pub displacement_offset: f64,
+    /// A pressure compensator instead of the displacement law (`None`: MODEL.md §8's
+    /// law from the position error).
+    pub compensator: Option<PressureCompensator>,
+}
+
+/// A pressure-compensated supply for the SHA (not MODEL.md §8's; the usual aircraft
+/// supply): the displacement command `U = clamp((p_set − p_s)/band, 0, 1)` holds the
+/// supply line near `p_set`, so the pump delivers what the circuit draws.
+///
+/// Why it exists: with §8's law the pump's flow depends only on the position error, so
+/// flow the servo valves no longer leak goes through the relief instead — the input
+/// energy cannot drop by the leakage. With a compensator it does, which is how the
+/// servo-valve leakage's share of the input energy is checked independently.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PressureCompensator {
+    /// Supply pressure held, p_set [Pa].
+    pub pressure: f64,
+    /// Proportional band: the drop below p_set that gives full displacement [Pa].
+    pub band: f64,
 }
 
 /// The servo hydraulic actuator of MODEL.md §8.
@@ -806,6 +825,7 @@ pub mod reference {
                 error_scale: 0.05,
                 displacement_slope: 13.038,
                 displacement_offset: 0.3481,
+                compensator: None,
             },
         }
     }

@@ -4,9 +4,10 @@
 use model::circuits::comparison::{run_deha, ActuatorRun};
 use model::circuits::eha::run_eha;
 use model::circuits::sha::run_sha;
-use model::components::servo_valve;
+use model::components::{servo_valve, variable_pump};
 use model::experiment::{loaded_friction, run_closed_loop, ClosedLoopConfig};
 use model::rig::reference::{eha, sha, ufsc};
+use model::rig::PressureCompensator;
 use std::sync::OnceLock;
 
 struct Runs {
@@ -132,15 +133,13 @@ fn integrate(t: &[f64], f: &[f64]) -> f64 {
     t.windows(2).zip(f.windows(2)).map(|(t, f)| 0.5 * (t[1] - t[0]) * (f[0] + f[1])).sum()
 }
 
-#[test]
-fn sha_servo_leakage_is_accounted_independently() {
-    let r = runs();
+/// ∫ q_leak·(p_s − p_r) dt of both servo valves, from a run's recorded spool
+/// positions and supply pressure (the leakage law of `servo_valve`, not the books).
+fn servo_leakage_energy(run: &ActuatorRun) -> f64 {
     let p = sha().servo;
-    let p_r = r.sha.tank_pressure;
-    // ∫ q_leak·(p_s − p_r) dt from the recorded spool positions and supply pressure.
-    let t: Vec<f64> = r.sha.samples.iter().map(|s| s.t).collect();
-    let power: Vec<f64> = r
-        .sha
+    let p_r = run.tank_pressure;
+    let t: Vec<f64> = run.samples.iter().map(|s| s.t).collect();
+    let power: Vec<f64> = run
         .samples
         .iter()
         .map(|s| {
@@ -148,22 +147,74 @@ fn sha_servo_leakage_is_accounted_independently() {
             (0..2).map(|v| servo_valve::leakage(&p, s.lags[v], s.nodes[0], p_r, 2000.0).0.q * dp).sum::<f64>()
         })
         .collect();
-    let e_leak = integrate(&t, &power);
+    integrate(&t, &power)
+}
+
+/// ∫ q_leak·(p_s − p_r) dt of the pump's volumetric losses, from a run's recorded
+/// displacement and supply pressure (the efficiency map of `variable_pump`).
+fn pump_leakage_energy(run: &ActuatorRun) -> f64 {
+    let p = sha().pump;
+    let t: Vec<f64> = run.samples.iter().map(|s| s.t).collect();
+    let power: Vec<f64> = run
+        .samples
+        .iter()
+        .map(|s| {
+            let dp = s.nodes[0] - run.tank_pressure;
+            variable_pump::flows(&p, s.lags[2], dp).leakage * dp
+        })
+        .collect();
+    integrate(&t, &power)
+}
+
+#[test]
+fn sha_servo_leakage_is_accounted_independently() {
+    let r = runs();
+    let e_leak = servo_leakage_energy(&r.sha);
     let booked = r.sha.books.losses.servo_valve_leakage;
     eprintln!("SHA servo leakage: booked {booked:.1} J, from recorded states {e_leak:.1} J");
     assert!((booked - e_leak).abs() < 0.01 * e_leak, "{booked} vs {e_leak}");
+
+    // Switched off. With §8's displacement law the pump's flow follows the position
+    // error alone, so the flow the valves no longer leak has nowhere to go but the
+    // relief: the input energy does not drop (the books still close).
     let mut s = sha();
-    s.friction = loaded_friction(&ufsc()).friction;
+    s.friction = r.friction;
     let off = run_sha(&s, &r.cfg, false).expect("sha without leakage");
     eprintln!(
-        "SHA without servo leakage: E_in {:.0} J (with: {:.0} J, drop {:.0} J), relief {:.0} J",
-        off.books.e_in,
-        r.sha.books.e_in,
-        r.sha.books.e_in - off.books.e_in,
-        off.books.losses.relief
+        "SHA (§8 displacement law) without servo leakage: E_in {:.0} J (with: {:.0} J), relief {:.0} J (with: {:.0} J)",
+        off.books.e_in, r.sha.books.e_in, off.books.losses.relief, r.sha.books.losses.relief
     );
     assert_eq!(off.books.losses.servo_valve_leakage, 0.0);
     assert!(off.books.residual().abs() < 0.01 * off.books.e_in);
+    assert!(off.books.losses.relief > r.sha.books.losses.relief + 0.5 * e_leak, "the leak flow moves to the relief");
+
+    // With a pressure-compensated supply the pump delivers what the circuit draws, so
+    // switching the leakage off must lower E_in by the leakage's share, computed from
+    // the states of the run with leakage. E_in is the pump's displacement power, so it
+    // also drops by the change of the pump's own volumetric loss (it runs at a smaller
+    // displacement, where the map's η_v is lower), computed from the states as well.
+    // What remains (0.6 %) is the motion itself: with the leakage the pump is near its
+    // full flow in fast moves and the supply sags, so the two runs throttle differently.
+    s.controller.compensator = Some(PressureCompensator { pressure: 200e5, band: 10e5 });
+    let on = run_sha(&s, &r.cfg, true).expect("compensated sha");
+    let off = run_sha(&s, &r.cfg, false).expect("compensated sha without leakage");
+    let e_leak = servo_leakage_energy(&on);
+    let pump_change = pump_leakage_energy(&on) - pump_leakage_energy(&off);
+    let drop = on.books.e_in - off.books.e_in;
+    let predicted = e_leak + pump_change;
+    eprintln!(
+        "SHA (compensated, 200 bar) E_in with leakage {:.0} J, without {:.0} J: drop {drop:.0} J; \
+         from the states: servo leakage {e_leak:.0} J + pump-loss change {pump_change:.0} J = {predicted:.0} J ({:+.2} %)",
+        on.books.e_in,
+        off.books.e_in,
+        100.0 * (drop / predicted - 1.0)
+    );
+    for b in [&on.books, &off.books] {
+        assert!(b.residual().abs() < 0.01 * b.e_in, "books: {b:?}");
+    }
+    assert!(e_leak > 0.3 * on.books.e_in, "the leakage is a large share: {e_leak} of {}", on.books.e_in);
+    assert!((drop - predicted).abs() < 0.01 * predicted, "drop {drop} J vs predicted {predicted} J");
+    assert!(on.x_rmse() < 2.0 * r.sha.x_rmse().max(1e-3), "the compensated SHA tracks");
 }
 
 #[test]

@@ -5,15 +5,18 @@
 //! Sections: `[rig] name, kind = "sha" | "eha"`, `[fluid]`, `[cylinder]`, `[rod]`,
 //! `[friction.positive|negative]` as in a DEHA rig file; then per kind `[pump]`,
 //! `[servo_valve]` (SHA), `[efficiency]` (SHA: `pressures`, `displacements`, `eta`
-//! rows), `[check_valves]` (EHA), `[relief]`, `[supply]` (SHA), `[tank]`, `[controller]`.
+//! rows), `[check_valves]` (EHA), `[relief]`, `[supply]` (SHA), `[tank]`, `[controller]`;
+//! optional for the SHA, `[compensator] pressure, band`: a pressure-compensated supply
+//! instead of §8's displacement law ([`model::rig::PressureCompensator`]).
 
 use super::build;
 use crate::error::FileError;
 use crate::reader::{Rule, Section, Source};
 use crate::units::Kind;
 use model::rig::{
-    CheckValveParams, Cylinder, EfficiencyMap, EhaControllerParams, EhaRig, Friction, MotorPumpParams, ReliefParams,
-    ServoValveParams, ShaControllerParams, ShaRig, TwoChamberCylinder, VariablePumpParams,
+    CheckValveParams, Cylinder, EfficiencyMap, EhaControllerParams, EhaRig, Friction, MotorPumpParams,
+    PressureCompensator, ReliefParams, ServoValveParams, ShaControllerParams, ShaRig, TwoChamberCylinder,
+    VariablePumpParams,
 };
 use std::path::Path;
 use toml_edit::Value;
@@ -31,6 +34,7 @@ const SHA_ROOT: &[&str] = &[
     "supply",
     "tank",
     "controller",
+    "compensator",
 ];
 const EHA_ROOT: &[&str] =
     &["rig", "fluid", "cylinder", "rod", "friction", "pump", "check_valves", "relief", "tank", "controller"];
@@ -183,6 +187,13 @@ pub fn parse_sha(text: &str, path: &Path) -> Result<ShaRig, FileError> {
         error_scale: k.quantity("error_scale", Kind::Length, Rule::Positive)?,
         displacement_slope: k.quantity("displacement_slope", Kind::Dimensionless, Rule::NonNegative)?,
         displacement_offset: k.quantity("displacement_offset", Kind::Dimensionless, Rule::Fraction)?,
+        compensator: match root.section_opt("compensator", &["pressure", "band"])? {
+            None => None,
+            Some(c) => Some(PressureCompensator {
+                pressure: c.quantity("pressure", Kind::Pressure, Rule::Positive)?,
+                band: c.quantity("band", Kind::Pressure, Rule::Positive)?,
+            }),
+        },
     };
     Ok(ShaRig { name, fluid, cylinder, mass, friction, pump, servo, relief, supply_volume, tank_pressure, controller })
 }
@@ -285,5 +296,19 @@ mod tests {
         assert!(msg.contains("pump.speed"), "{msg}");
         let msg = parse_eha(SHA, Path::new("rigs/sha.toml")).unwrap_err().to_string();
         assert!(msg.contains("rigs/sha.toml"), "{msg}");
+    }
+
+    #[test]
+    fn a_compensator_table_replaces_the_displacement_law() {
+        assert_eq!(parse_sha(SHA, Path::new("rigs/sha.toml")).unwrap().controller.compensator, None);
+        let with = format!("{SHA}\n[compensator]\npressure = \"200 bar\"\nband = \"10 bar\"\n");
+        let c = parse_sha(&with, Path::new("x.toml")).unwrap().controller.compensator.expect("compensator");
+        assert!(close(c.pressure, 200e5) && close(c.band, 10e5), "{c:?}");
+        let bad = with.replace("band = \"10 bar\"", "band = \"10 mm\"");
+        let msg = parse_sha(&bad, Path::new("x.toml")).unwrap_err().to_string();
+        assert!(msg.contains("x.toml:") && msg.contains("compensator.band"), "{msg}");
+        let missing = with.replace("band = \"10 bar\"\n", "");
+        let msg = parse_sha(&missing, Path::new("x.toml")).unwrap_err().to_string();
+        assert!(msg.contains("compensator.band"), "{msg}");
     }
 }

@@ -9,7 +9,8 @@
 //!
 //! Controller ([`ShaController`]), every tick with `e = x_ref − x`:
 //! spool `u = clamp(K_p·e/e_s + K_i·∫e dt/e_s, −1, 1)` to both valves,
-//! displacement `U = min(slope·|e| + offset, 1)` (13.038 1/m, 0.3481).
+//! displacement `U = min(slope·|e| + offset, 1)` (13.038 1/m, 0.3481), or, with a
+//! [`crate::rig::PressureCompensator`], `U = clamp((p_set − p_s)/band, 0, 1)`.
 
 use super::comparison::{run_loop, ActuatorRun, ActuatorSample, ErrorIntegral, LoopBench};
 use crate::components::node::Volume;
@@ -174,12 +175,16 @@ impl ShaController {
         ShaController { params, integral: ErrorIntegral::default() }
     }
 
-    /// One tick with error `e`: `(spool command, displacement command)`.
-    pub fn step(&mut self, e: f64) -> (f64, f64) {
+    /// One tick with error `e` and supply pressure `p_s`: `(spool command,
+    /// displacement command)`.
+    pub fn step(&mut self, e: f64, p_s: f64) -> (f64, f64) {
         let p = &self.params;
         let i = self.integral.step(e, p.period);
         let u = ((p.k_p * e + p.k_i * i) / p.error_scale).clamp(-1.0, 1.0);
-        let disp = (p.displacement_slope * e.abs() + p.displacement_offset).min(1.0);
+        let disp = match p.compensator {
+            None => (p.displacement_slope * e.abs() + p.displacement_offset).min(1.0),
+            Some(c) => ((c.pressure - p_s) / c.band).clamp(0.0, 1.0),
+        };
         (u, disp)
     }
 }
@@ -204,7 +209,7 @@ pub fn run_sha(rig: &ShaRig, cfg: &ClosedLoopConfig, servo_leakage: bool) -> Res
     let mut bench = ShaBench::new(&rig, cfg.reference.initial, cfg.load.value(0.0), cfg.solver, servo_leakage);
     let mut ctrl = ShaController::new(rig.controller);
     run_loop("sha", &mut bench, cfg, dt, rig.tank_pressure, |b, e| {
-        let (u, disp) = ctrl.step(e);
+        let (u, disp) = ctrl.step(e, b.integ.y[nodes::S]);
         b.command(u, disp);
     })
 }
