@@ -9,18 +9,20 @@
 //! noise-free transmitter signal, computed here by simulating the daemon's valve-timing
 //! bench at 10 µs resolution (the valve model's delay and ω are not 10/90 % times).
 
-use config::experiment::{ExperimentKind, ValveTimingExperiment};
+use config::experiment::ExperimentKind;
 use daq::backend::sim::SimBackend;
 use end_to_end::{daq, ufsc, workspace_root as root};
 use identify::input::Dataset;
 use identify::Report as _;
-use model::circuits::timing_bench::TimingBench;
 use model::rig::{PumpLeakage, Rig, Valve};
-use model::solver::SolverOptions;
 use serde_json::Value;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, OnceLock};
+
+#[path = "shared/crossings.rs"]
+mod crossings;
+use crossings::true_crossings;
 
 /// One truth: its virtual-rig file.
 struct Truth {
@@ -161,51 +163,6 @@ fn pump_displacement_and_leakage_for_two_truths_and_two_seeds() {
     );
 }
 
-/// Crossing times `[t_SOD, t_SOR, t_SCD, t_SCR]` of the noise-free transmitter signal
-/// of `valve` on the daemon's valve-timing bench: the model bench of the truth, the
-/// transmitter's first-order lag `tau` solved exactly between 10 µs points, the
-/// second of two cycles (the recording's edges start from the same periodic state).
-fn true_crossings(truth: &Rig, tau: f64, exp: &ValveTimingExperiment, valve: Valve) -> [f64; 4] {
-    let setup = SimBackend::timing_setup(exp.flow, exp.bypass_pressure);
-    let mut b = TimingBench::new(truth, valve, setup, SolverOptions::default());
-    let h = 1e-5;
-    b.advance(exp.settle).unwrap();
-    let (a, hold) = if tau > 0.0 { ((-h / tau).exp(), tau / h * (1.0 - (-h / tau).exp())) } else { (0.0, 0.0) };
-    let (mut u, mut y) = (b.p_v1(), b.p_v1());
-    let mut out = [0.0; 4];
-    for cycle in 0..2 {
-        for (energise, length) in [(true, exp.on_time), (false, exp.off_time)] {
-            let t_edge = b.time();
-            b.command(energise);
-            let steps = (length / h).round() as usize;
-            let mut trace = Vec::with_capacity(steps + 1);
-            trace.push((t_edge, y));
-            for k in 1..=steps {
-                b.advance(t_edge + k as f64 * h).unwrap();
-                let u1 = b.p_v1();
-                y = a * y + u1 - a * u - hold * (u1 - u);
-                u = u1;
-                trace.push((b.time(), y));
-            }
-            if cycle == 0 {
-                continue;
-            }
-            let (before, after) = (trace[0].1, trace[steps].1);
-            let d = after - before;
-            let cross = |level: f64| {
-                let j = trace.iter().position(|&(_, v)| (v - level) * d.signum() >= 0.0).unwrap();
-                let ((t0, y0), (t1, y1)) = (trace[j - 1], trace[j]);
-                t0 + (level - y0) / (y1 - y0) * (t1 - t0)
-            };
-            let (t10, t90) = (cross(before + 0.1 * d), cross(before + 0.9 * d));
-            let i = if energise { 0 } else { 2 };
-            out[i] = t10 - t_edge;
-            out[i + 1] = t90 - t10;
-        }
-    }
-    out
-}
-
 #[test]
 fn valve_timings_for_two_truths_and_two_seeds_against_the_noise_free_crossings() {
     let experiment = "experiments/valve-timing.toml";
@@ -216,7 +173,8 @@ fn valve_timings_for_two_truths_and_two_seeds_against_the_noise_free_crossings()
     for truth in &TRUTHS {
         let vr = truth.load();
         let tau = vr.sensor("p_v1").expect("the virtual rig has the p_v1 transmitter").response_time;
-        let want: Vec<[f64; 4]> = exp.valves.iter().map(|&v| true_crossings(&vr.truth.rig, tau, &exp, v)).collect();
+        let want: Vec<[f64; 4]> =
+            exp.valves.iter().map(|&v| true_crossings(&vr.truth.rig, &vr.imperfections, tau, &exp, v)).collect();
         for seed in SEEDS {
             let f = recording(truth, experiment, seed);
             let r = identify::timing::identify(&dataset(&f)).unwrap();
@@ -267,6 +225,7 @@ fn friction_standard_errors_are_honest_over_seeds_of_the_daemons_recordings() {
     }
     let names = ["+F_S", "+F_C", "+v_s", "+sigma2", "-F_S", "-F_C", "-v_s", "-sigma2"];
     let n = seeds.len() as f64;
+    let mut bad = Vec::new();
     for (k, name) in names.iter().enumerate() {
         let m = est.iter().map(|e| e[k]).sum::<f64>() / n;
         let spread = (est.iter().map(|e| (e[k] - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
@@ -275,11 +234,11 @@ fn friction_standard_errors_are_honest_over_seeds_of_the_daemons_recordings() {
         eprintln!(
             "{name}: spread over {n} seeds {spread:.3e}, reported standard error {reported:.3e}, ratio {ratio:.2}"
         );
-        // 2.5, not 2.0: since the tare phase and the repeat windows (this session) the
-        // backward F_S scatters 2.15× its reported error over these seeds — an
-        // understated standard error, open in issue 17 (noted there), not a tolerance.
-        assert!((0.5..=2.5).contains(&ratio), "{name}: spread/stderr = {ratio:.2}");
+        if !(0.5..=2.0).contains(&ratio) {
+            bad.push(format!("{name}: spread/stderr = {ratio:.2}"));
+        }
     }
+    assert!(bad.is_empty(), "{bad:?}");
 }
 
 #[test]

@@ -14,6 +14,9 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, OnceLock};
 
+#[path = "shared/crossings.rs"]
+mod crossings;
+
 const TRUTH: &str = "rigs/virtual/mismatch-deha.toml";
 
 fn truth() -> config::virtual_rig::VirtualRig {
@@ -146,6 +149,48 @@ fn flow_coefficients_and_pump_leakage_on_the_mismatch_truth_name_the_flow_meter(
             within_or_warned(&what("k_leak"), &p["k_leak"], k, 0.05, &w, because);
         }
     }
+}
+
+#[test]
+fn valve_timings_on_the_mismatch_truth_against_its_own_noise_free_crossings() {
+    // The reference is truth C's own bench with its entrained air and backlash: what a
+    // perfect tool would measure there (MODEL.md's valve has neither).
+    let experiment = "experiments/valve-timing.toml";
+    let config::experiment::ExperimentKind::ValveTiming(exp) =
+        config::experiment::load(&root().join(experiment)).unwrap().kind
+    else {
+        panic!("{experiment} is a valve-timing experiment");
+    };
+    let vr = truth();
+    let tau = vr.sensor("p_v1").expect("truth C has the p_v1 transmitter").response_time;
+    let want: Vec<[f64; 4]> =
+        exp.valves.iter().map(|&v| crossings::true_crossings(&vr.truth.rig, &vr.imperfections, tau, &exp, v)).collect();
+    let mut worst: f64 = 0.0;
+    for seed in SEEDS {
+        let j = identify("valve-timing", &recording(experiment, seed), &ufsc(), &[]);
+        let warned = warnings(&j);
+        for w in &warned {
+            eprintln!("truth C seed {seed}: warning: {w}");
+        }
+        for (v, want) in exp.valves.iter().zip(&want) {
+            for (k, name) in identify::timing::TIMINGS.iter().enumerate() {
+                let s = &j["valves"][v.name()][name];
+                let got = s["mean"].as_f64().unwrap_or_else(|| panic!("{} {name}: {s}", v.name()));
+                let err = got - want[k];
+                worst = worst.max(err.abs());
+                eprintln!(
+                    "truth C seed {seed} {} {name}: {:.3} ms, noise-free crossing {:.3} ms, error {:+.3} ms",
+                    v.name(),
+                    got * 1e3,
+                    want[k] * 1e3,
+                    err * 1e3
+                );
+                assert_eq!(s["n"].as_u64(), Some(exp.cycles as u64), "{} {name}: every edge measured", v.name());
+                assert!(err.abs() <= 0.5e-3, "{} {name}: error {:+.3} ms", v.name(), err * 1e3);
+            }
+        }
+    }
+    eprintln!("truth C valve timing: worst error {:.3} ms over both seeds", worst * 1e3);
 }
 
 #[test]
