@@ -9,7 +9,10 @@
 //! (areas from the rig). Per direction, `|F| = F_C + (F_S − F_C)·exp(−(|v|/v_s)^α) + σ2·|v|`
 //! is fitted by weighted robust least squares ([`crate::fit`]); each point's weight is
 //! 1/σ² with σ² = se(F)² + (dF/dv·se(v))² (effective variance: both coordinates are
-//! measured). σ0 is not identifiable from a static map: the `sigma0`/`sigma1` of a
+//! measured). The standard errors of F_S and F_C also hold the tare's share: the
+//! chamber transmitters' zero offsets measured in the tare phase are removed from every
+//! window alike, so their estimation error is a force offset common to all windows
+//! ([`tare_force_variance`]). σ0 is not identifiable from a static map: the `sigma0`/`sigma1` of a
 //! direction's fit are the rig's σ0 (or `--sigma0`) and the critical-damping rule
 //! σ1 = 2√(σ0·m) − σ2 (rig mass) unless given. The bristle parameters themselves are
 //! identified from the breakaway ramps by [`crate::friction_dynamic`] when asked
@@ -488,12 +491,33 @@ fn fit_direction(
         alpha_fitted: opts.free_alpha,
         sigma0,
         sigma1,
-        stderr: res.stderr.clone(),
+        stderr: with_tare_error(&res.stderr, tare_force_variance(ds)),
         points: n,
         rmse: (ss_res / n as f64).sqrt(),
         r2: if ss_tot > 0.0 { 1.0 - ss_res / ss_tot } else { f64::NAN },
         fit: res,
     })
+}
+
+/// Variance [N²] of the hydraulic force that the tare's offset estimates leave in
+/// every window alike: `Σ A_i²·se_i²` over the chamber transmitters whose offset was
+/// removed. A constant force error shifts F_S and F_C by the same amount in all
+/// windows, so the fit's own covariance (which sees the windows' scatter only) cannot
+/// contain it; without it the standard errors of F_S understated their scatter over
+/// noise seeds twofold.
+pub fn tare_force_variance(ds: &Dataset) -> f64 {
+    let a = ds.rig.rig.cylinder.areas;
+    [Channel::ChamberA, Channel::ChamberB, Channel::ChamberC, Channel::ChamberD]
+        .iter()
+        .zip(a)
+        .filter_map(|(ch, area)| ds.tare.offset(ch.name()).filter(|o| o.applied).map(|o| (area * o.se).powi(2)))
+        .sum()
+}
+
+/// The fit's standard errors `[F_S, F_C, v_s, σ2, (α)]` with the tare's common force
+/// variance added to F_S and F_C (v_s, σ2 and α do not move with a constant force).
+fn with_tare_error(stderr: &[f64], tare_var: f64) -> Vec<f64> {
+    stderr.iter().enumerate().map(|(i, &se)| if i < 2 { (se * se + tare_var).sqrt() } else { se }).collect()
 }
 
 /// Runs the whole identification: points, fit per direction, warnings.
@@ -773,5 +797,20 @@ impl crate::Report for Report {
             }
         }
         Ok(e.save()?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_tare_error_adds_in_quadrature_to_the_forces_only() {
+        // F_S and F_C: √(0.3² + 0.4²) = 0.5; v_s, σ2 and α unchanged.
+        let se = with_tare_error(&[0.3, 0.3, 1e-4, 9.0, 0.01], 0.16);
+        assert_eq!(se.len(), 5);
+        assert!((se[0] - 0.5).abs() < 1e-12 && (se[1] - 0.5).abs() < 1e-12, "{se:?}");
+        assert_eq!(&se[2..], &[1e-4, 9.0, 0.01]);
+        assert_eq!(with_tare_error(&[0.3, 0.2], 0.0), vec![0.3, 0.2]);
     }
 }

@@ -8,7 +8,7 @@
 //!
 //! ```text
 //! offset = mean(y over the steady part of the phase) − rest value
-//! se     = the mean's standard error (noise, corrected for correlated samples)
+//! se     = the mean's standard error (batch means over the steady part: [`batch_means_se`])
 //! ```
 //!
 //! ([`crate::stats::steady_part`], [`crate::stats::fit_line`]), and `offset` is
@@ -197,12 +197,30 @@ fn measure_channel(rec: &Recording, phase: &Phase, channel: &str, rest: f64) -> 
         channel: channel.to_string(),
         rest_value: rest,
         offset: f.level - rest,
-        se: f.se_level,
+        se: batch_means_se(&y[range.clone()]).unwrap_or(f.se_level),
         noise: f.sigma,
         samples: range.len(),
         steady,
         applied: false,
     })
+}
+
+/// Blocks of [`batch_means_se`].
+pub const BATCHES: usize = 20;
+
+/// Standard error of the mean of `y` by batch means: the scatter of the means of
+/// [`BATCHES`] consecutive equal blocks, over √BATCHES. Interference (mains hum, an
+/// inverter's ripple) is correlated from sample to sample but averages out within a
+/// block of several periods; an autocorrelation-time correction counts it as slow
+/// noise and overstated the tare's standard errors about twofold on the virtual rig
+/// (and with them the friction forces' share of it). `None` below 10 samples a block.
+fn batch_means_se(y: &[f64]) -> Option<f64> {
+    let m = y.len() / BATCHES;
+    if m < 10 {
+        return None;
+    }
+    let means: Vec<f64> = y.chunks_exact(m).take(BATCHES).map(|b| b.iter().sum::<f64>() / m as f64).collect();
+    Some(stats::mean_std(&means).1 / (BATCHES as f64).sqrt())
 }
 
 /// A value of `channel` in the unit a technician reads it in
@@ -247,6 +265,37 @@ mod tests {
         let want_se = sigma / (r.len() as f64).sqrt();
         assert!((f.se_level / want_se - 1.0).abs() < 0.2, "se {} vs {want_se}", f.se_level);
         assert!((f.level - offset).abs() < 4.0 * f.se_level, "{} vs {offset}", f.level);
+    }
+
+    #[test]
+    fn batch_means_see_white_noise_and_average_out_hum() {
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut uniform = move || {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let (sigma, n) = (5000.0, 1000);
+        let white: Vec<f64> = (0..n)
+            .map(|_| sigma * (-2.0 * uniform().ln()).sqrt() * (std::f64::consts::TAU * uniform()).cos())
+            .collect();
+        let want = sigma / (n as f64).sqrt();
+        let se = batch_means_se(&white).unwrap();
+        assert!((se / want - 1.0).abs() < 0.4, "white: {se} vs {want}");
+        // 50 Hz hum of 0.4σ and 730 Hz ripple of 0.6σ at 1 kHz: the mean of whole
+        // seconds hardly moves, so the standard error stays the white noise's, where
+        // the autocorrelation correction inflates it.
+        let hum: Vec<f64> = white
+            .iter()
+            .enumerate()
+            .map(|(i, w)| {
+                let t = i as f64 * 1e-3;
+                w + 0.4 * sigma * (std::f64::consts::TAU * 50.0 * t + 0.3).sin()
+                    + 0.6 * sigma * (std::f64::consts::TAU * 730.0 * t + 1.1).sin()
+            })
+            .collect();
+        let se_hum = batch_means_se(&hum).unwrap();
+        assert!((se_hum / se - 1.0).abs() < 0.2, "with hum {se_hum} vs {se}");
+        assert_eq!(batch_means_se(&white[..150]), None);
     }
 
     #[test]
