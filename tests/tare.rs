@@ -119,19 +119,31 @@ fn measures_the_added(clean: &Dataset, dirty: &Dataset, added: &[(&str, f64)]) {
     }
 }
 
+/// A recording of `experiment` and its copy with `added` offsets (tare kept), each
+/// opened, after the checks above: `(clean path, clean, offset path, with offsets)`.
+fn clean_and_offset(
+    experiment: &Path,
+    name: &str,
+    rest: &[&str],
+    added: &[(&str, f64)],
+) -> (PathBuf, Dataset, PathBuf, Dataset) {
+    let clean_path = record(experiment, name);
+    let clean = open(&clean_path);
+    clean_offsets_are_zero(&clean, rest, 0.01e5);
+    let dirty_path = rewrite(&clean_path, &format!("{name}-offset"), added, true);
+    let dirty = open(&dirty_path);
+    measures_the_added(&clean, &dirty, added);
+    (clean_path, clean, dirty_path, dirty)
+}
+
 fn rel(got: &Value, want: f64) -> f64 {
     (got.as_f64().unwrap() - want) / want
 }
 
 #[test]
 fn pump_leakage_tare_removes_a_reservoir_offset_and_a_recording_without_tare_says_so() {
-    let clean_path = record(&root().join("experiments/pump-leakage.toml"), "leakage");
-    let clean = open(&clean_path);
-    clean_offsets_are_zero(&clean, &["p_T"], 0.01e5);
-    let added = [("p_T", 3.0e5)];
-    let dirty_path = rewrite(&clean_path, "leakage-offset", &added, true);
-    let dirty = open(&dirty_path);
-    measures_the_added(&clean, &dirty, &added);
+    let exp = root().join("experiments/pump-leakage.toml");
+    let (clean_path, clean, dirty_path, dirty) = clean_and_offset(&exp, "leakage", &["p_T"], &[("p_T", 3.0e5)]);
     let t = truth();
     let j0 = identify::leakage::identify(&clean).unwrap().to_json();
     let j1 = identify::leakage::identify(&dirty).unwrap().to_json();
@@ -200,13 +212,8 @@ fn flow_coefficient_tare_removes_port_and_flow_meter_offsets() {
     let valves = text.lines().find(|l| l.starts_with("valves")).unwrap();
     let exp = dir().join("flow-coefficient-3.toml");
     std::fs::write(&exp, text.replace(valves, "valves = [\"V_PA\", \"V_RB\", \"1V2\"]")).unwrap();
-    let clean_path = record(&exp, "flow");
-    let clean = open(&clean_path);
-    clean_offsets_are_zero(&clean, &["p_v1", "p_v2", "q_m"], 0.01e5);
     let added = [("p_v1", 0.6e5), ("p_v2", -0.4e5), ("q_m", 0.2 / 60_000.0)];
-    let dirty_path = rewrite(&clean_path, "flow-offset", &added, true);
-    let dirty = open(&dirty_path);
-    measures_the_added(&clean, &dirty, &added);
+    let (clean_path, clean, dirty_path, dirty) = clean_and_offset(&exp, "flow", &["p_v1", "p_v2", "q_m"], &added);
     let t = truth();
     let j0 = identify::flow::identify(&clean).unwrap().to_json();
     let j1 = identify::flow::identify(&dirty).unwrap().to_json();

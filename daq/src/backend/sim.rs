@@ -193,8 +193,9 @@ impl SensorChain {
     pub fn sample(&mut self, y: f64, t: f64, rng: &mut ChaCha8Rng) -> f64 {
         let lagged = self.follow(y, t);
         let m = &self.model;
-        // Offset 0 and gain 1 leave the value bit for bit (the virtual rigs without).
-        let s = if m.offset == 0.0 && m.gain == 1.0 { lagged } else { m.offset + m.gain * lagged };
+        // Offset 0 and gain 1 give the lagged value exactly (0 + 1·y = y in IEEE 754,
+        // up to the sign of zero), so the virtual rigs without them are unchanged.
+        let s = m.offset + m.gain * lagged;
         let v = s
             + self.noise.sample(rng)
             + m.mains.amplitude * (TAU * m.mains.frequency * t + self.phase_mains).sin()
