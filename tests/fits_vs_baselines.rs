@@ -56,11 +56,6 @@ const EXPERIMENTS: [&str; 4] = [
 ///   fits, so the error is the noise of the extrapolation to v = 0.
 /// - Friction on C: the truth drifts during the run (the tool warns); both fits give
 ///   the run's average, 2.5 % (F_S) and 13–16 % (σ2) from the cold truth.
-/// - Valve timing t_SOD and t_SCD (the 10 % crossing): the tool is 0.12–0.16 ms early
-///   on every truth where the baseline is 0.20–0.24 ms off, and its 10→90 % times
-///   are late by as much: a bias, not noise (the transmitter noise is 0.2 % of the
-///   edge). Its cause is not found yet; the suspect is the crossing interpolated
-///   (cubic) between 1 kHz samples just after the kink where the valve starts to open.
 const KNOWN_MISSES: &[(&str, u64, &str)] = &[
     ("A", 1, "friction F_C"),
     ("A", 2, "friction F_C"),
@@ -70,16 +65,6 @@ const KNOWN_MISSES: &[(&str, u64, &str)] = &[
     ("C", 1, "friction sigma2"),
     ("C", 2, "friction F_S"),
     ("C", 2, "friction sigma2"),
-    ("A", 1, "timing t_SOD"),
-    ("A", 2, "timing t_SOD"),
-    ("B", 1, "timing t_SOD"),
-    ("B", 2, "timing t_SOD"),
-    ("C", 1, "timing t_SOD"),
-    ("C", 2, "timing t_SOD"),
-    ("B", 1, "timing t_SCD"),
-    ("B", 2, "timing t_SCD"),
-    ("C", 1, "timing t_SCD"),
-    ("C", 2, "timing t_SCD"),
 ];
 
 /// One row of the table.
@@ -197,7 +182,7 @@ fn rows(truth: &'static str, virtual_rig: &str, seed: u64, dir: &Path) -> Vec<Ro
         let want = crossings::true_crossings(t, &vr.imperfections, tau, &exp, v);
         let b = base.get(v.name()).copied().unwrap_or([f64::NAN; 4]);
         for (k, name) in identify::timing::TIMINGS.iter().enumerate() {
-            let got = num(&j["valves"][v.name()][name]["mean"], name);
+            let got = num(&j["valves"][v.name()][name]["corrected"], name);
             worst[k].0 = worst[k].0.max((got - want[k]).abs());
             worst[k].1 = worst[k].1.max(if b[k].is_finite() { (b[k] - want[k]).abs() } else { f64::INFINITY });
         }
@@ -261,8 +246,6 @@ fn every_tool_beats_the_plain_baseline_by_a_factor_of_two_on_three_truths_and_tw
     }
     eprintln!("{table}");
     std::fs::write(Path::new(env!("CARGO_TARGET_TMPDIR")).join("fits_vs_baselines.md"), &table).unwrap();
-    if !now_hold.is_empty() {
-        eprintln!("known misses that now hold (remove them from KNOWN_MISSES): {now_hold:?}");
-    }
     assert!(misses.is_empty(), "the rule does not hold: {misses:?}");
+    assert!(now_hold.is_empty(), "known misses that now hold (remove them from KNOWN_MISSES): {now_hold:?}");
 }

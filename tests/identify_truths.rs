@@ -185,7 +185,8 @@ fn valve_timings_for_two_truths_and_two_seeds_against_the_noise_free_crossings()
             for (v, want) in exp.valves.iter().zip(&want) {
                 for (k, name) in identify::timing::TIMINGS.iter().enumerate() {
                     let s = &j["valves"][v.name()][name];
-                    let got = s["mean"].as_f64().unwrap_or_else(|| panic!("{} {name}: {s}", v.name()));
+                    let got =
+                        s["corrected"].as_f64().unwrap_or_else(|| panic!("{} {name}: not corrected: {s}", v.name()));
                     let err = got - want[k];
                     worst = worst.max(err.abs());
                     eprintln!(

@@ -121,9 +121,8 @@ fn run(cli: Cli) -> Result<(), IdentifyError> {
                     return Err(IdentifyError::input(&common.recording, name, "must be a positive number (SI)"));
                 }
             }
-            let mut r = identify::timing::identify(&ds)?;
-            r.bench = identify::timing::BenchKnown { volume: *bench_volume, flow: *bench_flow };
-            Box::new(r)
+            let bench = identify::timing::BenchKnown { volume: *bench_volume, flow: *bench_flow };
+            Box::new(identify::timing::identify_with(&ds, bench)?)
         }
     };
     eprint!("{}", out.text());

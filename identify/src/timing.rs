@@ -13,6 +13,14 @@
 //! t_SCD/t_SCR. Edges whose change is not distinguishable from the noise are
 //! rejected with a warning.
 //!
+//! Sampled at 1 kHz, an edge of 2–3 ms is three or four samples, and it starts with a
+//! kink where the valve begins to open: no interpolation between samples follows it,
+//! and the 10 % time comes out up to 0.12 ms early (the 10–90 % time as much too
+//! long), alike in every cycle. The report therefore also gives each time corrected
+//! for the sampling: the valve-timing bench model matched to the sampled times, then
+//! read on its continuous signal ([`crate::timing_match::sampling_corrected`];
+//! `corrected` in the JSON).
+//!
 //! These are pressure-based times (they include the fluid's compressibility and the
 //! transmitter's response), not the model's parameters: `--write-rig` finds the
 //! model's solenoid delay and ω by simulating the model's valve-timing bench
@@ -158,6 +166,10 @@ pub struct Report {
     pub bench: BenchKnown,
     /// Rig file constants used by the write-back (fluid, valve geometry, sensor).
     pub(crate) rig: config::rigfile::RigFile,
+    /// Per valve the times corrected for the sampling, `[t_SOD, t_SOR, t_SCD, t_SCR]`
+    /// ([`crate::timing_match::sampling_corrected`]; `None` where the bench model
+    /// could not be matched: the sampled time stands).
+    pub corrected: BTreeMap<String, [Option<f64>; 4]>,
 }
 
 /// Sub-sample time where the sampled signal crosses `level` between samples `i` and
@@ -261,8 +273,16 @@ pub struct BenchKnown {
     pub flow: Option<f64>,
 }
 
-/// Runs the analysis over all valve-timing windows.
+/// Runs the analysis over all valve-timing windows, the bench set-up estimated from
+/// the recording ([`identify_with`]).
 pub fn identify(ds: &Dataset) -> Result<Report> {
+    identify_with(ds, BenchKnown::default())
+}
+
+/// Runs the analysis over all valve-timing windows, with what is known of the bench,
+/// and corrects the measured times for the sampling
+/// ([`crate::timing_match::sampling_corrected`]).
+pub fn identify_with(ds: &Dataset, bench: BenchKnown) -> Result<Report> {
     let file = ds.file().to_path_buf();
     let phases = ds.phases("valve-timing")?;
     let mut warnings = Vec::new();
@@ -366,7 +386,23 @@ pub fn identify(ds: &Dataset) -> Result<Report> {
             format!("no command edge could be timed: {}", warnings.join("; ")),
         ));
     }
-    Ok(Report { valves, warnings, bench: Default::default(), rig: ds.rig.clone() })
+    let mut r = Report { valves, warnings, bench, rig: ds.rig.clone(), corrected: BTreeMap::new() };
+    for (name, c) in crate::timing_match::sampling_corrected(&r) {
+        match c {
+            Ok(c) => {
+                r.corrected.insert(name, c);
+            }
+            Err(e) => r.warnings.push(format!("{name}: times not corrected for the sampling: {e}")),
+        }
+    }
+    Ok(r)
+}
+
+impl Report {
+    /// The corrected value of timing `k` ([`TIMINGS`] order) of `valve`, if any.
+    pub fn corrected(&self, valve: &str, k: usize) -> Option<f64> {
+        self.corrected.get(valve).and_then(|c| c[k])
+    }
 }
 
 impl Report {
@@ -377,7 +413,8 @@ impl Report {
             let mut o = serde_json::Map::new();
             for (k, s) in v.stats().iter().enumerate() {
                 if let Some(s) = s {
-                    o.insert(TIMINGS[k].into(), json!({"mean": s.mean, "std": s.std, "n": s.n}));
+                    let c = self.corrected(name, k);
+                    o.insert(TIMINGS[k].into(), json!({"mean": s.mean, "std": s.std, "n": s.n, "corrected": c}));
                 }
             }
             let th: Vec<Value> = v
@@ -404,11 +441,13 @@ impl Report {
                 match st {
                     Some(st) => {
                         s += &format!(
-                            "  {} = {:7.3} ms (std {:.3} ms, n = {})\n",
+                            "  {} = {:7.3} ms (std {:.3} ms, n = {}){}\n",
                             TIMINGS[k],
                             st.mean * 1e3,
                             st.std * 1e3,
-                            st.n
+                            st.n,
+                            self.corrected(name, k)
+                                .map_or(String::new(), |c| format!(", {:.3} ms corrected for the sampling", c * 1e3))
                         )
                     }
                     None => s += &format!("  {}: no edge\n", TIMINGS[k]),

@@ -16,12 +16,13 @@
 
 use crate::error::{IdentifyError, Result};
 use crate::stats::median;
-use crate::timing::Report;
+use crate::timing::{Report, ValveTiming};
 use config::rigwrite::{quantity, Change, RigEdit};
 use model::circuits::timing_bench::{TimingBench, TimingBenchSetup};
 use model::components::transmitter::FirstOrderLag;
 use model::rig::{ReliefParams, Rig, Valve};
 use model::Channel;
+use std::collections::BTreeMap;
 use std::path::Path;
 
 /// The model parameters matched for one edge direction.
@@ -261,6 +262,91 @@ pub fn estimate_setup(r: &Report, name: &str) -> Option<TimingBenchSetup> {
     })
 }
 
+/// The bench model of `valve` matched to its measured (sampled) times: the set-up
+/// used and, per edge direction with both times measured, `(energise, matched,
+/// measured motion time)`. A known volume is used as is; an estimated one is an upper
+/// bound, halved until the model can match.
+fn match_valve(
+    r: &Report,
+    valve: Valve,
+    vt: &ValveTiming,
+    tau: f64,
+) -> std::result::Result<(TimingBenchSetup, Vec<(bool, Matched, f64)>), String> {
+    let name = valve.name();
+    let setup0 = estimate_setup(r, name).ok_or("cannot estimate the valve-timing bench set-up")?;
+    let st = vt.stats();
+    let p = r.rig.rig.valve(valve);
+    // The bench model samples its signal as the recording sampled this valve's edges.
+    let period = median(&vt.edges.iter().map(|e| e.sampling.0).collect::<Vec<_>>());
+    let phase = median(&vt.edges.iter().map(|e| e.sampling.1).collect::<Vec<_>>());
+    let mut last_err = String::new();
+    let tries = if r.bench.volume.is_some() { 1 } else { 10 };
+    'tries: for k in 0..tries {
+        let setup = TimingBenchSetup { volume: setup0.volume * 0.5f64.powi(k), ..setup0 };
+        let bm = match BenchModel::new(&r.rig.rig, valve, setup, tau) {
+            Ok(b) => b.with_sampling(period, phase),
+            Err(x) => {
+                last_err = x;
+                continue;
+            }
+        };
+        let mut found = Vec::new();
+        for (energise, (sd, sr)) in [(true, (st[0], st[1])), (false, (st[2], st[3]))] {
+            let (Some(sd), Some(sr)) = (sd, sr) else { continue };
+            let omega0 = if energise { p.omega_on } else { p.omega_off };
+            match bm.fit(energise, sd.mean, sr.mean, omega0) {
+                Ok(m) if (m.t10 - sd.mean).abs() <= 1e-4 && (m.motion - sr.mean).abs() <= 1e-4 => {
+                    found.push((energise, m, sr.mean))
+                }
+                Ok(m) => {
+                    last_err = format!(
+                        "the bench model matches the measured times only to {:+.3} / {:+.3} ms",
+                        (m.t10 - sd.mean) * 1e3,
+                        (m.motion - sr.mean) * 1e3
+                    );
+                    continue 'tries;
+                }
+                Err(x) => {
+                    last_err = x;
+                    continue 'tries;
+                }
+            }
+        }
+        return Ok((setup, found));
+    }
+    Err(last_err)
+}
+
+/// The measured times corrected for the sampling, per valve `[t_SOD, t_SOR, t_SCD,
+/// t_SCR]`: the bench model matched to the sampled crossing times
+/// ([`BenchModel::with_sampling`]), then its crossing times of the continuous signal.
+///
+/// Why: 1 kHz samples see a 2–3 ms edge at three or four points, and the edge starts
+/// with a kink (the valve begins to open), which no interpolation between samples
+/// follows: on the virtual rig the sampled 10 % time comes out up to 0.12 ms early
+/// and the 10–90 % time as much too long, for every edge alike, so averaging cycles
+/// does not remove it. The model's pressure response knows the shape; what it cannot
+/// match is an error (`Err`) and the sampled time stands.
+pub fn sampling_corrected(r: &Report) -> BTreeMap<String, std::result::Result<[Option<f64>; 4], String>> {
+    let tau = r.rig.sensor(Channel::ValvePort1.name()).and_then(|s| s.response_time).unwrap_or(0.0);
+    let mut out = BTreeMap::new();
+    for (name, vt) in &r.valves {
+        let Some(valve) = Valve::from_name(name) else { continue };
+        let got = match_valve(r, valve, vt, tau).and_then(|(setup, found)| {
+            let bm = BenchModel::new(&r.rig.rig, valve, setup, tau)?;
+            let mut c = [None; 4];
+            for (energise, m, _) in found {
+                let (t10, motion) = bm.times(energise, m.delay, m.omega)?;
+                let i = if energise { 0 } else { 2 };
+                (c[i], c[i + 1]) = (Some(t10), Some(motion));
+            }
+            Ok(c)
+        });
+        out.insert(name.clone(), got);
+    }
+    out
+}
+
 /// Matches and writes every valve of the report (see the module docs).
 ///
 /// The bench volume is only bounded by the data: at 1 kHz the steepest sampled rise
@@ -284,60 +370,15 @@ pub fn write_rig_reporting(
     for (i, (name, vt)) in r.valves.iter().enumerate() {
         progress(i, r.valves.len(), name);
         let Some(valve) = Valve::from_name(name) else { continue };
-        let setup0 = estimate_setup(r, name)
-            .ok_or_else(|| IdentifyError::Fit(format!("{name}: cannot estimate the valve-timing bench set-up")))?;
-        let st = vt.stats();
-        let p = r.rig.rig.valve(valve);
-        // The bench model samples its signal as the recording sampled this valve's edges.
-        let period = median(&vt.edges.iter().map(|e| e.sampling.0).collect::<Vec<_>>());
-        let phase = median(&vt.edges.iter().map(|e| e.sampling.1).collect::<Vec<_>>());
-        let mut last_err = String::new();
-        let mut done = None;
-        // A known volume is used as is; an estimated one is an upper bound.
-        let tries = if r.bench.volume.is_some() { 1 } else { 10 };
-        for k in 0..tries {
-            let setup = TimingBenchSetup { volume: setup0.volume * 0.5f64.powi(k), ..setup0 };
-            let bm = match BenchModel::new(&r.rig.rig, valve, setup, tau) {
-                Ok(b) => b.with_sampling(period, phase),
-                Err(x) => {
-                    last_err = x;
-                    continue;
-                }
-            };
-            let mut found = Vec::new();
-            let mut ok = true;
-            for (energise, (sd, sr)) in [(true, (st[0], st[1])), (false, (st[2], st[3]))] {
-                let (Some(sd), Some(sr)) = (sd, sr) else { continue };
-                let omega0 = if energise { p.omega_on } else { p.omega_off };
-                match bm.fit(energise, sd.mean, sr.mean, omega0) {
-                    Ok(m) if (m.t10 - sd.mean).abs() <= 1e-4 && (m.motion - sr.mean).abs() <= 1e-4 => {
-                        found.push((energise, m, sr.mean))
-                    }
-                    Ok(m) => {
-                        last_err = format!(
-                            "the bench model matches the measured times only to {:+.3} / {:+.3} ms",
-                            (m.t10 - sd.mean) * 1e3,
-                            (m.motion - sr.mean) * 1e3
-                        );
-                        ok = false;
-                    }
-                    Err(x) => {
-                        last_err = x;
-                        ok = false;
-                    }
-                }
-                if !ok {
-                    break;
-                }
-            }
-            if ok {
-                done = Some((setup, found));
-                break;
-            }
+        if estimate_setup(r, name).is_none() {
+            return Err(IdentifyError::Fit(format!("{name}: cannot estimate the valve-timing bench set-up")));
         }
-        let Some((setup, found)) = done else {
-            skipped.push(format!("{name}: {last_err}"));
-            continue;
+        let (setup, found) = match match_valve(r, valve, vt, tau) {
+            Ok(x) => x,
+            Err(x) => {
+                skipped.push(format!("{name}: {x}"));
+                continue;
+            }
         };
         eprintln!(
             "{name}: bench model with q = {:.2} L/min, V = {:.1} cm³, bypass {:.1} bar, transmitter {:.2} ms",
