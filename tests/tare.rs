@@ -213,7 +213,7 @@ fn flow_coefficient_tare_removes_port_and_flow_meter_offsets() {
     let exp = dir().join("flow-coefficient-3.toml");
     std::fs::write(&exp, text.replace(valves, "valves = [\"V_PA\", \"V_RB\", \"1V2\"]")).unwrap();
     let added = [("p_v1", 0.6e5), ("p_v2", -0.4e5), ("q_m", 0.2 / 60_000.0)];
-    let (clean_path, clean, dirty_path, dirty) = clean_and_offset(&exp, "flow", &["p_v1", "p_v2", "q_m"], &added);
+    let (_, clean, dirty_path, dirty) = clean_and_offset(&exp, "flow", &["p_v1", "p_v2", "q_m"], &added);
     let t = truth();
     let j0 = identify::flow::identify(&clean).unwrap().to_json();
     let j1 = identify::flow::identify(&dirty).unwrap().to_json();

@@ -262,6 +262,9 @@ pub fn estimate_setup(r: &Report, name: &str) -> Option<TimingBenchSetup> {
     })
 }
 
+/// One edge direction matched: `(energise, matched, measured motion time)`.
+type MatchedEdge = (bool, Matched, f64);
+
 /// The bench model of `valve` matched to its measured (sampled) times: the set-up
 /// used and, per edge direction with both times measured, `(energise, matched,
 /// measured motion time)`. A known volume is used as is; an estimated one is an upper
@@ -271,7 +274,7 @@ fn match_valve(
     valve: Valve,
     vt: &ValveTiming,
     tau: f64,
-) -> std::result::Result<(TimingBenchSetup, Vec<(bool, Matched, f64)>), String> {
+) -> std::result::Result<(TimingBenchSetup, Vec<MatchedEdge>), String> {
     let name = valve.name();
     let setup0 = estimate_setup(r, name).ok_or("cannot estimate the valve-timing bench set-up")?;
     let st = vt.stats();
