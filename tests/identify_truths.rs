@@ -11,16 +11,14 @@
 
 use config::experiment::{ExperimentKind, ValveTimingExperiment};
 use daq::backend::sim::SimBackend;
-use end_to_end::{daq, ufsc, workspace_root as root};
+use end_to_end::{ufsc, workspace_root as root};
 use identify::input::Dataset;
 use identify::Report as _;
 use model::circuits::timing_bench::TimingBench;
 use model::rig::{PumpLeakage, Rig, Valve};
 use model::solver::SolverOptions;
 use serde_json::Value;
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex, OnceLock};
 
 /// One truth: its virtual-rig file.
 struct Truth {
@@ -44,36 +42,14 @@ impl Truth {
 
 /// `daq run` of `experiment` on the truth's virtual rig with `seed`, into `dir`.
 fn record_into(truth: &Truth, experiment: &str, seed: u64, dir: &Path) -> PathBuf {
-    let stem = Path::new(experiment).file_stem().unwrap().to_string_lossy();
-    let out = dir.join(format!("{}-{stem}-{seed}.mcap", truth.name));
-    let _ = std::fs::remove_file(&out); // a recording is never overwritten
-    let o = daq()
-        .current_dir(root())
-        .args(["run", "--rig", "rigs/ufsc-deha.toml", "--virtual-rig", truth.virtual_rig, "--experiment", experiment])
-        .arg("--out")
-        .arg(&out)
-        .args(["--speed", "max", "--seed", &seed.to_string()])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "daq run {experiment} ({}): {}", truth.name, String::from_utf8_lossy(&o.stderr));
-    out
+    end_to_end::record_virtual(truth.virtual_rig, truth.name, experiment, seed, dir)
 }
 
 /// The recording of `experiment` on the truth with `seed`, made once per test run and
 /// shared by the tests that need it (in cargo's temporary directory for this test).
 fn recording(truth: &Truth, experiment: &str, seed: u64) -> PathBuf {
-    type Made = HashMap<(&'static str, String, u64), Arc<OnceLock<PathBuf>>>;
-    static MADE: OnceLock<Mutex<Made>> = OnceLock::new();
-    let slot = {
-        let mut made = MADE.get_or_init(Default::default).lock().unwrap();
-        Arc::clone(made.entry((truth.name, experiment.to_string(), seed)).or_default())
-    };
-    slot.get_or_init(|| {
-        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("identify_truths");
-        std::fs::create_dir_all(&dir).unwrap();
-        record_into(truth, experiment, seed, &dir)
-    })
-    .clone()
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("identify_truths");
+    end_to_end::shared_recording(truth.virtual_rig, truth.name, experiment, seed, &dir)
 }
 
 /// The tool's JSON report on `path` (the documented rig gives areas and geometry).

@@ -7,12 +7,11 @@
 //! separate; and `validate --thresholds` still tells the rig identified there from the
 //! documented rig with its friction doubled.
 
-use end_to_end::{command, daq, run_json, run_ok, ufsc, workspace_root as root};
+use end_to_end::{command, run_json, run_ok, ufsc, workspace_root as root};
 use model::rig::{PumpLeakage, Rig, Valve};
 use serde_json::Value;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex, OnceLock};
 
 const TRUTH: &str = "rigs/virtual/mismatch-deha.toml";
 
@@ -22,30 +21,8 @@ fn truth() -> config::virtual_rig::VirtualRig {
 
 /// The recording of `experiment` on truth C with `seed`, made once per test run.
 fn recording(experiment: &str, seed: u64) -> PathBuf {
-    type Made = HashMap<(String, u64), Arc<OnceLock<PathBuf>>>;
-    static MADE: OnceLock<Mutex<Made>> = OnceLock::new();
-    let slot = {
-        let mut made = MADE.get_or_init(Default::default).lock().unwrap();
-        Arc::clone(made.entry((experiment.to_string(), seed)).or_default())
-    };
-    slot.get_or_init(|| {
-        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("mismatch_truth");
-        std::fs::create_dir_all(&dir).unwrap();
-        let stem = Path::new(experiment).file_stem().unwrap().to_string_lossy().to_string();
-        let out = dir.join(format!("{stem}-{seed}.mcap"));
-        let _ = std::fs::remove_file(&out);
-        run_ok(
-            daq()
-                .current_dir(root())
-                .args(["run", "--rig", "rigs/ufsc-deha.toml", "--virtual-rig", TRUTH, "--experiment", experiment])
-                .arg("--out")
-                .arg(&out)
-                .args(["--speed", "max", "--seed", &seed.to_string()]),
-            &format!("daq run {experiment} on truth C"),
-        );
-        out
-    })
-    .clone()
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("mismatch_truth");
+    end_to_end::shared_recording(TRUTH, "mismatch", experiment, seed, &dir)
 }
 
 /// `identify KIND REC --rig RIG --json [extra]`.

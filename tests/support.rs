@@ -61,6 +61,44 @@ pub fn run_json(c: &mut Command, what: &str) -> serde_json::Value {
         .unwrap_or_else(|e| panic!("{what}: stdout is not one JSON object ({e}): {out}\n{err}"))
 }
 
+/// `daq run --rig rigs/ufsc-deha.toml --virtual-rig VIRTUAL --experiment EXPERIMENT
+/// --speed max --seed SEED` into `DIR/NAME-STEM-SEED.mcap` (STEM: the experiment file's
+/// stem), as the lab records on a virtual rig: the daemon gets the documented rig, the
+/// truth only through the virtual rig it simulates. A recording is never overwritten,
+/// so an old one is removed first.
+pub fn record_virtual(virtual_rig: &str, name: &str, experiment: &str, seed: u64, dir: &Path) -> PathBuf {
+    let stem = Path::new(experiment).file_stem().expect("an experiment file").to_string_lossy().into_owned();
+    let out = dir.join(format!("{name}-{stem}-{seed}.mcap"));
+    let _ = std::fs::remove_file(&out);
+    run_ok(
+        daq()
+            .args(["run", "--rig", "rigs/ufsc-deha.toml", "--virtual-rig", virtual_rig, "--experiment", experiment])
+            .arg("--out")
+            .arg(&out)
+            .args(["--speed", "max", "--seed", &seed.to_string()]),
+        &format!("daq run {experiment} on {virtual_rig} (seed {seed})"),
+    );
+    out
+}
+
+/// [`record_virtual`] made once per test process and shared by every test that asks for
+/// the same (virtual rig, experiment, seed); concurrent askers wait for the one recording.
+pub fn shared_recording(virtual_rig: &str, name: &str, experiment: &str, seed: u64, dir: &Path) -> PathBuf {
+    use std::collections::HashMap;
+    use std::sync::{Arc, Mutex, OnceLock};
+    type Made = HashMap<(String, String, u64), Arc<OnceLock<PathBuf>>>;
+    static MADE: OnceLock<Mutex<Made>> = OnceLock::new();
+    let slot = {
+        let mut made = MADE.get_or_init(Default::default).lock().expect("the recordings' registry");
+        Arc::clone(made.entry((virtual_rig.to_string(), experiment.to_string(), seed)).or_default())
+    };
+    slot.get_or_init(|| {
+        std::fs::create_dir_all(dir).expect("the recordings' directory");
+        record_virtual(virtual_rig, name, experiment, seed, dir)
+    })
+    .clone()
+}
+
 /// Polls `f` every 20 ms for up to 60 s (a loaded 2-core machine is slow, never
 /// this slow); panics naming `what` when it never holds.
 pub fn wait_for(what: &str, mut f: impl FnMut() -> bool) {
