@@ -309,6 +309,52 @@ impl LmResult {
         Some(out)
     }
 
+    /// Cluster-robust ("sandwich") covariance of the free parameters, the clusters
+    /// being the residual index ranges `blocks` (contiguous stretches, each longer than
+    /// the residuals' correlation):
+    ///
+    /// ```text
+    /// cov = G/(G−1) · (JᵀJ)⁻¹ · Σ_b (J_bᵀ r_b)(J_bᵀ r_b)ᵀ · (JᵀJ)⁻¹
+    /// ```
+    ///
+    /// with G the number of blocks. It makes no assumption on the residuals inside a
+    /// block (correlated noise, or a model error that changes sign along the record):
+    /// each block's pull on the parameters counts once, as measured. Zero rows/columns
+    /// for fixed parameters; `None` when JᵀJ is singular or there are fewer than two
+    /// blocks.
+    pub fn cluster_covariance(&self, blocks: &[std::ops::Range<usize>]) -> Option<DMatrix<f64>> {
+        let idx: Vec<usize> = (0..self.free.len()).filter(|&k| self.free[k]).collect();
+        let p = self.free.len();
+        let mut out = DMatrix::zeros(p, p);
+        if idx.is_empty() {
+            return Some(out);
+        }
+        if blocks.len() < 2 {
+            return None;
+        }
+        let js = self.jacobian.select_columns(&idx);
+        let bread = (js.transpose() * &js).try_inverse()?;
+        let q = idx.len();
+        let mut meat = DMatrix::<f64>::zeros(q, q);
+        for b in blocks {
+            let mut g = DVector::<f64>::zeros(q);
+            for i in b.clone() {
+                for a in 0..q {
+                    g[a] += js[(i, a)] * self.residuals[i];
+                }
+            }
+            meat += &g * g.transpose();
+        }
+        let g = blocks.len() as f64;
+        let cov = &bread * meat * &bread * (g / (g - 1.0));
+        for (a, &i) in idx.iter().enumerate() {
+            for (b, &j) in idx.iter().enumerate() {
+                out[(i, j)] = cov[(a, b)];
+            }
+        }
+        Some(out)
+    }
+
     /// Variance inflation factor of every free parameter's Jacobian column: 1/(1 − R²)
     /// of its regression on the other free columns (1 = independent, ∞ = a linear
     /// combination of them, or a zero column). 1 for fixed parameters.
@@ -431,4 +477,44 @@ pub fn levenberg_marquardt(
     }
     // Final Jacobian at the optimum (possibly after an unimproved last pass).
     Ok(LmResult { theta: th, residuals: r, jacobian: j, free: pr.free.to_vec(), iterations: it })
+}
+
+#[cfg(test)]
+mod cluster_tests {
+    use super::*;
+
+    /// The straight line y = a + b·x by least squares, with the sandwich covariance of
+    /// single-point clusters: White's HC0 estimator, whose slope variance has the closed
+    /// form Σ(x−x̄)²e² / (Σ(x−x̄)²)², times the G/(G−1) correction.
+    #[test]
+    fn the_cluster_covariance_of_single_points_is_whites_estimator_of_a_line() {
+        let n = 30;
+        let x: Vec<f64> = (0..n).map(|i| i as f64 * 0.5).collect();
+        // Heteroscedastic, deterministic "noise".
+        let y: Vec<f64> = x
+            .iter()
+            .enumerate()
+            .map(|(i, &x)| 1.0 + 2.0 * x + (((i * 7) % 5) as f64 - 2.0) * (0.1 + 0.05 * x))
+            .collect();
+        let res =
+            |th: &[f64]| -> Option<Vec<f64>> { Some(x.iter().zip(&y).map(|(x, y)| y - th[0] - th[1] * x).collect()) };
+        let pr = LmProblem { lower: &[-1e3, -1e3], upper: &[1e3, 1e3], scale: &[1.0, 1.0], free: &[true, true] };
+        let r = levenberg_marquardt(&res, &[0.0, 0.0], &pr, 50).unwrap();
+        let xm = x.iter().sum::<f64>() / n as f64;
+        let sxx: f64 = x.iter().map(|v| (v - xm).powi(2)).sum();
+        let b = x.iter().zip(&y).map(|(x, y)| (x - xm) * y).sum::<f64>() / sxx;
+        let a = y.iter().sum::<f64>() / n as f64 - b * xm;
+        assert!((r.theta[1] - b).abs() < 1e-6 && (r.theta[0] - a).abs() < 1e-6, "{:?} against {a}, {b}", r.theta);
+        let e: Vec<f64> = x.iter().zip(&y).map(|(x, y)| y - a - b * x).collect();
+        let hc0 = x.iter().zip(&e).map(|(x, e)| (x - xm).powi(2) * e * e).sum::<f64>() / (sxx * sxx);
+        let want = hc0 * n as f64 / (n as f64 - 1.0);
+        let blocks: Vec<std::ops::Range<usize>> = (0..n).map(|i| i..i + 1).collect();
+        let cov = r.cluster_covariance(&blocks).unwrap();
+        assert!((cov[(1, 1)] - want).abs() < 1e-6 * want, "{} against {want}", cov[(1, 1)]);
+        // Two halves give a (positive) estimate; one block, whose score is zero at the
+        // optimum (the residuals are orthogonal to J), gives none.
+        let halves = r.cluster_covariance(&[0..n / 2, n / 2..n]).unwrap();
+        assert!(halves[(1, 1)] > 0.0);
+        assert!(r.cluster_covariance(std::slice::from_ref(&(0..n))).is_none());
+    }
 }

@@ -287,9 +287,62 @@ pub fn wls(x: &[Vec<f64>], y: &[f64], w: &[f64]) -> Option<Wls> {
     Some(Wls { beta: beta.iter().copied().collect(), cov: inv, residuals, chi2_red: chi2 / (n - p) as f64 })
 }
 
+/// Upper tail P(X > q) of the χ² distribution with one degree of freedom: erfc(√(q/2)).
+/// erfc by Abramowitz & Stegun 7.1.26 (absolute error below 1.5·10⁻⁷).
+pub fn chi2_1_tail(q: f64) -> f64 {
+    if q <= 0.0 {
+        return 1.0;
+    }
+    let x = (0.5 * q).sqrt();
+    let t = 1.0 / (1.0 + 0.3275911 * x);
+    let poly = t * (0.254829592 + t * (-0.284496736 + t * (1.421413741 + t * (-1.453152027 + t * 1.061405429))));
+    (poly * (-x * x).exp()).clamp(0.0, 1.0)
+}
+
+/// Likelihood-ratio statistic of freeing one parameter in a least-squares fit with
+/// correlated residuals: (S₀ − S₁)/(s²·τ), with S₀ the residual sum of squares with the
+/// parameter held, S₁ with it free, s² = S₁/dof the residual variance and τ the
+/// residuals' integrated autocorrelation time ([`inflation`]). For white Gaussian
+/// residuals (τ = 1) it is the F statistic of one extra parameter, χ²₁ for large dof
+/// when the parameter has no effect; τ > 1 counts the residuals as N/τ independent
+/// ones, as the standard errors do.
+pub fn lr_statistic(s_held: f64, s_free: f64, dof: f64, tau: f64) -> f64 {
+    let s2 = s_free / dof.max(1.0);
+    if s2 <= 0.0 {
+        return f64::INFINITY;
+    }
+    ((s_held - s_free) / (s2 * tau.max(1.0))).max(0.0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn chi2_1_tail_matches_the_tabulated_quantiles() {
+        // Tabulated χ²₁ quantiles (e.g. NIST/SEMATECH handbook, table 1.3.6.7.4).
+        for (q, p) in [(0.0158, 0.90), (2.706, 0.10), (3.841, 0.05), (6.635, 0.01), (10.828, 0.001)] {
+            let got = chi2_1_tail(q);
+            assert!((got - p).abs() < 2e-3 * p.max(0.01) + 1e-4, "P(χ²₁ > {q}) = {got}, table {p}");
+        }
+        assert_eq!(chi2_1_tail(-1.0), 1.0);
+    }
+
+    #[test]
+    fn lr_statistic_of_white_residuals_is_the_f_statistic() {
+        // A mean of n points against a fixed value μ0: S0 − S1 = n·(ȳ − μ0)², s² = S1/(n−1).
+        let y: Vec<f64> = (0..20).map(|i| ((i * 13) % 7) as f64 * 0.1).collect();
+        let n = y.len() as f64;
+        let m = y.iter().sum::<f64>() / n;
+        let mu0 = 0.1;
+        let s1: f64 = y.iter().map(|v| (v - m).powi(2)).sum();
+        let s0: f64 = y.iter().map(|v| (v - mu0).powi(2)).sum();
+        let t = (m - mu0) / (s1 / (n - 1.0) / n).sqrt(); // Student's t
+        let lr = lr_statistic(s0, s1, n - 1.0, 1.0);
+        assert!((lr - t * t).abs() < 1e-9 * t * t, "{lr} against t² = {}", t * t);
+        // Correlated residuals count τ times less.
+        assert!((lr_statistic(s0, s1, n - 1.0, 4.0) - lr / 4.0).abs() < 1e-12);
+    }
 
     #[test]
     fn steady_range_excludes_an_exponential_transient_at_the_start() {
