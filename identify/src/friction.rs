@@ -13,8 +13,8 @@
 //! direction's fit are the rig's σ0 (or `--sigma0`) and the critical-damping rule
 //! σ1 = 2√(σ0·m) − σ2 (rig mass) unless given. The bristle parameters themselves are
 //! identified from the breakaway ramps by [`crate::friction_dynamic`] when asked
-//! (`--dynamic`, the report's `dynamic`; preliminary), and `--write-rig` then writes
-//! those where they were identified.
+//! (`--dynamic`, the report's `dynamic`: σ0 and F_S; σ1 only when the recording
+//! excites it), and `--write-rig` then writes those where they were identified.
 //!
 //! A window the daemon ran twice (the map's repeat window, phase data `"repeat": true`,
 //! at the same drive pressure as an earlier window) is kept out of the fit and compared
@@ -48,9 +48,9 @@ pub struct Options {
     /// σ1 to report (else the critical-damping rule).
     pub sigma1: Option<f64>,
     /// Also make the dynamic LuGre fit of the breakaway ramps (σ0, σ1;
-    /// [`crate::friction_dynamic`]). Off by default: it is preliminary (its standard
-    /// errors are understated, and σ1 can come out "identified" where the truth has no
-    /// measurable damping), and it takes tens of seconds.
+    /// [`crate::friction_dynamic`]). Off by default: it takes a few seconds, and on the
+    /// friction map's ramps it identifies σ0 (and F_S) but never σ1, which the ramps do
+    /// not excite (the report says so, with the numbers).
     pub dynamic: bool,
 }
 
@@ -260,8 +260,9 @@ pub fn breakaways(ds: &Dataset, warnings: &mut Vec<String>) -> Result<Vec<Breaka
             &[Channel::ChamberA, Channel::ChamberB, Channel::ChamberC, Channel::ChamberD].map(Channel::name),
         )?;
         let c = &w.cols;
-        let fh: Vec<f64> =
-            (0..w.t.len()).map(|i| direction.sign() * cyl.hydraulic_force([c[0][i], c[1][i], c[2][i], c[3][i]])).collect();
+        let fh: Vec<f64> = (0..w.t.len())
+            .map(|i| direction.sign() * cyl.hydraulic_force([c[0][i], c[1][i], c[2][i], c[3][i]]))
+            .collect();
         let f_measured = (fh.len() >= PEAK_AVERAGE).then(|| {
             fh.windows(PEAK_AVERAGE).map(|s| s.iter().sum::<f64>() / PEAK_AVERAGE as f64).fold(f64::MIN, f64::max)
         });
@@ -696,11 +697,7 @@ impl crate::Report for Report {
                 c.repeat.1,
                 c.repeat.0,
                 100.0 * c.change(),
-                if c.significant() {
-                    format!(": {DRIFT}")
-                } else {
-                    ", within the noise: no drift seen".to_string()
-                }
+                if c.significant() { format!(": {DRIFT}") } else { ", within the noise: no drift seen".to_string() }
             );
         }
         if let Some(d) = &self.dynamic {

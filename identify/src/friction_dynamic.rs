@@ -54,31 +54,106 @@
 //! eight times finer.
 //!
 //! **Parameters**: σ0, σ1, F_S per direction, by bounded Levenberg–Marquardt
-//! ([`crate::fit::levenberg_marquardt`]). F_C, v_s, σ2 and α are held at the steady-state
-//! fit: the steady windows determine them directly and much better than a few short
-//! transients, and they enter the segments only through the few milliseconds of
-//! sliding. F_S is re-estimated because the breakaway time on a 50 N/s ramp moves by
-//! 20 ms per newton of F_S: a 1 % error of the extrapolated steady-state F_S would
-//! otherwise leave large residuals right where the creep is largest, and bias σ0.
-//! The dynamic F_S is reported but not written to the rig (the steady-state fit's is).
+//! ([`crate::fit::levenberg_marquardt`]), each direction on its own ramps (the two
+//! directions share no parameter; they are fitted on two threads). F_C, v_s, σ2 and α
+//! are held at the steady-state fit: the steady windows determine them directly and
+//! much better than a few short transients, and they enter the segments only through
+//! the few milliseconds of sliding. F_S is re-estimated because the creep near the
+//! breakaway depends on it as much as on σ0 (the quasi-static law below). The dynamic
+//! F_S is reported but not written to the rig (the steady-state fit's is).
 //!
-//! **Uncertainties** from the Jacobian at the optimum: cov = (JᵀJ)⁻¹·χ²_red·τ, with τ
-//! the integrated autocorrelation time of the residuals ([`crate::stats::inflation`],
-//! averaged over the segments): neighbouring residuals of an output-error fit are
-//! correlated, and an uncorrected covariance would be far too optimistic.
+//! **One set per ramp.** A ramp of direction d is simulated with set d for both signs
+//! of the velocity. The bristle state z is one state; the simulated rod's velocity
+//! changes sign by a hair during pre-sliding (the residual force noise), and with the
+//! other direction's σ0 (the rig's, not being fitted) the bristle force σ0·z then jumps.
+//! Fitting each direction with the other set at the rig's σ0 = 5e6 on truth C
+//! (σ0 = 3e6) drove σ0 to 5e6 with a 30 µm RMS misfit.
 //!
-//! **Identifiability**: a parameter is *not identifiable* when it sits at a bound,
-//! when its Jacobian column is (nearly) a combination of the others (variance
-//! inflation factor above [`MAX_VIF`]), or when its relative standard error exceeds
-//! [`MAX_RSE`]. Parameters that are not identifiable are then held at the rig's value
-//! and the others refitted, so an undetermined σ1 cannot drag σ0.
+//! **Start values** from the quasi-static creep law, the slow limit of the equations
+//! above (v → 0, g = F_S, σ0·z = F_h − F_L):
+//!
+//! ```text
+//! x − x0 = −(F_S/σ0)·ln(1 − F/F_S)
+//! ```
+//!
+//! fitted to the ramps' (F, x) samples by a grid over F_S above the largest force
+//! with x linear in 1/σ0 ([`creep_start`]). The segment ends [`BREAKAWAY_SPAN`] past
+//! rest, which on the virtual benches the creep reaches at 70–85 % of F_S, before the
+//! breakaway: the ramp's largest force is *not* F_S (started there, the fit broke the
+//! simulated rod away inside the segment and stalled at σ0 80 % off), and the
+//! steady-state F_S as the start (as before) left truth B seed 2 in a local minimum
+//! with σ0 10 % off.
+//!
+//! **Stage 1**: σ0 and F_S with σ1 = 0 (the null hypothesis: no measurable bristle
+//! damping). A parameter that is not identifiable (below) is held (σ0 at the rig's, F_S
+//! at the steady-state fit's) and the rest refitted.
+//!
+//! **Excitation of σ1.** σ1 shows only where the bristles move fast (dz/dt): a
+//! force step or the damped bristle oscillation ω = √(σ0/M). On a 50 N/s ramp dz/dt is
+//! ~10⁻⁵ m/s, σ1·ż a few hundredths of a newton. Before fitting σ1 the fit asks
+//! whether the recording could show it at all: at the stage-1 optimum it simulates
+//! σ1 = 2√(σ0·M) (critical damping, the most the bristles plausibly have) and σ1 = 0
+//! and computes
+//!
+//! ```text
+//! E = Σ (x(σ1 = crit) − x(σ1 = 0))² / (s²·τ)       (offsets profiled out)
+//! ```
+//!
+//! with s² the residual variance and τ the residuals' correlation time: the squared
+//! number of standard errors by which the data tell the two apart (the non-centrality
+//! of the test below). E < [`MIN_EXCITATION`] = 16 (a σ1 at critical damping would not
+//! be determined to ±50 % at two standard errors): σ1 is *not identifiable, not
+//! excited*, and the report gives the RMS and largest change of x it would make. On
+//! the friction map's breakaway ramps E is 2–12 on all three virtual truths (σ1 at
+//! critical damping moves x by 0.1–0.2 µm RMS, 1–6 µm at the very end of a ramp,
+//! against 5 µm noise): σ1 is not identifiable from this experiment on any bench,
+//! including truth C's 2000 N·s/m (which moves x by 0.01–0.03 σ_x RMS).
+//!
+//! **Stage 2** (only when excited): σ1 free in [0, 2·crit] with what stage 1 kept
+//! free, from 0.1·crit. σ1 is identified only if it is not at a bound, its relative
+//! standard error is below [`MAX_RSE`], and freeing it improves the fit
+//! significantly: the likelihood ratio Λ = (S₁ − S₂)/(s²·τ)
+//! ([`crate::stats::lr_statistic`], S the residual sums of squares of the two stages)
+//! is at least [`MIN_LR`] = 10.83 (the 99.9 % point of χ²₁). The relative standard
+//! error alone let model error make σ1 "identified" (truth B seed 1: 6.6e4 N·s/m for a
+//! truth of 0.1); with the search range capped at 2·crit such a value sits at the bound.
+//!
+//! **Uncertainties.** The residuals of an output-error fit are correlated (the
+//! position transmitter's 50 Hz and 20 Hz interference, the smoothed force noise
+//! propagated through the creep, model error near the breakaway), and the information
+//! on F_S and σ0 is concentrated at the end of each ramp, where the creep is fastest.
+//! (JᵀJ)⁻¹·χ²_red·τ, used before, gave σ0 ± 3–30 N/m against true errors of
+//! 1e4–3e4 N/m (60–2500 standard errors). Two estimates now, the larger reported:
+//!
+//! - the cluster-robust sandwich [`crate::fit::LmResult::cluster_covariance`] over
+//!   contiguous blocks of at least [`MIN_BLOCK`] samples and 20 correlation times,
+//!   which makes no assumption on the residuals within a block;
+//! - a delete-one-block jackknife over [`JACKKNIFE_BLOCKS`] blocks per ramp, each
+//!   deletion refitted from the optimum: it also sees the fit's nonlinearity (F_S
+//!   near the end of the ramp).
+//!
+//! On the six recordings of tests/dynamic_friction.rs (three truths, two seeds, two
+//! directions) the sandwich alone left σ0 errors up to 3.2 and F_S errors up to 4.5
+//! standard errors; with the larger of the two every σ0 is within 2 and every F_S of
+//! truths A and B within 3 (σ0 errors 0–0.6 %, standard errors 0.25–0.55 %). On
+//! truth C the negative ramp's F_S comes out 2.5–3 % below the cold value, beyond its
+//! standard error: that ramp runs 63 s into the run, when the friction has drifted
+//! (−6 %·(1 − e^(−63/150)) ≈ −2 %), so it is measured, not missed.
+//!
+//! **Identifiability** of σ0 and F_S: not identifiable when at a bound, when the
+//! Jacobian column is (nearly) a combination of the others (variance inflation factor
+//! above [`MAX_VIF`]), or when the sandwich's relative standard error exceeds
+//! [`MAX_RSE`]. Not identifiable values are held (σ0, σ1 at the rig's; they are not
+//! written by `--write-rig`).
 //!
 //! # JSON (`"dynamic"` of `identify friction --json`)
 //!
 //! ```text
 //! "dynamic": {
-//!   "positive": { "sigma0": {"value", "se", "identified", "reason"},
-//!                 "sigma1": {...}, "F_S": {...} },
+//!   "positive": { "sigma0": {"value", "se", "identified", "reason", "fitted"},
+//!                 "sigma1": {...}, "F_S": {...},
+//!                 "sigma1_test": {"critical", "excitation", "effect_rms",
+//!                                 "effect_max", "lr", "p"} },
 //!   "negative": { ... },
 //!   "x_rmse": m, "sigma_x": m, "chi2_red": -, "inflation": -,
 //!   "segments": [ {"kind": "breakaway", "direction", "t": [t0, t1],
@@ -87,12 +162,34 @@
 //! ```
 //!
 //! `value`/`se` SI (N/m, N·s/m, N); `reason` is null when identified; `se` is null for a
-//! parameter not identified (held: `value` is then the rig's).
+//! parameter not identified (held: `value` is then the rig's); `fitted` is what the fit
+//! reached before the verdict (null for σ1 when it was not excited, hence not fitted).
+//! `sigma1_test`: critical damping [N·s/m], E, the RMS and largest change of x [m] that
+//! σ1 = critical makes, and Λ with its χ²₁ tail probability (null when not fitted).
+//! The simulation of the report (plot, `x_rmse`) uses σ1 = 0 where σ1 is not identified.
+//!
+//! # Not done: an experiment that excites σ1
+//!
+//! σ1 needs fast bristle motion: a force step, or a stop. Every friction map already
+//! holds one transient of that kind per direction, the stop before each breakaway
+//! search (the force dropped from the return move to `breakaway_from`). On truth C
+//! (σ1 = 2000 N·s/m) the rod stops from 0.09 m/s within 2 ms while the measured F_h
+//! swings by ≈ 800 N (the oil decelerating it), springs back ≈ 100 µm in ≈ 7 ms and
+//! is at rest: no ringing is left to see. The spring-back is damped mostly by the oil
+//! flowing through the supply restrictions (F_h ≈ −60 N at 0.02 m/s: ≈ 3000–4000 N·s/m,
+//! twice truth C's σ1), which the fit sees only through pressure transmitters with a
+//! 1 ms response time sampled at 1 kHz, i.e. with errors of hundreds of newtons while
+//! F_h changes by 300 N per sample. Force steps below the breakaway added to the
+//! program would meet the same hydraulic damping and the same transmitter lag. So
+//! the experiment was not changed: σ1 needs a force measured much faster than the
+//! bristle period (a load cell in series with the rod, or faster transmitters and
+//! sampling) and a bench whose hydraulic damping does not swamp the bristles'. The
+//! σ1 test above then applies unchanged.
 
 use crate::fit::{levenberg_marquardt, LmProblem};
 use crate::friction::{Direction, DirectionFit};
 use crate::input::{label, Dataset};
-use crate::stats::{fit_line, inflation};
+use crate::stats::inflation;
 use model::components::rod::Rod;
 use model::rig::{Friction, LuGreSet};
 use model::Channel;
@@ -113,6 +210,20 @@ pub const RAMP_SMOOTHING: usize = 50;
 pub const MAX_RSE: f64 = 0.5;
 /// Largest variance inflation factor 1/(1 − R²) of a Jacobian column on the others.
 pub const MAX_VIF: f64 = 100.0;
+/// Shortest block [samples] of the cluster-robust covariance; a block is also at
+/// least 20 residual correlation times long ([`crate::stats::inflation`]).
+pub const MIN_BLOCK: usize = 100;
+/// Blocks per segment of the delete-one-block jackknife of the standard errors.
+pub const JACKKNIFE_BLOCKS: usize = 8;
+/// Smallest excitation E of σ1 (module doc) for it to be fitted at all. E is the
+/// squared number of standard errors by which the data tell σ1 = 2√(σ0·M) (critical
+/// damping) from σ1 = 0, so a σ1 at critical damping would be determined to
+/// ±1/√E of itself: E ≥ 16 asks for ±50 % at two standard errors. Below it even the
+/// most damped bristles the model allows could not be told from none.
+pub const MIN_EXCITATION: f64 = 16.0;
+/// Smallest likelihood-ratio statistic of freeing σ1 for it to be identified: the
+/// 99.9 % quantile of χ²₁ (a false "identified" one time in a thousand).
+pub const MIN_LR: f64 = 10.83;
 
 /// One breakaway ramp of the recording with its measured input and output; the rod
 /// starts at rest.
@@ -160,6 +271,23 @@ pub struct DirectionDynamic {
     pub f_s: Param,
 }
 
+/// The identifiability test of σ1 of one direction (module doc).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Sigma1Test {
+    /// Critical damping 2√(σ0·M) at the fitted σ0 [N·s/m].
+    pub critical: f64,
+    /// Σ(Δx)²/(s²·τ) of σ1 = critical against σ1 = 0 (offsets profiled out).
+    pub excitation: f64,
+    /// RMS of that Δx [m].
+    pub effect_rms: f64,
+    /// Largest |Δx| [m].
+    pub effect_max: f64,
+    /// Likelihood-ratio statistic of freeing σ1 (None when not excited: not fitted).
+    pub lr: Option<f64>,
+    /// Its χ²₁ tail probability.
+    pub p: Option<f64>,
+}
+
 /// Residual summary of one segment.
 #[derive(Debug, Clone)]
 pub struct SegmentFit {
@@ -178,6 +306,8 @@ pub struct DynamicFit {
     pub positive: DirectionDynamic,
     /// Negative direction.
     pub negative: DirectionDynamic,
+    /// The σ1 test of each direction (positive, negative).
+    pub sigma1_tests: [Sigma1Test; 2],
     /// RMS position residual over all segments [m].
     pub x_rmse: f64,
     /// Position noise used as weight [m].
@@ -373,169 +503,148 @@ fn set_mut(f: &mut Friction, d: usize) -> &mut LuGreSet {
     }
 }
 
-fn apply(base: &Friction, th: &[f64]) -> Friction {
-    let mut f = *base;
-    for d in 0..2 {
-        let s = set_mut(&mut f, d);
-        s.sigma0 = th[3 * d];
-        s.sigma1 = th[3 * d + 1];
-        s.f_s = th[3 * d + 2];
+/// The blocks (residual index ranges) of the cluster-robust covariance over segments
+/// of lengths `lens` laid end to end: every segment cut into contiguous blocks of
+/// `len` samples (the last one of a segment takes the remainder; a segment shorter
+/// than two blocks is one block).
+pub fn blocks(lens: &[usize], len: usize) -> Vec<std::ops::Range<usize>> {
+    let len = len.max(1);
+    let mut out = Vec::new();
+    let mut off = 0;
+    for &n in lens {
+        let k = (n / len).max(1);
+        for b in 0..k {
+            let end = if b + 1 == k { n } else { (b + 1) * len };
+            out.push(off + b * len..off + end);
+        }
+        off += n;
     }
-    f
+    out
 }
 
-/// Fits σ0, σ1, F_S per direction to the segments. `base` holds the steady-state
-/// parameters (and the rig's σ0, σ1 as the values held when not identifiable).
+/// σ0 and F_S of the quasi-static creep law x − x0 = −(F_S/σ0)·ln(1 − F/F_S) (the
+/// slow limit of the rod and LuGre equations: v → 0, g = F_S, σ0·z = F) fitted to the
+/// (F_h − F_L, x) samples of the ramps up to their largest force F_max: for each F_S of
+/// a geometric grid above F_max, x is linear in 1/σ0 and the offsets (one per ramp);
+/// the F_S with the least squares wins. `sgn` is the direction's sign. The start of
+/// the simulation fit; `None` without a usable ramp.
+pub fn creep_start(segs: &[&Segment], sgn: f64) -> Option<(f64, f64)> {
+    let f_max = segs.iter().flat_map(|s| s.f_h.iter().zip(&s.f_l).map(|(h, l)| sgn * (h - l))).fold(0.0, f64::max);
+    if f_max <= 0.0 {
+        return None;
+    }
+    let mut best: Option<(f64, f64, f64)> = None;
+    for k in 1..=80 {
+        let f_s = f_max * (1.0 + 1e-3 * 1.1f64.powi(k)); // 1.001 … ≈ 2·F_max
+        let (mut suu, mut sux, mut sxx) = (0.0, 0.0, 0.0);
+        for s in segs {
+            // u = −F_S·ln(1 − F/F_S) (sign of the direction), per-ramp means removed.
+            let u: Vec<f64> = s
+                .f_h
+                .iter()
+                .zip(&s.f_l)
+                .map(|(h, l)| {
+                    let f = (sgn * (h - l)).max(0.0);
+                    sgn * -f_s * (1.0 - f / f_s).ln()
+                })
+                .collect();
+            let n = u.len() as f64;
+            let (um, xm) = (u.iter().sum::<f64>() / n, s.x.iter().sum::<f64>() / n);
+            for (ui, xi) in u.iter().zip(&s.x) {
+                suu += (ui - um) * (ui - um);
+                sux += (ui - um) * (xi - xm);
+                sxx += (xi - xm) * (xi - xm);
+            }
+        }
+        if suu <= 0.0 || sux <= 0.0 {
+            continue;
+        }
+        let sse = sxx - sux * sux / suu;
+        let sigma0 = suu / sux;
+        if best.is_none_or(|(b, _, _)| sse < b) {
+            best = Some((sse, sigma0, f_s));
+        }
+    }
+    best.map(|(_, s0, fs)| (s0.clamp(1e4, 1e10), fs))
+}
+
+/// What one direction's fit gives back.
+struct DirResult {
+    params: DirectionDynamic,
+    theta: [f64; 3],
+    chi2_red: f64,
+    tau: f64,
+    sigma1_test: Sigma1Test,
+}
+
+/// Fits σ0, σ1, F_S per direction to the segments (module doc). `base` holds the
+/// steady-state parameters (F_S is the start and the value held when not identifiable;
+/// the rig's σ0, σ1 are the values kept when those are not).
 pub fn fit(segs: Vec<Segment>, mass: f64, base: &Friction) -> std::result::Result<DynamicFit, String> {
     if segs.is_empty() {
         return Err("no breakaway search in the recording".into());
     }
     // Position noise from the first differences of the ramps, pooled (as
     // stats::noise_from_differences): the rod is (nearly) at rest there, so the
-    // differences are noise alone.
+    // differences are noise alone. Only a scale for the residuals: the standard errors
+    // and tests use the residuals' own variance.
     let sigma_x = {
         let d: Vec<f64> = segs.iter().flat_map(|s| s.x.windows(2).map(|w| w[1] - w[0])).collect();
         (crate::stats::mad_sigma(&d) / std::f64::consts::SQRT_2).max(1e-9)
     };
-    let has = [Direction::Positive, Direction::Negative].map(|d| segs.iter().any(|s| s.direction == d));
-    // Initial σ0 from the creep of the breakaway ramps: x − x0 against F_h below half
-    // the static force is a line of slope 1/σ0.
-    let mut th0 = Vec::new();
-    let (mut lo, mut hi, mut scale) = (Vec::new(), Vec::new(), Vec::new());
-    for (d, set) in [base.positive, base.negative].iter().enumerate() {
-        let dir = if d == 0 { Direction::Positive } else { Direction::Negative };
-        let mut s0 = set.sigma0;
-        if let Some(s) = segs.iter().find(|s| s.direction == dir) {
-            let keep: Vec<usize> = (0..s.t.len()).filter(|&i| s.f_h[i].abs() < 0.5 * set.f_s).collect();
-            if keep.len() > 50 {
-                let f: Vec<f64> = keep.iter().map(|&i| s.f_h[i]).collect();
-                let xx: Vec<f64> = keep.iter().map(|&i| s.x[i]).collect();
-                let l = fit_line(&f, &xx, true);
-                if l.slope.is_finite() && l.slope * f[f.len() - 1].signum() > 0.0 {
-                    s0 = (1.0 / l.slope.abs()).clamp(1e5, 1e9);
-                }
+    let dirs = [Direction::Positive, Direction::Negative];
+    let results: Vec<std::result::Result<Option<DirResult>, String>> = std::thread::scope(|sc| {
+        let handles: Vec<_> = dirs
+            .iter()
+            .enumerate()
+            .map(|(d, &dir)| {
+                let mine: Vec<&Segment> = segs.iter().filter(|s| s.direction == dir).collect();
+                sc.spawn(move || {
+                    if mine.is_empty() {
+                        Ok(None)
+                    } else {
+                        fit_direction(&mine, mass, base, d, sigma_x).map(Some)
+                    }
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err("the fit panicked".into()))).collect()
+    });
+    let mut fr = *base;
+    let mut out: Vec<(DirectionDynamic, Sigma1Test)> = Vec::new();
+    let (mut chi2_sum, mut tau_sum, mut n_dirs) = (0.0, 0.0, 0.0f64);
+    for (d, r) in results.into_iter().enumerate() {
+        let set0 = [base.positive, base.negative][d];
+        match r? {
+            Some(r) => {
+                let s = set_mut(&mut fr, d);
+                (s.sigma0, s.sigma1, s.f_s) = (r.theta[0], r.theta[1], r.theta[2]);
+                chi2_sum += r.chi2_red;
+                tau_sum += r.tau;
+                n_dirs += 1.0;
+                out.push((r.params, r.sigma1_test));
             }
-        }
-        let crit = 2.0 * (s0 * mass).sqrt();
-        th0.extend([s0, (0.1 * crit).max(set.sigma1), set.f_s]);
-        lo.extend([1e4, 0.0, 0.7 * set.f_s]);
-        hi.extend([1e10, 5.0 * crit, 1.3 * set.f_s]);
-        scale.extend([s0, crit, set.f_s]);
-    }
-    let mut free = vec![true; 6];
-    for d in 0..2 {
-        if !has[d] {
-            for k in 0..3 {
-                free[3 * d + k] = false;
-            }
-            th0[3 * d] = [base.positive, base.negative][d].sigma0;
-            th0[3 * d + 1] = [base.positive, base.negative][d].sigma1;
-        }
-    }
-    let n_total: usize = segs.iter().map(|s| s.t.len()).sum();
-    let residuals = |th: &[f64]| -> Option<Vec<f64>> {
-        let fr = apply(base, th);
-        let mut r = Vec::with_capacity(n_total);
-        for s in &segs {
-            let sim = simulate(s, mass, &fr)?;
-            r.extend(residuals_of(s, &sim).into_iter().map(|v| v / sigma_x));
-        }
-        Some(r)
-    };
-    let mut reasons: Vec<Option<String>> = vec![None; 6];
-    for d in 0..2 {
-        if !has[d] {
-            for k in 0..3 {
-                reasons[3 * d + k] = Some("no breakaway search in this direction".into());
+            None => {
+                let held = |v: f64| Param {
+                    value: v,
+                    se: None,
+                    identified: false,
+                    reason: Some("no breakaway search in this direction".into()),
+                    fitted: v,
+                };
+                out.push((
+                    DirectionDynamic { sigma0: held(set0.sigma0), sigma1: held(set0.sigma1), f_s: held(set0.f_s) },
+                    Sigma1Test::default(),
+                ));
             }
         }
     }
-    let mut theta = th0.clone();
-    let mut result = None;
-    let mut first: Option<Vec<f64>> = None;
-    for _round in 0..7 {
-        let pr = LmProblem { lower: &lo, upper: &hi, scale: &scale, free: &free };
-        let r = levenberg_marquardt(&residuals, &theta, &pr, 40)?;
-        theta = r.theta.clone();
-        first.get_or_insert_with(|| theta.clone());
-        // Verdicts.
-        let mut changed = false;
-        let nseg = segs.len();
-        let dof = (r.residuals.len() as f64 - r.free_count() as f64 - nseg as f64).max(1.0);
-        let chi2_red = r.residuals.iter().map(|v| v * v).sum::<f64>() / dof;
-        let mut tau_sum = 0.0;
-        let mut off = 0;
-        for s in &segs {
-            let k = s.t.len();
-            tau_sum += inflation(&r.residuals[off..off + k]) * k as f64;
-            off += k;
-        }
-        let tau = tau_sum / off.max(1) as f64;
-        let cov = r.covariance().map(|c| c * (chi2_red * tau));
-        let vif = r.vif();
-        let mut worst: Option<(f64, usize, String)> = None;
-        for k in 0..6 {
-            if !free[k] {
-                continue;
-            }
-            let at_bound = theta[k] <= lo[k] + 1e-6 * scale[k] || theta[k] >= hi[k] - 1e-6 * scale[k];
-            let se = cov.as_ref().map(|c| c[(k, k)].max(0.0).sqrt());
-            let reason = if at_bound {
-                Some(format!("at its bound ({:.3e}) of the search range [{:.3e}, {:.3e}]", theta[k], lo[k], hi[k]))
-            } else if vif[k] > MAX_VIF {
-                Some(format!(
-                    "its effect on x is nearly a combination of the other parameters' (variance inflation {:.0} > {MAX_VIF})",
-                    vif[k]
-                ))
-            } else if let Some(se) = se.filter(|se| *se > MAX_RSE * theta[k].abs() || !se.is_finite()) {
-                Some(format!(
-                    "relative standard error {:.0} % (> {:.0} %): the transients barely depend on it",
-                    100.0 * se / theta[k].abs(),
-                    100.0 * MAX_RSE
-                ))
-            } else if se.is_none() {
-                Some("singular Fisher information (no effect on x)".into())
-            } else {
-                None
-            };
-            if let Some(reason) = reason {
-                // Badness: a parameter at a bound first, then the largest relative
-                // standard error (of two parameters that explain the same, the one
-                // the data determine worse is the one to hold).
-                let rse = se.map_or(f64::INFINITY, |se| se / theta[k].abs().max(1e-300));
-                let bad = if at_bound { f64::INFINITY } else { rse };
-                if worst.as_ref().is_none_or(|(b, _, _)| bad > *b) {
-                    worst = Some((bad, k, reason));
-                }
-            }
-        }
-        if let Some((_, k, reason)) = worst {
-            reasons[k] = Some(reason);
-            free[k] = false;
-            changed = true;
-        }
-        result = Some((r, cov, chi2_red, tau));
-        if !changed {
-            break;
-        }
-        // Hold what is not identifiable at the rig's value and refit the rest.
-        for k in 0..6 {
-            if !free[k] && reasons[k].is_some() {
-                let set = [base.positive, base.negative][k / 3];
-                theta[k] = [set.sigma0, set.sigma1, set.f_s][k % 3];
-            }
-        }
-        if !free.iter().any(|&f| f) {
-            break;
-        }
-    }
-    let (_, cov, chi2_red, tau) = result.ok_or("no fit")?;
-    // When the last round held parameters, simulate with the held values.
-    let fr = apply(base, &theta);
     let mut seg_fits = Vec::new();
     let (mut ss, mut nn) = (0.0, 0usize);
     for s in segs {
-        let sim = simulate(&s, mass, &fr).ok_or("the simulation diverged at the fitted parameters")?;
+        let set = if s.direction == Direction::Positive { fr.positive } else { fr.negative };
+        let one = Friction { positive: set, negative: set };
+        let sim = simulate(&s, mass, &one).ok_or("the simulation diverged at the fitted parameters")?;
         let res = residuals_of(&s, &sim);
         let off = s.x.iter().zip(&sim).map(|(m, v)| m - v).sum::<f64>() / sim.len() as f64;
         let rms = (res.iter().map(|v| v * v).sum::<f64>() / res.len() as f64).sqrt();
@@ -543,26 +652,256 @@ pub fn fit(segs: Vec<Segment>, mass: f64, base: &Friction) -> std::result::Resul
         nn += res.len();
         seg_fits.push(SegmentFit { x_sim: sim.iter().map(|v| v + off).collect(), rmse: rms, segment: s });
     }
+    let (neg, pos) = (out.pop().ok_or("no result")?, out.pop().ok_or("no result")?);
+    Ok(DynamicFit {
+        positive: pos.0,
+        negative: neg.0,
+        sigma1_tests: [pos.1, neg.1],
+        x_rmse: (ss / nn.max(1) as f64).sqrt(),
+        sigma_x,
+        chi2_red: chi2_sum / n_dirs.max(1.0),
+        inflation: tau_sum / n_dirs.max(1.0),
+        segments: seg_fits,
+        friction: fr,
+    })
+}
+
+/// The fit of one direction's segments: θ = [σ0, σ1, F_S] of set `d` (module doc:
+/// stage 1 with σ1 = 0, the excitation of σ1, stage 2 with σ1 free when excited).
+fn fit_direction(
+    segs: &[&Segment],
+    mass: f64,
+    base: &Friction,
+    d: usize,
+    sigma_x: f64,
+) -> std::result::Result<DirResult, String> {
+    let set = [base.positive, base.negative][d];
+    let first = segs[0];
+    let sgn = if first.direction == Direction::Positive { 1.0 } else { -1.0 };
+    // Start values from the quasi-static creep law (module doc), fitted to the force
+    // and position of the ramps: no simulation needed.
+    let (s0, f_s0) = creep_start(segs, sgn).unwrap_or((set.sigma0, set.f_s));
+    let lo = [1e4, 0.0, 0.7 * f_s0];
+    let mut hi = [1e10, 0.0, 1.3 * f_s0];
+    let lens: Vec<usize> = segs.iter().map(|s| s.t.len()).collect();
+    let n_total: usize = lens.iter().sum();
+    let sims = |th: &[f64]| -> Option<Vec<Vec<f64>>> {
+        let mut s = set;
+        (s.sigma0, s.sigma1, s.f_s) = (th[0], th[1], th[2]);
+        let fr = Friction { positive: s, negative: s };
+        segs.iter().map(|g| simulate(g, mass, &fr)).collect()
+    };
+    let residuals = |th: &[f64]| -> Option<Vec<f64>> {
+        let mut r = Vec::with_capacity(n_total);
+        for (g, sim) in segs.iter().zip(sims(th)?) {
+            r.extend(residuals_of(g, &sim).into_iter().map(|v| v / sigma_x));
+        }
+        Some(r)
+    };
+    // One fit with the free mask `free` from `theta`, the held parameters' verdicts
+    // given; returns the fit, its sandwich covariance, χ²_red, τ.
+    struct Stage {
+        r: crate::fit::LmResult,
+        cov: Option<nalgebra::DMatrix<f64>>,
+        sse: f64,
+        dof: f64,
+        tau: f64,
+    }
+    let run = |theta: &[f64], free: &[bool], hi: &[f64], scale: &[f64]| -> std::result::Result<Stage, String> {
+        let pr = LmProblem { lower: &lo, upper: hi, scale, free };
+        let r = levenberg_marquardt(&residuals, theta, &pr, 40)?;
+        let sse = r.residuals.iter().map(|v| v * v).sum::<f64>();
+        let dof = (r.residuals.len() as f64 - r.free_count() as f64 - segs.len() as f64).max(1.0);
+        let mut tau_sum = 0.0;
+        let mut off = 0;
+        for &k in &lens {
+            tau_sum += inflation(&r.residuals[off..off + k]) * k as f64;
+            off += k;
+        }
+        let tau = tau_sum / off.max(1) as f64;
+        let cov = r.cluster_covariance(&blocks(&lens, MIN_BLOCK.max((20.0 * tau).ceil() as usize)));
+        Ok(Stage { cov, sse, dof, tau, r })
+    };
+    let crit = 2.0 * (s0 * mass).sqrt();
+    let scale = [s0, crit, f_s0];
+    let se_of = |st: &Stage, k: usize| st.cov.as_ref().map(|c| c[(k, k)].max(0.0).sqrt());
+    // Verdict on a free parameter of a stage: None when identified.
+    let verdict = |st: &Stage, k: usize, hi: &[f64]| -> Option<(f64, String)> {
+        let th = st.r.theta[k];
+        let at_bound = th <= lo[k] + 1e-6 * scale[k] || th >= hi[k] - 1e-6 * scale[k];
+        let vif = st.r.vif()[k];
+        let se = se_of(st, k);
+        if at_bound {
+            Some((f64::INFINITY, format!("at its bound ({th:.3e}) of the search range [{:.3e}, {:.3e}]", lo[k], hi[k])))
+        } else if vif > MAX_VIF {
+            Some((
+                f64::MAX,
+                format!("its effect on x is nearly a combination of the other parameters' (variance inflation {vif:.0} > {MAX_VIF})"),
+            ))
+        } else if let Some(se) = se.filter(|se| *se > MAX_RSE * th.abs() || !se.is_finite()) {
+            Some((
+                se / th.abs().max(1e-300),
+                format!(
+                    "relative standard error {:.0} % (> {:.0} %): the transients barely depend on it",
+                    100.0 * se / th.abs(),
+                    100.0 * MAX_RSE
+                ),
+            ))
+        } else if se.is_none() {
+            Some((f64::MAX, "singular Fisher information (no effect on x)".into()))
+        } else {
+            None
+        }
+    };
+    // Stage 1: σ0 and F_S with σ1 = 0, holding the worst non-identifiable one and
+    // refitting until the rest are identified.
+    let mut theta = vec![s0, 0.0, f_s0];
+    let mut free = vec![true, false, true];
+    let mut reasons: [Option<String>; 3] = [None, None, None];
+    let mut fitted = [s0, f64::NAN, f_s0];
+    let mut stage = run(&theta, &free, &hi, &scale)?;
+    for k in [0, 2] {
+        fitted[k] = stage.r.theta[k];
+    }
+    loop {
+        theta = stage.r.theta.clone();
+        let worst = [0, 2]
+            .into_iter()
+            .filter(|&k| free[k])
+            .filter_map(|k| verdict(&stage, k, &hi).map(|(b, r)| (b, k, r)))
+            .max_by(|a, b| a.0.total_cmp(&b.0));
+        let Some((_, k, reason)) = worst else { break };
+        reasons[k] = Some(reason);
+        free[k] = false;
+        theta[k] = [set.sigma0, 0.0, set.f_s][k];
+        if !free.iter().any(|&f| f) {
+            stage = run(&theta, &free, &hi, &scale)?;
+            break;
+        }
+        stage = run(&theta, &free, &hi, &scale)?;
+    }
+    // Excitation of σ1: how much σ1 at critical damping 2√(σ0·M) would move the
+    // simulated x, against the residual noise (the non-centrality of the test below).
+    let s0_fit = stage.r.theta[0];
+    let crit = 2.0 * (s0_fit * mass).sqrt();
+    let s2 = stage.sse / stage.dof * sigma_x * sigma_x;
+    let mut test = Sigma1Test { critical: crit, ..Default::default() };
+    let at = |s1: f64| {
+        let mut th = stage.r.theta.clone();
+        th[1] = s1;
+        sims(&th)
+    };
+    let (with, without) = (at(crit).ok_or("the simulation diverged")?, at(0.0).ok_or("the simulation diverged")?);
+    let mut ssd = 0.0;
+    let mut dmax = 0.0f64;
+    for (a, b) in with.iter().zip(&without) {
+        let dd: Vec<f64> = a.iter().zip(b).map(|(p, q)| p - q).collect();
+        let m = dd.iter().sum::<f64>() / dd.len().max(1) as f64; // offsets are profiled out
+        ssd += dd.iter().map(|v| (v - m).powi(2)).sum::<f64>();
+        dmax = dmax.max(dd.iter().map(|v| (v - m).abs()).fold(0.0, f64::max));
+    }
+    test.excitation = ssd / (s2 * stage.tau);
+    test.effect_rms = (ssd / n_total as f64).sqrt();
+    test.effect_max = dmax;
+    let noise = (s2).sqrt();
+    let mut final_stage = stage;
+    if test.excitation < MIN_EXCITATION {
+        reasons[1] = Some(format!(
+            "not excited: σ1 at critical damping ({crit:.3e} N·s/m) would move the simulated x by {:.2} µm RMS \
+             ({:.2} µm at most) against a residual noise of {:.2} µm; excitation {:.2} < {MIN_EXCITATION}",
+            test.effect_rms * 1e6,
+            dmax * 1e6,
+            noise * 1e6,
+            test.excitation
+        ));
+    } else {
+        // Stage 2: σ1 free in [0, 2·critical] with what stage 1 kept free.
+        hi[1] = 2.0 * crit;
+        let scale2 = [scale[0], crit, scale[2]];
+        let mut th2 = final_stage.r.theta.clone();
+        th2[1] = 0.1 * crit;
+        let mut free2 = free.clone();
+        free2[1] = true;
+        let st2 = run(&th2, &free2, &hi, &scale2)?;
+        fitted[1] = st2.r.theta[1];
+        let lr = crate::stats::lr_statistic(final_stage.sse, st2.sse, st2.dof, st2.tau);
+        test.lr = Some(lr);
+        test.p = Some(crate::stats::chi2_1_tail(lr));
+        let v = verdict(&st2, 1, &hi);
+        if let Some((_, r)) = v {
+            reasons[1] = Some(r);
+        } else if lr < MIN_LR {
+            reasons[1] = Some(format!(
+                "freeing it does not improve the fit significantly (likelihood ratio {lr:.2} < {MIN_LR}, p = {:.2e})",
+                crate::stats::chi2_1_tail(lr)
+            ));
+        } else {
+            final_stage = st2;
+        }
+    }
+    let th = final_stage.r.theta.clone();
+    // Standard errors: delete-one-block jackknife over JACKKNIFE_BLOCKS contiguous
+    // blocks per segment, each refit from the optimum without that block.
+    let jk = {
+        let jb: Vec<std::ops::Range<usize>> = {
+            let mut out = Vec::new();
+            let mut off = 0;
+            for &n in &lens {
+                let k = JACKKNIFE_BLOCKS.min(n / MIN_BLOCK).max(1);
+                out.extend((0..k).map(|b| off + b * n / k..off + (b + 1) * n / k));
+                off += n;
+            }
+            out
+        };
+        let hi_f = if reasons[1].is_none() { hi } else { [hi[0], 0.0, hi[2]] };
+        let scale_f = [scale[0], crit, scale[2]];
+        let pr = LmProblem { lower: &lo, upper: &hi_f, scale: &scale_f, free: &final_stage.r.free };
+        let mut thetas = Vec::new();
+        for b in &jb {
+            let without = |t: &[f64]| -> Option<Vec<f64>> {
+                let mut r = residuals(t)?;
+                r[b.clone()].iter_mut().for_each(|v| *v = 0.0);
+                Some(r)
+            };
+            if let Ok(r) = levenberg_marquardt(&without, &th, &pr, 15) {
+                thetas.push(r.theta);
+            }
+        }
+        let g = thetas.len() as f64;
+        (g >= 2.0).then(|| {
+            let mut cov = nalgebra::DMatrix::<f64>::zeros(3, 3);
+            for a in 0..3 {
+                for c in 0..3 {
+                    let (ma, mc) =
+                        (thetas.iter().map(|t| t[a]).sum::<f64>() / g, thetas.iter().map(|t| t[c]).sum::<f64>() / g);
+                    cov[(a, c)] = (g - 1.0) / g * thetas.iter().map(|t| (t[a] - ma) * (t[c] - mc)).sum::<f64>();
+                }
+            }
+            cov
+        })
+    };
+    let se_final = |k: usize| match (&jk, se_of(&final_stage, k)) {
+        (Some(c), Some(s)) => Some(c[(k, k)].max(0.0).sqrt().max(s)),
+        (Some(c), None) => Some(c[(k, k)].max(0.0).sqrt()),
+        (None, s) => s,
+    };
+    let kept = [set.sigma0, set.sigma1, set.f_s];
     let param = |k: usize| {
         let identified = reasons[k].is_none();
         Param {
-            value: theta[k],
-            se: if identified { cov.as_ref().map(|c| c[(k, k)].max(0.0).sqrt()) } else { None },
+            value: if identified { th[k] } else { kept[k] },
+            se: if identified { se_final(k) } else { None },
             identified,
             reason: reasons[k].clone(),
-            fitted: first.as_ref().map_or(theta[k], |f| f[k]),
+            fitted: fitted[k],
         }
     };
-    let dd = |d: usize| DirectionDynamic { sigma0: param(3 * d), sigma1: param(3 * d + 1), f_s: param(3 * d + 2) };
-    Ok(DynamicFit {
-        positive: dd(0),
-        negative: dd(1),
-        x_rmse: (ss / nn.max(1) as f64).sqrt(),
-        sigma_x,
-        chi2_red,
-        inflation: tau,
-        segments: seg_fits,
-        friction: fr,
+    Ok(DirResult {
+        params: DirectionDynamic { sigma0: param(0), sigma1: param(1), f_s: param(2) },
+        theta: [th[0], th[1], th[2]],
+        chi2_red: final_stage.sse / final_stage.dof,
+        tau: final_stage.tau,
+        sigma1_test: test,
     })
 }
 
@@ -597,19 +936,25 @@ impl DynamicFit {
 
     /// The `"dynamic"` JSON object (module doc).
     pub fn to_json(&self) -> Value {
-        let dir = |d: &DirectionDynamic| {
+        let dir = |d: &DirectionDynamic, t: &Sigma1Test| {
             let mut m = serde_json::Map::new();
             for (name, p) in d.params() {
+                let fitted = if p.fitted.is_finite() { Some(p.fitted) } else { None };
                 m.insert(
                     name.into(),
-                    json!({ "value": p.value, "se": p.se, "identified": p.identified, "reason": p.reason, "fitted": p.fitted }),
+                    json!({ "value": p.value, "se": p.se, "identified": p.identified, "reason": p.reason, "fitted": fitted }),
                 );
             }
+            m.insert(
+                "sigma1_test".into(),
+                json!({ "critical": t.critical, "excitation": t.excitation, "effect_rms": t.effect_rms,
+                        "effect_max": t.effect_max, "lr": t.lr, "p": t.p }),
+            );
             Value::Object(m)
         };
         json!({
-            "positive": dir(&self.positive),
-            "negative": dir(&self.negative),
+            "positive": dir(&self.positive, &self.sigma1_tests[0]),
+            "negative": dir(&self.negative, &self.sigma1_tests[1]),
             "x_rmse": self.x_rmse,
             "sigma_x": self.sigma_x,
             "chi2_red": self.chi2_red,
@@ -643,10 +988,13 @@ impl DynamicFit {
                 s += &match (&p.reason, p.se) {
                     (None, Some(se)) => format!("  {name} {pname:6} = {:.4e} ± {:.1e} {unit}\n", p.value, se),
                     (None, None) => format!("  {name} {pname:6} = {:.4e} {unit}\n", p.value),
-                    (Some(r), _) => format!(
+                    (Some(r), _) if p.fitted.is_finite() => format!(
                         "  {name} {pname:6}: not identifiable ({r}); fit reached {:.3e}, kept {:.4e} {unit}\n",
                         p.fitted, p.value
                     ),
+                    (Some(r), _) => {
+                        format!("  {name} {pname:6}: not identifiable ({r}); kept {:.4e} {unit}\n", p.value)
+                    }
                 };
             }
         }
@@ -729,7 +1077,15 @@ mod tests {
                 }
             })
             .collect();
-        Segment { direction: Direction::Positive, label: "test".into(), x: vec![0.0; n], f_l: vec![0.0; n], f_h, t, substeps: 1 }
+        Segment {
+            direction: Direction::Positive,
+            label: "test".into(),
+            x: vec![0.0; n],
+            f_l: vec![0.0; n],
+            f_h,
+            t,
+            substeps: 1,
+        }
     }
 
     #[test]
@@ -763,5 +1119,41 @@ mod tests {
         // At a tenth of F_S it is the linear spring within 6 %.
         let (f1, x1) = (s.f_h[46], x[46]);
         assert!((x1 - f1 / 5e6).abs() < 0.06 * f1 / 5e6, "x = {x1:.4e}, F/σ0 = {:.4e}", f1 / 5e6);
+    }
+    #[test]
+    fn creep_start_recovers_the_quasi_static_law() {
+        // x = x0 − (F_S/σ0)·ln(1 − F/F_S) on a ramp to 0.8·F_S, computed here
+        // independently, plus a ±3 µm deterministic ripple; both directions.
+        let (s0, fs) = (4e6, 700.0);
+        for sgn in [1.0, -1.0] {
+            let n = 4000;
+            let f_h: Vec<f64> = (0..n).map(|i| sgn * 0.8 * fs * i as f64 / n as f64).collect();
+            let x: Vec<f64> = f_h
+                .iter()
+                .enumerate()
+                .map(|(i, f)| {
+                    0.02 + sgn * (-(fs / s0) * (1.0 - f.abs() / fs).ln()) + 3e-6 * ((i % 7) as f64 - 3.0) / 3.0
+                })
+                .collect();
+            let dir = if sgn > 0.0 { Direction::Positive } else { Direction::Negative };
+            let seg = Segment {
+                direction: dir,
+                label: "t".into(),
+                t: (0..n).map(|i| i as f64 * 1e-3).collect(),
+                f_l: vec![0.0; n],
+                f_h,
+                x,
+                substeps: 1,
+            };
+            let (g0, gs) = creep_start(&[&seg], sgn).unwrap();
+            assert!((g0 - s0).abs() < 0.02 * s0, "σ0 {g0:.4e} against {s0:.4e}");
+            assert!((gs - fs).abs() < 0.03 * fs, "F_S {gs:.1} against {fs}");
+        }
+    }
+
+    #[test]
+    fn blocks_tile_the_segments() {
+        let b = blocks(&[250, 99, 420], 100);
+        assert_eq!(b, vec![0..100, 100..250, 250..349, 349..449, 449..549, 549..649, 649..769]);
     }
 }
