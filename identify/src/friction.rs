@@ -16,8 +16,8 @@
 //! direction's fit are the rig's σ0 (or `--sigma0`) and the critical-damping rule
 //! σ1 = 2√(σ0·m) − σ2 (rig mass) unless given. The bristle parameters themselves are
 //! identified from the breakaway ramps by [`crate::friction_dynamic`] when asked
-//! (`--dynamic`, the report's `dynamic`; preliminary), and `--write-rig` then writes
-//! those where they were identified.
+//! (`--dynamic`, the report's `dynamic`: σ0 and F_S; σ1 only when the recording
+//! excites it), and `--write-rig` then writes those where they were identified.
 //!
 //! A window the daemon ran twice (the map's repeat window, phase data `"repeat": true`,
 //! at the same drive pressure as an earlier window) is kept out of the fit and compared
@@ -51,9 +51,9 @@ pub struct Options {
     /// σ1 to report (else the critical-damping rule).
     pub sigma1: Option<f64>,
     /// Also make the dynamic LuGre fit of the breakaway ramps (σ0, σ1;
-    /// [`crate::friction_dynamic`]). Off by default: it is preliminary (its standard
-    /// errors are understated, and σ1 can come out "identified" where the truth has no
-    /// measurable damping), and it takes tens of seconds.
+    /// [`crate::friction_dynamic`]). Off by default: it takes a few seconds, and on the
+    /// friction map's ramps it identifies σ0 (and F_S) but never σ1, which the ramps do
+    /// not excite (the report says so, with the numbers).
     pub dynamic: bool,
 }
 
