@@ -18,7 +18,7 @@
 //! Rows where the rule does not hold yet are listed in [`KNOWN_MISSES`] (open in issue
 //! 17): the test fails on any other miss, and says so when a known miss holds.
 
-use end_to_end::{daq, run_ok, ufsc, workspace_root as root};
+use end_to_end::{record_virtual, ufsc, workspace_root as root};
 use identify::input::Dataset;
 use identify::Report as _;
 use model::rig::{PumpLeakage, Valve};
@@ -84,22 +84,6 @@ impl Row {
     }
 }
 
-fn record(truth: &str, virtual_rig: &str, experiment: &str, seed: u64, dir: &Path) -> PathBuf {
-    let stem = Path::new(experiment).file_stem().unwrap().to_string_lossy().to_string();
-    let out = dir.join(format!("{truth}-{stem}-{seed}.mcap"));
-    let _ = std::fs::remove_file(&out);
-    run_ok(
-        daq()
-            .current_dir(root())
-            .args(["run", "--rig", "rigs/ufsc-deha.toml", "--virtual-rig", virtual_rig, "--experiment", experiment])
-            .arg("--out")
-            .arg(&out)
-            .args(["--speed", "max", "--seed", &seed.to_string()]),
-        &format!("daq run {experiment} on truth {truth}"),
-    );
-    out
-}
-
 fn num(v: &Value, what: &str) -> f64 {
     v.as_f64().unwrap_or_else(|| panic!("{what}: not a number: {v}"))
 }
@@ -109,7 +93,7 @@ fn rows(truth: &'static str, virtual_rig: &str, seed: u64, dir: &Path) -> Vec<Ro
     let vr = config::virtual_rig::load(&root().join(virtual_rig)).unwrap();
     let t = &vr.truth.rig;
     let meter = vr.sensor("q_m").map_or(1.0, |s| s.gain);
-    let files: Vec<PathBuf> = EXPERIMENTS.iter().map(|e| record(truth, virtual_rig, e, seed, dir)).collect();
+    let files: Vec<PathBuf> = EXPERIMENTS.iter().map(|e| record_virtual(virtual_rig, truth, e, seed, dir)).collect();
     let open = |p: &Path| Dataset::open(p, Some(&ufsc())).unwrap();
     let mut out = Vec::new();
     let mut push = |param: &str, tool: f64, baseline: f64, tolerance: f64, unit| {
