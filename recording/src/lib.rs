@@ -95,6 +95,6 @@ pub use messages::{
 };
 pub use reader::{ReadOptions, Recording, TopicInfo, Truncation};
 pub use recover::{default_output as default_recover_output, recover, recover_leftovers, RecoverReport};
-pub use schema::{sensor_description, FieldKind, Topic, COST_FIELDS};
+pub use schema::{schema_document, sensor_description, FieldKind, Topic, COST_FIELDS};
 pub use table::{phases, Column, ColumnData, ColumnKind, Phase, Table, TextColumn};
-pub use writer::{active_path, part_path, RecordingWriter, WriteSummary, WriterOptions, ACTIVE_SUFFIX};
+pub use writer::{active_path, part_path, Observer, RecordingWriter, WriteSummary, WriterOptions, ACTIVE_SUFFIX};

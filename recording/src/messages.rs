@@ -377,6 +377,13 @@ pub struct Health {
     pub queue_depth: u64,
     /// What the ticks of this second cost (absent in recordings of older writers).
     pub cost: Option<TickCost>,
+    /// Viewers connected to the live stream (`daq run|serve --live`) at the end of this
+    /// second; `None` (field absent) when the live stream is off.
+    pub live_clients: Option<u64>,
+    /// Live-stream messages that did not reach a viewer since the run started (a slow
+    /// or stalled viewer loses messages, the loop and the recording never do); `None`
+    /// (field absent) when the live stream is off.
+    pub live_dropped: Option<u64>,
 }
 
 /// A valve output changed on a booster board (`/bench/valve_edges`): when it really

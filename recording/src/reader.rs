@@ -243,6 +243,7 @@ impl Recording {
             .map(|n| tb.require(n))
             .collect::<Result<_, _>>()?;
         let cost: Option<Vec<&[f64]>> = COST_FIELDS.iter().map(|n| tb.f64(n)).collect();
+        let live = |name: &str, i: usize| tb.f64(name).map(|c| c[i]).filter(|v| v.is_finite()).map(|v| v as u64);
         Ok((0..tb.len())
             .map(|i| Health {
                 t: tb.t()[i],
@@ -253,6 +254,8 @@ impl Recording {
                 dropped: c[4][i] as u64,
                 queue_depth: c[5][i] as u64,
                 cost: cost.as_ref().map(|cols| TickCost::from_values(&std::array::from_fn(|k| cols[k][i]))),
+                live_clients: live("live_clients", i),
+                live_dropped: live("live_dropped", i),
             })
             .collect())
     }

@@ -151,8 +151,8 @@ static SETPOINT_FIELDS: [FieldSpec; 8] = [
     f("valve_cmd", Binary, false),
 ];
 
-static HEALTH_FIELDS: [FieldSpec; 6 + COST_FIELDS.len()] = {
-    let mut all = [f("period_p50_us", Number, true); 6 + COST_FIELDS.len()];
+static HEALTH_FIELDS: [FieldSpec; 6 + COST_FIELDS.len() + 2] = {
+    let mut all = [f("period_p50_us", Number, true); 6 + COST_FIELDS.len() + 2];
     all[1] = f("period_p99_us", Number, true);
     all[2] = f("period_max_us", Number, true);
     all[3] = f("overruns", Integer, true);
@@ -163,6 +163,9 @@ static HEALTH_FIELDS: [FieldSpec; 6 + COST_FIELDS.len()] = {
         all[6 + i] = f(COST_FIELDS[i], Number, false);
         i += 1;
     }
+    // Added by the live stream (issue 16), last so the indices above stay.
+    all[6 + COST_FIELDS.len()] = f("live_clients", Integer, false);
+    all[6 + COST_FIELDS.len() + 1] = f("live_dropped", Integer, false);
     all
 };
 
@@ -255,7 +258,10 @@ fn int(desc: &str) -> Value {
 }
 
 /// The JSON Schema document of a topic; for sensors, one property per channel.
-pub(crate) fn schema_document(topic: Topic, channels: &[String]) -> String {
+/// The JSON Schema document of `topic` as the recording's channel carries it (for
+/// `/bench/sensors`, one property per channel of `channels`, in that order): what a
+/// recording's schema record holds, and what the live stream advertises.
+pub fn schema_document(topic: Topic, channels: &[String]) -> String {
     let mut props = Map::new();
     let mut required: Vec<&str> = Vec::new();
     if topic.has_seq() {
@@ -333,6 +339,14 @@ pub(crate) fn schema_document(topic: Topic, channels: &[String]) -> String {
             for name in COST_FIELDS {
                 props.insert(name.into(), num(&cost_description(name)));
             }
+            props.insert(
+                "live_clients".into(),
+                int("viewers connected to the live stream (absent when it is off)"),
+            );
+            props.insert(
+                "live_dropped".into(),
+                int("live-stream messages that did not reach a viewer since the run started (absent when it is off)"),
+            );
         }
         Topic::ValveEdges => {
             props.insert("valve".into(), json!({"type": "string", "enum": VALVES, "description": "the valve"}));

@@ -155,6 +155,8 @@ impl SyntheticRun {
                 overruns: i / 100_000,
                 dropped: 0,
                 queue_depth: i % 7,
+                live_clients: None,
+                live_dropped: None,
                 cost: Some(TickCost {
                     wake_late: Spread { p50_us: 12.0, p99_us: 80.5, max_us: 310.0 },
                     work: Spread { p50_us: 40.0, p99_us: 95.0, max_us: 150.0 + uniform(self.seed, i, 70) },

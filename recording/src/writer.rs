@@ -35,6 +35,15 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+/// Sees every message of a recording as the writer writes it, on the writer's thread
+/// (the live stream of `daq run --live` is one). It must not block: the writer's queue
+/// fills while it waits, and a full queue loses samples.
+pub trait Observer: Send {
+    /// `payload` (the JSON exactly as written) was written on `topic` with MCAP
+    /// `sequence` and `log_time` (Unix epoch, ns).
+    fn written(&mut self, topic: Topic, sequence: u32, log_time: u64, payload: &[u8]);
+}
+
 /// Suffix of a recording being written.
 pub const ACTIVE_SUFFIX: &str = ".active";
 
@@ -200,6 +209,19 @@ impl RecordingWriter {
         channels: &[String],
         options: WriterOptions,
     ) -> Result<RecordingWriter, RecordingError> {
+        Self::create_observed(path, metadata, attachments, channels, options, None)
+    }
+
+    /// [`create_with`](Self::create_with), with an [`Observer`] that sees every message
+    /// as it is written (the live stream of `daq run --live`).
+    pub fn create_observed(
+        path: impl AsRef<Path>,
+        metadata: &RunMetadata,
+        attachments: &[Attachment],
+        channels: &[String],
+        options: WriterOptions,
+        observer: Option<Box<dyn Observer>>,
+    ) -> Result<RecordingWriter, RecordingError> {
         let path = path.as_ref().to_path_buf();
         validate_channels(&path, channels)?;
         let Some(start_ns) = metadata.started_unix_ns() else {
@@ -265,6 +287,7 @@ impl RecordingWriter {
             files: Vec::new(),
             final_path: path.clone(),
             error: None,
+            observer,
         };
         if let Err(e) = state.open_part(None) {
             // Nothing of the run is in it yet: leave no `.active` file that would block
@@ -422,6 +445,7 @@ struct WriterState {
     files: Vec<PathBuf>,
     final_path: PathBuf,
     error: Option<RecordingError>,
+    observer: Option<Box<dyn Observer>>,
 }
 
 fn mcap_err(file: &Path) -> impl Fn(mcap::McapError) -> RecordingError + '_ {
@@ -676,6 +700,9 @@ impl WriterState {
         };
         sink.mcap.write_to_known_channel(&header, &self.buf).map_err(mcap_err(&sink.active))?;
         self.counts[topic.index()] += 1;
+        if let Some(o) = self.observer.as_mut() {
+            o.written(topic, header.sequence, log_time, &self.buf);
+        }
         Ok(())
     }
 
@@ -907,6 +934,12 @@ impl WriterState {
                     self.num(name, v);
                 }
             }
+        }
+        if let Some(n) = h.live_clients {
+            self.int("live_clients", n);
+        }
+        if let Some(n) = h.live_dropped {
+            self.int("live_dropped", n);
         }
         self.buf.push(b'}');
         let n = self.counts[Topic::Health.index()];
