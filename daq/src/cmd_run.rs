@@ -51,6 +51,10 @@ pub struct RunArgs {
     /// default: the rig's [safety] limits).
     #[arg(long)]
     pub pressure_limit: Option<String>,
+    /// Stream the run live to Foxglove/Lichtblick (Foxglove WebSocket, read-only) on
+    /// ADDR: HOST:PORT, or a port alone for loopback; `--live` alone is 127.0.0.1:8765.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = daq::live::DEFAULT_ADDR)]
+    pub live: Option<String>,
 }
 
 /// `--backend`.
@@ -88,7 +92,8 @@ impl RunArgs {
 
 /// Run `daq run`.
 pub fn run(args: RunArgs) -> Result<(), Failure> {
-    let prepared = session::prepare(&args.spec()?)?;
+    let live = args.live.as_deref().map(|a| start_live(a, "daq run")).transpose()?;
+    let prepared = session::prepare_live(&args.spec()?, live.as_ref())?;
     let control = Arc::new(RunControl::default());
     let signalled = signal_flag()?;
     let bar = progress_bar(prepared.title());
@@ -97,6 +102,12 @@ pub fn run(args: RunArgs) -> Result<(), Failure> {
         bar.set_position(p.ticks);
     });
     bar.finish_and_clear();
+    if let Some(l) = live {
+        // What the run wrote last (run_end) still reaches the viewers.
+        let stats = Arc::clone(l.stats());
+        l.shutdown(std::time::Duration::from_secs(2));
+        eprintln!("daq run: live view: {} message(s) did not reach a viewer", stats.dropped());
+    }
     let summary = result?;
     eprintln!("daq run: {summary}");
     if let Some(e) = &summary.recording_error {
@@ -106,6 +117,21 @@ pub fn run(args: RunArgs) -> Result<(), Failure> {
         Some(tr) if !tr.requested() => Err(Failure::failed(format!("tripped at t = {:.3} s: {}", tr.t, tr.detail))),
         _ => Ok(()),
     }
+}
+
+/// Starts the live view on `given` (`--live`), saying where on stderr (`who`: the
+/// command); a bad or busy address is bad input naming the flag and the address.
+pub fn start_live(given: &str, who: &str) -> Result<daq::live::LiveServer, Failure> {
+    let addr = daq::live::parse_addr(given).map_err(|e| Failure::input(e.to_string()))?;
+    let server = daq::live::LiveServer::start(addr).map_err(|e| Failure::input(e.to_string()))?;
+    let at = server.local_addr();
+    eprintln!("{who}: live view on ws://{at} (Foxglove WebSocket {}, read-only)", daq::live::SUBPROTOCOL);
+    if !at.ip().is_loopback() {
+        eprintln!(
+            "{who}: warning: the live view listens on {at}, beyond this machine: whoever reaches it can watch the bench (never command it)"
+        );
+    }
+    Ok(server)
 }
 
 /// The run's progress on stderr (drawn only when that is a terminal).

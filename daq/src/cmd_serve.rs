@@ -46,6 +46,11 @@ pub struct ServeArgs {
     /// (`*.mcap.active`), created if missing; default: the current directory.
     #[arg(long, default_value = ".")]
     pub runs: PathBuf,
+    /// Stream every run live to Foxglove/Lichtblick (Foxglove WebSocket, read-only) on
+    /// ADDR: HOST:PORT, or a port alone for loopback; `--live` alone is 127.0.0.1:8765.
+    /// Viewers stay connected across runs.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = daq::live::DEFAULT_ADDR)]
+    pub live: Option<String>,
 }
 
 /// Arguments of `daq start`.
@@ -82,9 +87,26 @@ pub struct ClientArgs {
     pub json: bool,
 }
 
+/// Arguments of `daq status`.
+#[derive(Args, Debug)]
+pub struct StatusArgs {
+    /// The daemon's control socket.
+    #[arg(long)]
+    pub socket: PathBuf,
+    /// Print the daemon's reply as JSON on stdout (the default).
+    #[arg(long)]
+    pub json: bool,
+    /// Print a one-line summary once per second (position, reference, chamber mode,
+    /// highest pressure, trips, dropped samples) until interrupted.
+    #[arg(long)]
+    pub follow: bool,
+}
+
 /// The daemon's state, shared between connections and the run thread.
 #[derive(Default)]
 struct State {
+    /// The live view (`--live`), serving every run.
+    live: Option<Arc<daq::live::LiveServer>>,
     /// The run in progress.
     active: Option<Active>,
     /// Summary of the last finished run.
@@ -135,6 +157,7 @@ pub fn serve(args: ServeArgs) -> Result<(), Failure> {
         std::fs::remove_file(&args.socket)
             .map_err(|e| Failure::input(format!("{}: stale socket, cannot remove it: {e}", args.socket.display())))?;
     }
+    let live = args.live.as_deref().map(|a| cmd_run::start_live(a, "daq serve")).transpose()?.map(Arc::new);
     let signalled = cmd_run::signal_flag()?;
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_io()
@@ -142,19 +165,24 @@ pub fn serve(args: ServeArgs) -> Result<(), Failure> {
         .build()
         .map_err(|e| Failure::failed(format!("cannot start the runtime: {e}")))?;
     let rig = absolute(&args.rig);
-    let result = rt.block_on(listen(&args.socket, rig, Arc::clone(&signalled)));
+    let result = rt.block_on(listen(&args.socket, rig, Arc::clone(&signalled), live));
     let _ = std::fs::remove_file(&args.socket);
     result
 }
 
-async fn listen(socket: &Path, rig: PathBuf, signalled: Arc<AtomicBool>) -> Result<(), Failure> {
+async fn listen(
+    socket: &Path,
+    rig: PathBuf,
+    signalled: Arc<AtomicBool>,
+    live: Option<Arc<daq::live::LiveServer>>,
+) -> Result<(), Failure> {
     let listener = tokio::net::UnixListener::bind(socket)
         .map_err(|e| Failure::input(format!("{}: cannot create the control socket: {e}", socket.display())))?;
     std::fs::set_permissions(socket, std::fs::Permissions::from_mode(0o660)).map_err(|e| {
         Failure::failed(format!("{}: cannot restrict the socket to owner and group: {e}", socket.display()))
     })?;
     eprintln!("daq serve: listening on {} (owner and group only), rig {}", socket.display(), rig.display());
-    let state = Arc::new(Mutex::new(State::default()));
+    let state = Arc::new(Mutex::new(State { live, ..State::default() }));
     let mut tick = tokio::time::interval(Duration::from_millis(50));
     loop {
         tokio::select! {
@@ -226,9 +254,30 @@ fn handle(req: &Value, state: &Arc<Mutex<State>>, rig: &Path, signalled: &Arc<At
                         "period_max_us": h.period_max_us,
                         "overruns": h.overruns,
                         "dropped": h.dropped,
+                        "live_clients": h.live_clients,
+                        "live_dropped": h.live_dropped,
                         "cost": h.cost.as_ref().map(daq::tick_cost::to_json),
                     });
                 }
+                if let Some(n) = a.control.now.read() {
+                    let channel = |i: usize| a.control.channels.get().and_then(|c| c.get(i)).cloned();
+                    v["now"] = json!({
+                        "t": n.t,
+                        "x": n.x,
+                        "x_ref": n.x_ref,
+                        "chamber_mode": n.chamber_mode.map(|m| m.name()),
+                        "p_max": n.p_max.map(|p| p.0),
+                        "p_max_channel": n.p_max.and_then(|p| channel(p.1)),
+                        "trips": n.trips,
+                    });
+                }
+            }
+            if let Some(l) = &s.live {
+                v["live"] = json!({
+                    "addr": l.local_addr().to_string(),
+                    "clients": l.stats().clients(),
+                    "dropped": l.stats().dropped(),
+                });
             }
             if let Some(l) = &s.last {
                 v["last"] = l.clone();
@@ -281,7 +330,7 @@ fn start(req: &Value, state: &Arc<Mutex<State>>, rig: &Path, signalled: &Arc<Ato
         )});
     }
     // Prepared under the lock, so two clients cannot both pass the check.
-    let prepared = match session::prepare(&spec) {
+    let prepared = match session::prepare_live(&spec, s.live.as_deref()) {
         Ok(p) => p,
         Err(e) => {
             let f = Failure::from(e);
@@ -371,7 +420,53 @@ pub fn start_client(args: StartArgs) -> Result<(), Failure> {
     report(request(&args.socket, &req)?, false)
 }
 
-/// Run `daq stop`, `daq abort` or `daq status` (`cmd`).
+/// Run `daq stop` or `daq abort` (`cmd`).
 pub fn client(cmd: &str, args: ClientArgs) -> Result<(), Failure> {
-    report(request(&args.socket, &json!({ "cmd": cmd }))?, args.json || cmd == "status")
+    report(request(&args.socket, &json!({ "cmd": cmd }))?, args.json)
+}
+
+/// Run `daq status`: the daemon's reply as JSON, or with `--follow` one line per second.
+pub fn status(args: StatusArgs) -> Result<(), Failure> {
+    if !args.follow {
+        return report(request(&args.socket, &json!({"cmd": "status"}))?, true);
+    }
+    loop {
+        let reply = request(&args.socket, &json!({"cmd": "status"}))?;
+        crate::stdout(&format!("{}\n", follow_line(&reply)));
+        std::thread::sleep(Duration::from_secs(1));
+    }
+}
+
+/// One line of `daq status --follow`: x, x_ref, chamber mode, the highest pressure,
+/// trips and dropped samples of the run in progress (or the daemon idle), then the
+/// live view's viewers and drops.
+pub fn follow_line(s: &Value) -> String {
+    let mm = |v: &Value| v.as_f64().map_or("-".to_string(), |x| format!("{:.1} mm", x * 1e3));
+    let mut line = if s["state"] == "running" {
+        let n = &s["now"];
+        let p = match (n["p_max"].as_f64(), n["p_max_channel"].as_str()) {
+            (Some(p), Some(c)) => format!("{:.1} bar ({c})", p / 1e5),
+            _ => "-".to_string(),
+        };
+        format!(
+            "t {:.1} s  x {}  x_ref {}  mode {}  p_max {}  trips {}  dropped {}",
+            n["t"].as_f64().unwrap_or(0.0),
+            mm(&n["x"]),
+            mm(&n["x_ref"]),
+            n["chamber_mode"].as_str().unwrap_or("-"),
+            p,
+            n["trips"].as_u64().unwrap_or(0),
+            s["health"]["dropped"].as_u64().unwrap_or(0),
+        )
+    } else {
+        format!("idle, {} run(s) done", s["runs"].as_u64().unwrap_or(0))
+    };
+    if let Some(l) = s.get("live") {
+        line.push_str(&format!(
+            "  live {} viewer(s), {} dropped",
+            l["clients"].as_u64().unwrap_or(0),
+            l["dropped"].as_u64().unwrap_or(0)
+        ));
+    }
+    line
 }

@@ -13,8 +13,11 @@
 //! - [`session`]: one run from a plain [`session::RunSpec`] (rig, experiment, backend,
 //!   recording) to a closed recording: what `daq run`, `daq serve` and the benchmark
 //!   start runs with.
+//! - [`live`]: the live view (`--live`): the recording's topics over the Foxglove
+//!   WebSocket protocol, read-only, never in the loop's way.
 
 pub mod backend;
+pub mod live;
 pub mod program;
 pub mod realtime;
 pub mod runner;

@@ -38,7 +38,7 @@ enum Command {
     /// Ask the daemon to abort the run in progress (recorded as an abort trip).
     Abort(cmd_serve::ClientArgs),
     /// The daemon's state and the run in progress (JSON on stdout).
-    Status(cmd_serve::ClientArgs),
+    Status(cmd_serve::StatusArgs),
     /// Simulate a reference experiment on the model of a rig; report step response,
     /// energy and solver work.
     Simulate(cmd_simulate::SimulateArgs),
@@ -101,7 +101,7 @@ fn main() -> ExitCode {
         Command::Start(args) => cmd_serve::start_client(args),
         Command::Stop(args) => cmd_serve::client("stop", args),
         Command::Abort(args) => cmd_serve::client("abort", args),
-        Command::Status(args) => cmd_serve::client("status", args),
+        Command::Status(args) => cmd_serve::status(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -114,11 +114,110 @@ pub struct RunControl {
     pub planned: AtomicU64,
     /// The last second's `/bench/health`, for `daq status`.
     pub health: LatestHealth,
+    /// The latest sample in brief (position, reference, chamber mode, highest
+    /// pressure, trips), every 10 ticks, for `daq status --follow`.
+    pub now: LatestSample,
+    /// The run's sensor channels (set when the loop starts; names the pressure
+    /// channel of [`Snapshot::p_max_channel`]).
+    pub channels: std::sync::OnceLock<Vec<String>>,
+    /// The live view's counters when the run streams (`--live`): the loop puts them
+    /// in `/bench/health` (`live_clients`, `live_dropped`).
+    pub live: std::sync::OnceLock<std::sync::Arc<crate::live::Stats>>,
 }
 
-/// Values of the last `/bench/health`: t, period p50/p99/max, overruns, dropped, then
-/// the [`recording::COST_FIELDS`].
-const HEALTH_VALUES: usize = 6 + rec::TickCost::VALUES;
+/// Values of [`LatestSample`]: t, x, x_ref, chamber mode, p_max, its channel, trips.
+const SAMPLE_VALUES: usize = 7;
+
+/// The latest sample in brief, as `daq status --follow` shows it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Snapshot {
+    /// Sample time [s].
+    pub t: f64,
+    /// Rod position [m], if the bench measures it.
+    pub x: Option<f64>,
+    /// Position reference [m] (closed loop or a position set point).
+    pub x_ref: Option<f64>,
+    /// The controller's chamber mode (closed loop).
+    pub chamber_mode: Option<rec::ChamberMode>,
+    /// The highest pressure of the sample [Pa] and its channel (index into
+    /// [`RunControl::channels`]).
+    pub p_max: Option<(f64, usize)>,
+    /// Trips so far.
+    pub trips: u64,
+}
+
+/// The latest [`Snapshot`], handed from the loop to a watcher without a lock (the same
+/// sequence lock as [`LatestHealth`]).
+#[derive(Debug)]
+pub struct LatestSample {
+    version: AtomicU64,
+    values: [AtomicU64; SAMPLE_VALUES],
+}
+
+impl Default for LatestSample {
+    fn default() -> LatestSample {
+        LatestSample { version: AtomicU64::new(0), values: std::array::from_fn(|_| AtomicU64::new(0)) }
+    }
+}
+
+impl LatestSample {
+    /// Publish `s` (the loop thread; wait-free).
+    pub fn publish(&self, s: &Snapshot) {
+        let v = self.version.load(Ordering::Relaxed);
+        self.version.store(v + 1, Ordering::Relaxed);
+        std::sync::atomic::fence(Ordering::Release);
+        let mode = s
+            .chamber_mode
+            .and_then(|m| rec::ChamberMode::ALL.iter().position(|&x| x == m))
+            .map_or(f64::NAN, |i| i as f64);
+        let x = [
+            s.t,
+            s.x.unwrap_or(f64::NAN),
+            s.x_ref.unwrap_or(f64::NAN),
+            mode,
+            s.p_max.map_or(f64::NAN, |p| p.0),
+            s.p_max.map_or(f64::NAN, |p| p.1 as f64),
+            s.trips as f64,
+        ];
+        for (slot, x) in self.values.iter().zip(x) {
+            slot.store(x.to_bits(), Ordering::Relaxed);
+        }
+        self.version.store(v + 2, Ordering::Release);
+    }
+
+    /// The latest published snapshot (`None` before the first).
+    pub fn read(&self) -> Option<Snapshot> {
+        loop {
+            let v0 = self.version.load(Ordering::Acquire);
+            if v0 == 0 {
+                return None;
+            }
+            if v0 % 2 == 1 {
+                std::hint::spin_loop();
+                continue;
+            }
+            let x: [f64; SAMPLE_VALUES] =
+                std::array::from_fn(|i| f64::from_bits(self.values[i].load(Ordering::Relaxed)));
+            std::sync::atomic::fence(Ordering::Acquire);
+            if self.version.load(Ordering::Relaxed) != v0 {
+                continue;
+            }
+            let finite = |v: f64| v.is_finite().then_some(v);
+            return Some(Snapshot {
+                t: x[0],
+                x: finite(x[1]),
+                x_ref: finite(x[2]),
+                chamber_mode: finite(x[3]).and_then(|i| rec::ChamberMode::ALL.get(i as usize).copied()),
+                p_max: finite(x[4]).zip(finite(x[5]).map(|i| i as usize)),
+                trips: x[6] as u64,
+            });
+        }
+    }
+}
+
+/// Values of the last `/bench/health`: t, period p50/p99/max, overruns, dropped, live
+/// clients and drops (NaN: no live view), then the [`recording::COST_FIELDS`].
+const HEALTH_VALUES: usize = 8 + rec::TickCost::VALUES;
 
 /// The last second's health, handed from the loop to a watcher without a lock: a
 /// sequence lock (the loop, the only writer, makes the version odd while it stores the
@@ -142,7 +241,17 @@ impl LatestHealth {
         let v = self.version.load(Ordering::Relaxed);
         self.version.store(v + 1, Ordering::Relaxed);
         std::sync::atomic::fence(Ordering::Release);
-        let head = [h.t, h.period_p50_us, h.period_p99_us, h.period_max_us, h.overruns as f64, h.dropped as f64];
+        let live = |v: Option<u64>| v.map_or(f64::NAN, |n| n as f64);
+        let head = [
+            h.t,
+            h.period_p50_us,
+            h.period_p99_us,
+            h.period_max_us,
+            h.overruns as f64,
+            h.dropped as f64,
+            live(h.live_clients),
+            live(h.live_dropped),
+        ];
         let all = head.into_iter().chain(h.cost.unwrap_or_default().values());
         for (slot, x) in self.values.iter().zip(all) {
             slot.store(x.to_bits(), Ordering::Relaxed);
@@ -175,7 +284,9 @@ impl LatestHealth {
                 overruns: x[4] as u64,
                 dropped: x[5] as u64,
                 queue_depth: 0,
-                cost: Some(rec::TickCost::from_values(&std::array::from_fn(|k| x[6 + k]))),
+                cost: Some(rec::TickCost::from_values(&std::array::from_fn(|k| x[8 + k]))),
+                live_clients: x[6].is_finite().then_some(x[6] as u64),
+                live_dropped: x[7].is_finite().then_some(x[7] as u64),
             });
         }
     }
@@ -394,6 +505,10 @@ pub fn run<B: Plant + ?Sized>(
     let mut out = Output { events: Vec::with_capacity(8), ..Default::default() };
     let mut meter = CostMeter::new(ticks_per_s as usize);
     let mut lp = Loop { writer, speed, trips: Vec::new(), mode: Mode::Run, end_at: max_ticks, period };
+    let _ = control.channels.set(caps.channels.clone());
+    // The live view's drops count from this run's start.
+    let live = control.live.get().map(|s| (std::sync::Arc::clone(s), s.dropped()));
+    let pressures: Vec<usize> = (0..n_ch).filter(|&i| ch.pressure_limits.get(i).is_some_and(Option::is_some)).collect();
 
     push(
         lp.writer,
@@ -545,6 +660,21 @@ pub fn run<B: Plant + ?Sized>(
         }
         samples = k + 1;
         control.ticks.store(samples, Ordering::Relaxed);
+        if k.is_multiple_of(10) {
+            let p_max = pressures
+                .iter()
+                .filter(|&&i| values[i].is_finite())
+                .map(|&i| (values[i], i))
+                .fold(None, |m: Option<(f64, usize)>, p| if m.is_none_or(|m| p.0 > m.0) { Some(p) } else { m });
+            control.now.publish(&Snapshot {
+                t,
+                x: ch.position.map(|i| values[i]).filter(|x| x.is_finite()),
+                x_ref: out.controller.map(|c| c.x_ref).or(out.setpoint.x_ref),
+                chamber_mode: out.controller.map(|c| c.chamber_mode),
+                p_max,
+                trips: lp.trips.len() as u64,
+            });
+        }
         close(&mut cost, Series::Record);
         let done = Instant::now();
         cost[Series::Work as usize] = nanos(done - tick);
@@ -569,6 +699,8 @@ pub fn run<B: Plant + ?Sized>(
                 dropped: lp.writer.dropped() + backend.edges_dropped(),
                 queue_depth: lp.writer.queue_depth() as u64,
                 cost: Some(meter.close_second()),
+                live_clients: live.as_ref().map(|(s, _)| s.clients()),
+                live_dropped: live.as_ref().map(|(s, base)| s.dropped().saturating_sub(*base)),
             };
             control.health.publish(&health);
             push(lp.writer, speed, health);
@@ -629,6 +761,8 @@ mod health_tests {
             dropped: 0,
             queue_depth: 0,
             cost: Some(cost),
+            live_clients: Some(2),
+            live_dropped: None,
         };
         h.publish(&m);
         assert_eq!(h.read(), Some(m));

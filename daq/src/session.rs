@@ -20,6 +20,7 @@
 use crate::backend::calibration::ScanCalibration;
 use crate::backend::sim::SimBackend;
 use crate::backend::{hardware, Backend as _, BackendError, Configuration, Plant};
+use crate::live::LiveServer;
 use crate::program::{self, Program};
 use crate::runner::{self, Channels, RunControl, RunOptions, RunReport, Safety, Speed};
 use config::experiment::{self, Experiment, ExperimentKind};
@@ -100,6 +101,7 @@ pub struct Prepared {
     writer: RecordingWriter,
     out: PathBuf,
     title: String,
+    live: Option<Arc<crate::live::Stats>>,
 }
 
 impl Prepared {
@@ -402,7 +404,9 @@ fn host() -> String {
         .unwrap_or_else(|| "unknown".into())
 }
 
-/// The recording of a run (`out`), with its metadata and attachments.
+/// The recording of a run (`out`), with its metadata and attachments, and the
+/// observer (the live view) that sees its messages as they are written.
+#[allow(clippy::too_many_arguments)]
 fn create_recording(
     out: &Path,
     exp: &Experiment,
@@ -411,6 +415,7 @@ fn create_recording(
     seed: Option<u64>,
     attachments: &[Attachment],
     channels: &[String],
+    observer: Option<Box<dyn rec::Observer>>,
 ) -> Result<RecordingWriter, SessionError> {
     let metadata = RunMetadata {
         operator: std::env::var("USER").unwrap_or_else(|_| "unknown".into()),
@@ -427,7 +432,7 @@ fn create_recording(
         rig: rf.rig.name.clone(),
         extra: Default::default(),
     };
-    RecordingWriter::create(out, &metadata, attachments, channels).map_err(|e| {
+    RecordingWriter::create_observed(out, &metadata, attachments, channels, Default::default(), observer).map_err(|e| {
         if e.is_storage_full() {
             SessionError::Failed(format!("{e}: the disk is full; make room or choose another --out"))
         } else {
@@ -445,6 +450,7 @@ fn assemble(
     exp: Experiment,
     mut program: Box<dyn Program>,
     bench: Bench,
+    live: Option<&LiveServer>,
 ) -> Result<Prepared, SessionError> {
     let Bench { plant, fitted_in, sensors, kind } = bench;
     let channels = plant.capabilities().channels.clone();
@@ -474,7 +480,9 @@ fn assemble(
         // The card's scan clock paces the loop: no software deadline on top of it.
         BenchKind::Hardware => (Speed::Max, rec::Backend::Hardware, None, "hardware backend".to_string()),
     };
-    let writer = create_recording(&spec.out, &exp, &rf, recorded_as, seed, &attachments, &channels)?;
+    let period = plant.capabilities().period;
+    let observer = live.map(|l| Box::new(l.feed(&channels, period)) as Box<dyn rec::Observer>);
+    let writer = create_recording(&spec.out, &exp, &rf, recorded_as, seed, &attachments, &channels, observer)?;
     let title = format!("{} ({}) on {} ({backend})", exp.name, exp.kind.name(), rf.rig.name);
     Ok(Prepared {
         backend: plant,
@@ -484,13 +492,19 @@ fn assemble(
         writer,
         out: spec.out.clone(),
         title,
+        live: live.map(|l| Arc::clone(l.stats())),
     })
 }
 
 /// Parses and checks everything a run needs, opens its backend and creates its
 /// recording: after this only the run itself can fail.
 pub fn prepare(spec: &RunSpec) -> Result<Prepared, SessionError> {
-    prepare_wrapped(spec, &mut |sim| Ok(Box::new(sim)))
+    prepare_live(spec, None)
+}
+
+/// [`prepare`], the run streamed by the live view `live` (`--live`) as it records.
+pub fn prepare_live(spec: &RunSpec, live: Option<&LiveServer>) -> Result<Prepared, SessionError> {
+    prepare_inner(spec, &mut |sim| Ok(Box::new(sim)), live)
 }
 
 /// What [`prepare_wrapped`] puts around the sim backend.
@@ -501,6 +515,19 @@ pub type SimWrapper<'a> = &'a mut dyn FnMut(SimBackend) -> std::io::Result<Box<d
 /// through the CAN booster protocol and an emulated board, with a fault injected) runs
 /// exactly as `daq run` runs the sim backend. Ignored for the hardware backend.
 pub fn prepare_wrapped(spec: &RunSpec, wrap: SimWrapper<'_>) -> Result<Prepared, SessionError> {
+    prepare_inner(spec, wrap, None)
+}
+
+/// [`prepare_wrapped`], streamed by `live` when given.
+pub fn prepare_wrapped_live(
+    spec: &RunSpec,
+    wrap: SimWrapper<'_>,
+    live: Option<&LiveServer>,
+) -> Result<Prepared, SessionError> {
+    prepare_inner(spec, wrap, live)
+}
+
+fn prepare_inner(spec: &RunSpec, wrap: SimWrapper<'_>, live: Option<&LiveServer>) -> Result<Prepared, SessionError> {
     let rf: RigFile = config::rigfile::load(&spec.rig).map_err(input)?;
     let exp = experiment::load(&spec.experiment).map_err(input)?;
     let program = build_program(&exp, &rf.rig, &spec.experiment)?;
@@ -510,7 +537,7 @@ pub fn prepare_wrapped(spec: &RunSpec, wrap: SimWrapper<'_>) -> Result<Prepared,
         }
         BackendChoice::Hardware => hardware_bench(spec, &rf, &exp, program.as_ref())?,
     };
-    assemble(spec, rf, exp, program, bench)
+    assemble(spec, rf, exp, program, bench, live)
 }
 
 /// Runs a prepared experiment: the loop on its own thread; here, every 50 ms,
@@ -523,7 +550,10 @@ pub fn execute(
     signalled: &AtomicBool,
     mut progress: impl FnMut(Progress),
 ) -> Result<Summary, SessionError> {
-    let Prepared { mut backend, mut program, channels, options, mut writer, out, title } = p;
+    let Prepared { mut backend, mut program, channels, options, mut writer, out, title, live } = p;
+    if let Some(stats) = live {
+        let _ = control.live.set(stats);
+    }
     let loop_control = Arc::clone(control);
     let realtime = options.speed == Speed::Realtime;
     // Closed when the loop thread ends (or unwinds): the watch below ends at once
