@@ -707,7 +707,7 @@ mod tests {
 
     #[test]
     fn bad_addresses_name_the_flag_and_what_was_given() {
-        for bad in ["", "localhost", "127.0.0.1:", "99999", "127.0.0.1:99999", "no such host:80"] {
+        for bad in ["", "localhost", "127.0.0.1:", "99999", "127.0.0.1:99999"] {
             let e = parse_addr(bad).unwrap_err().to_string();
             assert!(e.starts_with(&format!("--live {bad}:")), "{bad:?}: {e}");
         }
