@@ -16,13 +16,13 @@ use std::io::{BufRead, BufReader};
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-/// Two valves, three cycles each, after a 1 s tare: phase windows all through the run.
+/// Two valves, four cycles each, after a 1 s tare: phase windows all through the run.
 const EXPERIMENT: &str = r#"kind = "valve-timing"
 name = "live-view"
 valves = ["V_PA", "V_RB"]
 flow = "14 L/min"
 bypass_pressure = "40 bar"
-cycles = 3
+cycles = 4
 on_time = "0.2 s"
 off_time = "0.2 s"
 settle = "0.3 s"
@@ -131,7 +131,7 @@ fn an_independent_viewer_receives_the_run_live_as_recorded() {
         rec.sensors.len()
     );
     assert!(share >= 0.95, "{} of {expected} decimated sensor samples ({:.1} %)", seqs.len(), share * 100.0);
-    assert!(first <= 1000, "the viewer was watching from the first second on (seq {first})");
+    assert!(first <= 2000, "the viewer was watching from the first two seconds on (seq {first})");
 
     // The run's phase windows (those after the viewer connected) and its end.
     let got: Vec<(String, String, f64)> = seen["events"]

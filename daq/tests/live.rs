@@ -322,6 +322,7 @@ fn five_viewers_one_stalled_leave_the_loop_and_the_recording_as_they_were() {
         .and_then(|n| n.parse::<u64>().ok())
         .unwrap_or_else(|| panic!("daq run reports the live drops:\n{err_b}"));
     assert!(said >= dropped, "daq run says {said}, health {dropped}");
+    eprintln!("stalled viewer: {dropped} message(s) dropped by the last health message, {said} by the end");
 
     // The reading viewers got the decimated samples in order, and the run's end.
     for r in &received {
@@ -330,6 +331,7 @@ fn five_viewers_one_stalled_leave_the_loop_and_the_recording_as_they_were() {
         assert!(seqs.iter().all(|s| s % 10 == 0), "every 10th sample at 100 Hz");
         let span = (seqs.last().unwrap() - seqs[0]) / 10 + 1;
         assert!(seqs.len() as f64 >= 0.95 * span as f64, "{} of {span} decimated samples", seqs.len());
+        eprintln!("reading viewer: {} of {span} decimated sensor samples", seqs.len());
         assert!(r.by_sub[&1].iter().any(|e| e["kind"] == "run_end"), "run_end reached the viewer");
     }
 

@@ -123,9 +123,50 @@ impl Plant for CountingPlant {
     }
 }
 
+/// A viewer of the live view subscribed to every channel, full rate included, reading
+/// until the server closes.
+fn viewer(addr: std::net::SocketAddr) -> std::thread::JoinHandle<u64> {
+    use tungstenite::client::IntoClientRequest;
+    let stream = std::net::TcpStream::connect(addr).unwrap();
+    let mut req = format!("ws://{addr}/").into_client_request().unwrap();
+    req.headers_mut().insert("Sec-WebSocket-Protocol", "foxglove.websocket.v1".parse().unwrap());
+    let (mut ws, _) = tungstenite::client::client(req, stream).unwrap();
+    std::thread::spawn(move || {
+        let (mut messages, mut next) = (0u64, 0u64);
+        loop {
+            match ws.read() {
+                Ok(tungstenite::Message::Text(t)) => {
+                    let m: serde_json::Value = serde_json::from_str(t.as_str()).unwrap();
+                    if m["op"] == "advertise" {
+                        let subs: Vec<serde_json::Value> = m["channels"]
+                            .as_array()
+                            .unwrap()
+                            .iter()
+                            .map(|c| {
+                                next += 1;
+                                serde_json::json!({"id": next, "channelId": c["id"]})
+                            })
+                            .collect();
+                        let req = serde_json::json!({"op": "subscribe", "subscriptions": subs});
+                        let _ = ws.send(tungstenite::Message::text(req.to_string()));
+                    }
+                }
+                Ok(tungstenite::Message::Binary(_)) => messages += 1,
+                Ok(_) => {}
+                Err(_) => return messages,
+            }
+        }
+    })
+}
+
 /// A closed-loop position run with steps, a ramp and load changes (valves switching,
 /// the controller's every branch), 4 s at `--speed max`; returns what was counted.
 fn counted_run(allocate_in_tick: bool) -> Seen {
+    counted_run_live(allocate_in_tick, false)
+}
+
+/// [`counted_run`], streamed by the live view to a viewer when `live`.
+fn counted_run_live(allocate_in_tick: bool, live: bool) -> Seen {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let dir = tempfile::tempdir().unwrap();
     let experiment = dir.path().join("steps.toml");
@@ -150,12 +191,22 @@ fn counted_run(allocate_in_tick: bool) -> Seen {
     };
     let seen = Arc::new(Mutex::new(Seen { ticks_counted: 0, allocating: Vec::with_capacity(16) }));
     let s = Arc::clone(&seen);
-    let prepared = session::prepare_wrapped(&spec, &mut |sim| {
-        Ok(Box::new(CountingPlant { sim, last: 0, seen: Arc::clone(&s), allocate_in_tick }) as Box<dyn Plant + Send>)
-    })
+    let server = live.then(|| daq::live::LiveServer::start("127.0.0.1:0".parse().unwrap()).unwrap());
+    let watching = server.as_ref().map(|l| viewer(l.local_addr()));
+    let prepared = session::prepare_wrapped_live(
+        &spec,
+        &mut |sim| {
+            Ok(Box::new(CountingPlant { sim, last: 0, seen: Arc::clone(&s), allocate_in_tick }) as Box<dyn Plant + Send>)
+        },
+        server.as_ref(),
+    )
     .unwrap();
     let summary =
         session::execute(prepared, &Arc::new(RunControl::default()), &AtomicBool::new(false), |_| {}).unwrap();
+    if let (Some(l), Some(w)) = (server, watching) {
+        l.shutdown(std::time::Duration::from_secs(2));
+        assert!(w.join().unwrap() > 0, "the viewer received messages");
+    }
     assert!(summary.report.trips.is_empty(), "{:?}", summary.report.trips);
     assert_eq!(summary.report.samples, 4000);
     let seen = std::mem::take(&mut *seen.lock().unwrap());
@@ -166,6 +217,13 @@ fn counted_run(allocate_in_tick: bool) -> Seen {
 fn the_tick_allocates_nothing_after_the_first_second() {
     let seen = counted_run(false);
     assert_eq!(seen.ticks_counted, 4000 - FROM_TICK - 1, "every tick from the second second on was counted");
+    assert!(seen.allocating.is_empty(), "ticks that allocated (tick, allocations): {:?}", seen.allocating);
+}
+
+#[test]
+fn the_tick_allocates_nothing_with_the_live_view_streaming_to_a_viewer() {
+    let seen = counted_run_live(false, true);
+    assert_eq!(seen.ticks_counted, 4000 - FROM_TICK - 1);
     assert!(seen.allocating.is_empty(), "ticks that allocated (tick, allocations): {:?}", seen.allocating);
 }
 
