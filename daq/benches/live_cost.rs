@@ -137,20 +137,14 @@ fn run(seconds: f64, full: bool) -> Result<(), String> {
     let base = (base1 + base2) / 2.0;
     let extra = (live - base) / wall_live;
     println!("CPU without --live: {base1:.3} s / {base2:.3} s (wall {wall1:.2} s / {wall2:.2} s)");
-    println!(
-        "CPU with --live and one viewer: {live:.3} s (wall {wall_live:.2} s; + {after:.3} s to close the stream)"
-    );
+    println!("CPU with --live and one viewer: {live:.3} s (wall {wall_live:.2} s; + {after:.3} s to close the stream)");
     println!(
         "extra CPU: {:.2} % of one core; ratio with/without {:.3}; {} message(s) dropped",
         extra * 100.0,
         live / base,
         stats.dropped()
     );
-    println!(
-        "target ≤ {:.0} % of one core: {}",
-        TARGET * 100.0,
-        if extra <= TARGET { "met" } else { "NOT met" }
-    );
+    println!("target ≤ {:.0} % of one core: {}", TARGET * 100.0, if extra <= TARGET { "met" } else { "NOT met" });
     Ok(())
 }
 

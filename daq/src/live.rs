@@ -338,10 +338,7 @@ impl Hub {
             wanted,
             session: format!(
                 "{}",
-                std::time::SystemTime::now()
-                    .duration_since(std::time::UNIX_EPOCH)
-                    .map(|d| d.as_millis())
-                    .unwrap_or(0)
+                std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_millis()).unwrap_or(0)
             ),
         };
         // Every schema but the sensors' is fixed: advertised from the start.
@@ -434,7 +431,9 @@ impl Hub {
     fn handle(&mut self, client: u64, text: &str) {
         let reply = |hub: &Hub, level: u8, message: String| {
             if let Some(c) = hub.clients.get(&client) {
-                let _ = c.control.send(Control::Text(json!({"op": "status", "level": level, "message": message}).to_string()));
+                let _ = c
+                    .control
+                    .send(Control::Text(json!({"op": "status", "level": level, "message": message}).to_string()));
             }
         };
         let req: Value = match serde_json::from_str(text) {

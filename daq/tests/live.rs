@@ -298,7 +298,9 @@ fn five_viewers_one_stalled_leave_the_loop_and_the_recording_as_they_were() {
     // (a baseline of 0 overruns would otherwise fail on the first late wake-up).
     let ticks = RUN_SECONDS * 1000.0;
     let (p99_base, over_base) = (p99_a.max(p99_c), over_a.max(over_c));
-    eprintln!("p99: without {p99_a} / {p99_c} µs, with 5 viewers {p99_b} µs; overruns: {over_a} / {over_c}, with {over_b}");
+    eprintln!(
+        "p99: without {p99_a} / {p99_c} µs, with 5 viewers {p99_b} µs; overruns: {over_a} / {over_c}, with {over_b}"
+    );
     assert!(
         p99_b <= p99_base + (0.05 * p99_base).max(50.0),
         "p99 {p99_b} µs with viewers against {p99_base} µs without\n{err_b}"
@@ -392,7 +394,9 @@ fn a_port_alone_listens_on_loopback_and_a_bad_address_is_bad_input() {
     assert_eq!(v.info["capabilities"], json!([]), "no capability: read-only");
     // Whatever else a viewer asks is refused, and the run goes on.
     let mut v = v;
-    v.send(json!({"op": "advertise", "channels": [{"id": 1, "topic": "/valves", "encoding": "json", "schemaName": "x"}]}));
+    v.send(
+        json!({"op": "advertise", "channels": [{"id": 1, "topic": "/valves", "encoding": "json", "schemaName": "x"}]}),
+    );
     v.send(json!({"op": "setParameters", "parameters": [{"name": "V_PA", "value": 1}]}));
     let mut refusals = 0;
     while refusals < 2 {
@@ -531,8 +535,8 @@ fn the_layout_plots_only_fields_the_live_view_carries() {
     let path = common::workspace_root().join("docs/live-layout.json");
     let layout: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
     let reserved = [
-        "p_A", "p_B", "p_C", "p_D", "p_1", "p_2", "p_3", "p_S", "p_T", "p_L1", "p_L2", "x", "F_L", "q_m", "p_v1", "p_v2",
-        "n_p",
+        "p_A", "p_B", "p_C", "p_D", "p_1", "p_2", "p_3", "p_S", "p_T", "p_L1", "p_L2", "x", "F_L", "q_m", "p_v1",
+        "p_v2", "n_p",
     ];
     let fields = |topic: recording::Topic| -> Vec<String> {
         let doc: Value = serde_json::from_str(&recording::schema_document(topic, &[])).unwrap();

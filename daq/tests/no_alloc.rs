@@ -196,7 +196,8 @@ fn counted_run_live(allocate_in_tick: bool, live: bool) -> Seen {
     let prepared = session::prepare_wrapped_live(
         &spec,
         &mut |sim| {
-            Ok(Box::new(CountingPlant { sim, last: 0, seen: Arc::clone(&s), allocate_in_tick }) as Box<dyn Plant + Send>)
+            Ok(Box::new(CountingPlant { sim, last: 0, seen: Arc::clone(&s), allocate_in_tick })
+                as Box<dyn Plant + Send>)
         },
         server.as_ref(),
     )

@@ -158,14 +158,14 @@ static HEALTH_FIELDS: [FieldSpec; 6 + COST_FIELDS.len() + 2] = {
     all[3] = f("overruns", Integer, true);
     all[4] = f("dropped", Integer, true);
     all[5] = f("queue_depth", Integer, true);
+    // Added with the live view (issue 16); the tick costs stay last.
+    all[6] = f("live_clients", Integer, false);
+    all[7] = f("live_dropped", Integer, false);
     let mut i = 0;
     while i < COST_FIELDS.len() {
-        all[6 + i] = f(COST_FIELDS[i], Number, false);
+        all[8 + i] = f(COST_FIELDS[i], Number, false);
         i += 1;
     }
-    // Added by the live stream (issue 16), last so the indices above stay.
-    all[6 + COST_FIELDS.len()] = f("live_clients", Integer, false);
-    all[6 + COST_FIELDS.len() + 1] = f("live_dropped", Integer, false);
     all
 };
 
@@ -336,17 +336,14 @@ pub fn schema_document(topic: Topic, channels: &[String]) -> String {
             props.insert("dropped".into(), int("samples not logged since the run started (must be 0)"));
             props.insert("queue_depth".into(), int("messages waiting in the logger queue"));
             required.extend(["period_p50_us", "period_p99_us", "period_max_us", "overruns", "dropped", "queue_depth"]);
-            for name in COST_FIELDS {
-                props.insert(name.into(), num(&cost_description(name)));
-            }
-            props.insert(
-                "live_clients".into(),
-                int("viewers connected to the live stream (absent when it is off)"),
-            );
+            props.insert("live_clients".into(), int("viewers connected to the live stream (absent when it is off)"));
             props.insert(
                 "live_dropped".into(),
                 int("live-stream messages that did not reach a viewer since the run started (absent when it is off)"),
             );
+            for name in COST_FIELDS {
+                props.insert(name.into(), num(&cost_description(name)));
+            }
         }
         Topic::ValveEdges => {
             props.insert("valve".into(), json!({"type": "string", "enum": VALVES, "description": "the valve"}));

@@ -646,3 +646,47 @@ fn dataframes_and_export() {
     assert!(csv.lines().next().unwrap().starts_with("seq,t,V_PA,V_RA"));
     assert_eq!(csv.lines().count(), 3001);
 }
+
+#[test]
+fn an_observer_sees_every_message_exactly_as_written() {
+    type Seen = Vec<(String, u32, u64, Vec<u8>)>;
+    struct Tap(std::sync::Arc<std::sync::Mutex<Seen>>);
+    impl Observer for Tap {
+        fn written(&mut self, topic: Topic, sequence: u32, log_time: u64, payload: &[u8]) {
+            self.0.lock().unwrap().push((topic.name().to_string(), sequence, log_time, payload.to_vec()));
+        }
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("observed.mcap");
+    let run = synthetic::run(2.0, START, 5);
+    let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let tap = Box::new(Tap(std::sync::Arc::clone(&seen)));
+    let mut w = RecordingWriter::create_observed(
+        &path,
+        &run.metadata,
+        &run.attachments,
+        &run.channels,
+        WriterOptions::default(),
+        Some(tap),
+    )
+    .unwrap();
+    for m in run.messages() {
+        assert!(w.push_waiting(m));
+    }
+    assert!(w.push_waiting(Health { t: 2.0, live_clients: Some(3), live_dropped: Some(7), ..Default::default() }));
+    w.finish().unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let file: Seen = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            (m.channel.topic.clone(), m.sequence, m.log_time, m.data.into_owned())
+        })
+        .collect();
+    assert!(file.len() > 8000, "{} messages", file.len());
+    assert!(*seen.lock().unwrap() == file, "the observer saw the file's messages, in order, byte for byte");
+    let rec = Recording::open(&path).unwrap();
+    let h = rec.health_messages().unwrap();
+    assert_eq!((h.last().unwrap().live_clients, h.last().unwrap().live_dropped), (Some(3), Some(7)));
+    assert_eq!((h[0].live_clients, h[0].live_dropped), (None, None), "absent when the live view is off");
+}

@@ -927,6 +927,12 @@ impl WriterState {
         self.int("overruns", h.overruns);
         self.int("dropped", h.dropped + logger_dropped);
         self.int("queue_depth", h.queue_depth);
+        if let Some(n) = h.live_clients {
+            self.int("live_clients", n);
+        }
+        if let Some(n) = h.live_dropped {
+            self.int("live_dropped", n);
+        }
         if let Some(cost) = &h.cost {
             // A stage that could not be timed (non-finite) is left out, not faked.
             for (name, v) in COST_FIELDS.iter().zip(cost.values()) {
@@ -934,12 +940,6 @@ impl WriterState {
                     self.num(name, v);
                 }
             }
-        }
-        if let Some(n) = h.live_clients {
-            self.int("live_clients", n);
-        }
-        if let Some(n) = h.live_dropped {
-            self.int("live_dropped", n);
         }
         self.buf.push(b'}');
         let n = self.counts[Topic::Health.index()];
