@@ -52,7 +52,7 @@ enum Cmd {
         /// Bristle damping sigma1 [N*s/m] to report (default: critical damping 2*sqrt(sigma0*m) - sigma2).
         #[arg(long)]
         sigma1: Option<f64>,
-        /// Also fit sigma0 and sigma1 to the breakaway ramps (preliminary: its standard errors are understated; slow).
+        /// Also fit sigma0 and sigma1 (and F_S) to the breakaway ramps: a few seconds; sigma1 only where the ramps show it.
         #[arg(long)]
         dynamic: bool,
     },
