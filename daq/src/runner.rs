@@ -146,47 +146,36 @@ pub struct Snapshot {
     pub trips: u64,
 }
 
-/// The latest [`Snapshot`], handed from the loop to a watcher without a lock (the same
-/// sequence lock as [`LatestHealth`]).
+/// A sequence lock over `N` numbers: the loop, the only writer, makes the version odd
+/// while it stores the values and even when done; a reader retries while the version
+/// is odd or changed. So the writer never waits and a reader never sees a torn set.
 #[derive(Debug)]
-pub struct LatestSample {
+struct SeqLock<const N: usize> {
     version: AtomicU64,
-    values: [AtomicU64; SAMPLE_VALUES],
+    values: [AtomicU64; N],
 }
 
-impl Default for LatestSample {
-    fn default() -> LatestSample {
-        LatestSample { version: AtomicU64::new(0), values: std::array::from_fn(|_| AtomicU64::new(0)) }
+impl<const N: usize> Default for SeqLock<N> {
+    fn default() -> SeqLock<N> {
+        SeqLock { version: AtomicU64::new(0), values: std::array::from_fn(|_| AtomicU64::new(0)) }
     }
 }
 
-impl LatestSample {
-    /// Publish `s` (the loop thread; wait-free).
-    pub fn publish(&self, s: &Snapshot) {
+impl<const N: usize> SeqLock<N> {
+    /// Publish `x` (the single writer; wait-free). Extra items are ignored, missing
+    /// ones keep their previous value.
+    fn publish(&self, x: impl IntoIterator<Item = f64>) {
         let v = self.version.load(Ordering::Relaxed);
         self.version.store(v + 1, Ordering::Relaxed);
         std::sync::atomic::fence(Ordering::Release);
-        let mode = s
-            .chamber_mode
-            .and_then(|m| rec::ChamberMode::ALL.iter().position(|&x| x == m))
-            .map_or(f64::NAN, |i| i as f64);
-        let x = [
-            s.t,
-            s.x.unwrap_or(f64::NAN),
-            s.x_ref.unwrap_or(f64::NAN),
-            mode,
-            s.p_max.map_or(f64::NAN, |p| p.0),
-            s.p_max.map_or(f64::NAN, |p| p.1 as f64),
-            s.trips as f64,
-        ];
         for (slot, x) in self.values.iter().zip(x) {
             slot.store(x.to_bits(), Ordering::Relaxed);
         }
         self.version.store(v + 2, Ordering::Release);
     }
 
-    /// The latest published snapshot (`None` before the first).
-    pub fn read(&self) -> Option<Snapshot> {
+    /// The last published values (`None` before the first).
+    fn read(&self) -> Option<[f64; N]> {
         loop {
             let v0 = self.version.load(Ordering::Acquire);
             if v0 == 0 {
@@ -196,22 +185,50 @@ impl LatestSample {
                 std::hint::spin_loop();
                 continue;
             }
-            let x: [f64; SAMPLE_VALUES] =
-                std::array::from_fn(|i| f64::from_bits(self.values[i].load(Ordering::Relaxed)));
+            let x: [f64; N] = std::array::from_fn(|i| f64::from_bits(self.values[i].load(Ordering::Relaxed)));
             std::sync::atomic::fence(Ordering::Acquire);
-            if self.version.load(Ordering::Relaxed) != v0 {
-                continue;
+            if self.version.load(Ordering::Relaxed) == v0 {
+                return Some(x);
             }
-            let finite = |v: f64| v.is_finite().then_some(v);
-            return Some(Snapshot {
-                t: x[0],
-                x: finite(x[1]),
-                x_ref: finite(x[2]),
-                chamber_mode: finite(x[3]).and_then(|i| rec::ChamberMode::ALL.get(i as usize).copied()),
-                p_max: finite(x[4]).zip(finite(x[5]).map(|i| i as usize)),
-                trips: x[6] as u64,
-            });
         }
+    }
+}
+
+/// The latest [`Snapshot`], handed from the loop to a watcher without a lock
+/// ([`SeqLock`], as [`LatestHealth`]).
+#[derive(Debug, Default)]
+pub struct LatestSample(SeqLock<SAMPLE_VALUES>);
+
+impl LatestSample {
+    /// Publish `s` (the loop thread; wait-free).
+    pub fn publish(&self, s: &Snapshot) {
+        let mode = s
+            .chamber_mode
+            .and_then(|m| rec::ChamberMode::ALL.iter().position(|&x| x == m))
+            .map_or(f64::NAN, |i| i as f64);
+        self.0.publish([
+            s.t,
+            s.x.unwrap_or(f64::NAN),
+            s.x_ref.unwrap_or(f64::NAN),
+            mode,
+            s.p_max.map_or(f64::NAN, |p| p.0),
+            s.p_max.map_or(f64::NAN, |p| p.1 as f64),
+            s.trips as f64,
+        ]);
+    }
+
+    /// The latest published snapshot (`None` before the first).
+    pub fn read(&self) -> Option<Snapshot> {
+        let x = self.0.read()?;
+        let finite = |v: f64| v.is_finite().then_some(v);
+        Some(Snapshot {
+            t: x[0],
+            x: finite(x[1]),
+            x_ref: finite(x[2]),
+            chamber_mode: finite(x[3]).and_then(|i| rec::ChamberMode::ALL.get(i as usize).copied()),
+            p_max: finite(x[4]).zip(finite(x[5]).map(|i| i as usize)),
+            trips: x[6] as u64,
+        })
     }
 }
 
@@ -219,28 +236,14 @@ impl LatestSample {
 /// clients and drops (NaN: no live view), then the [`recording::COST_FIELDS`].
 const HEALTH_VALUES: usize = 8 + rec::TickCost::VALUES;
 
-/// The last second's health, handed from the loop to a watcher without a lock: a
-/// sequence lock (the loop, the only writer, makes the version odd while it stores the
-/// values and even when done; a reader retries while the version is odd or changed), so
-/// the loop never waits and a reader never sees half a second's numbers.
-#[derive(Debug)]
-pub struct LatestHealth {
-    version: AtomicU64,
-    values: [AtomicU64; HEALTH_VALUES],
-}
-
-impl Default for LatestHealth {
-    fn default() -> LatestHealth {
-        LatestHealth { version: AtomicU64::new(0), values: std::array::from_fn(|_| AtomicU64::new(0)) }
-    }
-}
+/// The last second's health, handed from the loop to a watcher without a lock
+/// ([`SeqLock`]): the loop never waits and a reader never sees half a second's numbers.
+#[derive(Debug, Default)]
+pub struct LatestHealth(SeqLock<HEALTH_VALUES>);
 
 impl LatestHealth {
     /// Publish `h` (the loop thread, once per second; wait-free).
     pub fn publish(&self, h: &rec::Health) {
-        let v = self.version.load(Ordering::Relaxed);
-        self.version.store(v + 1, Ordering::Relaxed);
-        std::sync::atomic::fence(Ordering::Release);
         let live = |v: Option<u64>| v.map_or(f64::NAN, |n| n as f64);
         let head = [
             h.t,
@@ -252,43 +255,24 @@ impl LatestHealth {
             live(h.live_clients),
             live(h.live_dropped),
         ];
-        let all = head.into_iter().chain(h.cost.unwrap_or_default().values());
-        for (slot, x) in self.values.iter().zip(all) {
-            slot.store(x.to_bits(), Ordering::Relaxed);
-        }
-        self.version.store(v + 2, Ordering::Release);
+        self.0.publish(head.into_iter().chain(h.cost.unwrap_or_default().values()));
     }
 
     /// The last published health (`None` before the first second of a run).
     pub fn read(&self) -> Option<rec::Health> {
-        loop {
-            let v0 = self.version.load(Ordering::Acquire);
-            if v0 == 0 {
-                return None;
-            }
-            if v0 % 2 == 1 {
-                std::hint::spin_loop();
-                continue;
-            }
-            let x: [f64; HEALTH_VALUES] =
-                std::array::from_fn(|i| f64::from_bits(self.values[i].load(Ordering::Relaxed)));
-            std::sync::atomic::fence(Ordering::Acquire);
-            if self.version.load(Ordering::Relaxed) != v0 {
-                continue;
-            }
-            return Some(rec::Health {
-                t: x[0],
-                period_p50_us: x[1],
-                period_p99_us: x[2],
-                period_max_us: x[3],
-                overruns: x[4] as u64,
-                dropped: x[5] as u64,
-                queue_depth: 0,
-                cost: Some(rec::TickCost::from_values(&std::array::from_fn(|k| x[8 + k]))),
-                live_clients: x[6].is_finite().then_some(x[6] as u64),
-                live_dropped: x[7].is_finite().then_some(x[7] as u64),
-            });
-        }
+        let x = self.0.read()?;
+        Some(rec::Health {
+            t: x[0],
+            period_p50_us: x[1],
+            period_p99_us: x[2],
+            period_max_us: x[3],
+            overruns: x[4] as u64,
+            dropped: x[5] as u64,
+            queue_depth: 0,
+            cost: Some(rec::TickCost::from_values(&std::array::from_fn(|k| x[8 + k]))),
+            live_clients: x[6].is_finite().then_some(x[6] as u64),
+            live_dropped: x[7].is_finite().then_some(x[7] as u64),
+        })
     }
 }
 
