@@ -20,6 +20,9 @@
 //! cargo bench -p daq --bench live_cost [-- --seconds N] [--full-rate]
 //! ```
 
+#[path = "../tests/common/mod.rs"]
+mod common;
+
 use daq::live::LiveServer;
 use daq::runner::{RunControl, Speed};
 use daq::session::{self, BackendChoice, RunSpec};
@@ -65,27 +68,6 @@ fn cpu_seconds() -> f64 {
     tv(u.ru_utime) + tv(u.ru_stime)
 }
 
-fn experiment(dir: &Path, seconds: f64) -> PathBuf {
-    let p = dir.join("steps.toml");
-    let hold = (seconds - 2.5).max(0.1);
-    std::fs::write(
-        &p,
-        format!(
-            "kind = \"position\"\nname = \"live-cost\"\nduration = \"{seconds} s\"\ntank_pressure = \"10 bar\"\n\
-             [initial]\nx = \"50 mm\"\n\
-             [[reference]]\nhold = {{ duration = \"0.5 s\" }}\n[[reference]]\nstep = {{ to = \"100 mm\" }}\n\
-             [[reference]]\nhold = {{ duration = \"1 s\" }}\n[[reference]]\nramp = {{ to = \"60 mm\", duration = \"1 s\" }}\n\
-             [[reference]]\nhold = {{ duration = \"{hold} s\" }}\n\
-             [[load]]\nhold = {{ duration = \"1.8 s\" }}\n[[load]]\nstep = {{ to = \"5 kN\" }}\n\
-             [[load]]\nhold = {{ duration = \"{} s\" }}\n",
-            (seconds - 1.8).max(0.1)
-        ),
-    )
-    .map_err(|e| e.to_string())
-    .map(|_| p)
-    .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
-}
-
 /// One realtime run; with `live`, streamed. (CPU s, wall s).
 fn one_run(spec: &RunSpec, live: Option<&LiveServer>) -> Result<(f64, f64), String> {
     let _ = std::fs::remove_file(&spec.out);
@@ -103,7 +85,7 @@ fn run(seconds: f64, full: bool) -> Result<(), String> {
     let dir = tempfile::tempdir().map_err(|e| e.to_string())?;
     let spec = RunSpec {
         rig: root.join("rigs/ufsc-deha.toml"),
-        experiment: experiment(dir.path(), seconds),
+        experiment: common::steps_experiment(dir.path(), "live-cost", seconds),
         backend: BackendChoice::Sim { virtual_rig: None, seed: 1 },
         out: dir.path().join("run.mcap"),
         speed: Speed::Realtime,

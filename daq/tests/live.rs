@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{daq, ufsc};
+use common::{daq, steps_experiment, ufsc};
 use serde_json::{json, Value};
 use std::collections::HashMap;
 use std::io::{BufRead, BufReader};
@@ -17,28 +17,6 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 use tungstenite::client::IntoClientRequest;
 use tungstenite::Message;
-
-/// A closed-loop position experiment of `seconds` with steps and a load change (the
-/// valves switch, the controller takes every branch).
-fn steps_experiment(dir: &Path, seconds: f64) -> PathBuf {
-    let p = dir.join("steps.toml");
-    let hold = seconds - 0.5 - 1.0 - 1.0;
-    std::fs::write(
-        &p,
-        format!(
-            "kind = \"position\"\nname = \"steps\"\nduration = \"{seconds} s\"\ntank_pressure = \"10 bar\"\n\
-             [initial]\nx = \"50 mm\"\n\
-             [[reference]]\nhold = {{ duration = \"0.5 s\" }}\n[[reference]]\nstep = {{ to = \"100 mm\" }}\n\
-             [[reference]]\nhold = {{ duration = \"1 s\" }}\n[[reference]]\nramp = {{ to = \"60 mm\", duration = \"1 s\" }}\n\
-             [[reference]]\nhold = {{ duration = \"{hold} s\" }}\n\
-             [[load]]\nhold = {{ duration = \"1.8 s\" }}\n[[load]]\nstep = {{ to = \"5 kN\" }}\n\
-             [[load]]\nhold = {{ duration = \"{} s\" }}\n",
-            seconds - 1.8
-        ),
-    )
-    .unwrap();
-    p
-}
 
 /// A `daq run` child whose stderr is read line by line on a thread.
 struct Run {
@@ -237,7 +215,7 @@ fn baseline(exp: &Path, out: &Path) -> (f64, f64) {
 #[test]
 fn five_viewers_one_stalled_leave_the_loop_and_the_recording_as_they_were() {
     let dir = tempfile::tempdir().unwrap();
-    let exp = steps_experiment(dir.path(), RUN_SECONDS);
+    let exp = steps_experiment(dir.path(), "steps", RUN_SECONDS);
     let (a, b, c) = (dir.path().join("a.mcap"), dir.path().join("b.mcap"), dir.path().join("c.mcap"));
 
     let (p99_a, over_a) = baseline(&exp, &a);
@@ -361,7 +339,7 @@ fn five_viewers_one_stalled_leave_the_loop_and_the_recording_as_they_were() {
 fn at_full_speed_the_recording_with_a_stalled_viewer_equals_the_one_without() {
     // At --speed max the virtual rig is deterministic: every payload can be compared.
     let dir = tempfile::tempdir().unwrap();
-    let exp = steps_experiment(dir.path(), 4.0);
+    let exp = steps_experiment(dir.path(), "steps", 4.0);
     let (a, b) = (dir.path().join("a.mcap"), dir.path().join("b.mcap"));
     let (st, err) = Run::start(&os(&run_args(&exp, &a, "max", &[]))).finish();
     assert!(st.success(), "{err}");
@@ -384,7 +362,7 @@ fn at_full_speed_the_recording_with_a_stalled_viewer_equals_the_one_without() {
 #[test]
 fn a_port_alone_listens_on_loopback_and_a_bad_address_is_bad_input() {
     let dir = tempfile::tempdir().unwrap();
-    let exp = steps_experiment(dir.path(), 2.6);
+    let exp = steps_experiment(dir.path(), "steps", 2.6);
     // A port alone: loopback.
     let mut run = Run::start(&os(&run_args(&exp, &dir.path().join("a.mcap"), "realtime", &["--live", "0"])));
     let addr = run.live_addr();
@@ -446,7 +424,7 @@ fn wait_for(what: &str, mut f: impl FnMut() -> bool) {
 #[test]
 fn a_viewer_stays_connected_across_the_runs_of_the_daemon() {
     let dir = tempfile::tempdir().unwrap();
-    let exp = steps_experiment(dir.path(), 2.6);
+    let exp = steps_experiment(dir.path(), "steps", 2.6);
     let socket = dir.path().join("daq.sock");
     let mut serve = Process::new(env!("CARGO_BIN_EXE_daq"))
         .arg("serve")
