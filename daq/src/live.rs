@@ -71,7 +71,7 @@ pub const CLIENT_QUEUE: usize = 2048;
 /// Messages waiting between the recording writer and the server thread.
 const FEED_QUEUE: usize = 16_384;
 /// Kernel send buffer per viewer [bytes]: bounds what a stalled viewer holds.
-const SEND_BUFFER: libc::c_int = 128 * 1024;
+const SEND_BUFFER: usize = 128 * 1024;
 /// How often the server thread collects what the writer handed over.
 const PUMP_INTERVAL: Duration = Duration::from_millis(5);
 
@@ -611,18 +611,7 @@ fn negotiate(req: &Request, mut resp: Response) -> Result<Response, ErrorRespons
 
 /// Bounds the kernel's send buffer of a viewer's socket (what a stalled viewer holds).
 fn limit_send_buffer(stream: &tokio::net::TcpStream) {
-    use std::os::fd::AsRawFd;
-    let v = SEND_BUFFER;
-    // SAFETY: a valid socket descriptor and a c_int option value of the right size.
-    unsafe {
-        libc::setsockopt(
-            stream.as_raw_fd(),
-            libc::SOL_SOCKET,
-            libc::SO_SNDBUF,
-            (&v as *const libc::c_int).cast(),
-            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
-        );
-    }
+    let _ = socket2::SockRef::from(stream).set_send_buffer_size(SEND_BUFFER);
 }
 
 /// One viewer: handshake, serverInfo and advertise, then its requests and messages.
