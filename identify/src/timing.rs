@@ -170,6 +170,9 @@ pub struct Report {
     /// ([`crate::timing_match::sampling_corrected`]; `None` where the bench model
     /// could not be matched: the sampled time stands).
     pub corrected: BTreeMap<String, [Option<f64>; 4]>,
+    /// The bench models matched by the analysis and the bench known then, for the
+    /// write-back to reuse (it matches again only when `bench` has changed since).
+    pub(crate) matched: Option<(BenchKnown, BTreeMap<String, crate::timing_match::ValveMatch>)>,
 }
 
 /// Sub-sample time where the sampled signal crosses `level` between samples `i` and
@@ -386,8 +389,9 @@ pub fn identify_with(ds: &Dataset, bench: BenchKnown) -> Result<Report> {
             format!("no command edge could be timed: {}", warnings.join("; ")),
         ));
     }
-    let mut r = Report { valves, warnings, bench, rig: ds.rig.clone(), corrected: BTreeMap::new() };
-    for (name, c) in crate::timing_match::sampling_corrected(&r) {
+    let mut r = Report { valves, warnings, bench, rig: ds.rig.clone(), corrected: BTreeMap::new(), matched: None };
+    let matches = crate::timing_match::match_all(&r);
+    for (name, c) in crate::timing_match::sampling_corrected(&r, &matches) {
         match c {
             Ok(c) => {
                 r.corrected.insert(name, c);
@@ -395,6 +399,7 @@ pub fn identify_with(ds: &Dataset, bench: BenchKnown) -> Result<Report> {
             Err(e) => r.warnings.push(format!("{name}: times not corrected for the sampling: {e}")),
         }
     }
+    r.matched = Some((bench, matches));
     Ok(r)
 }
 

@@ -265,6 +265,25 @@ pub fn estimate_setup(r: &Report, name: &str) -> Option<TimingBenchSetup> {
 /// One edge direction matched: `(energise, matched, measured motion time)`.
 type MatchedEdge = (bool, Matched, f64);
 
+/// A valve's bench model matched to its measured times ([`match_all`]): the set-up
+/// used and the edges matched, or why it could not be matched.
+pub(crate) type ValveMatch = std::result::Result<(TimingBenchSetup, Vec<MatchedEdge>), String>;
+
+/// The pressure transmitter's response time the bench models use (the rig's `p_v1`).
+fn transmitter_tau(r: &Report) -> f64 {
+    r.rig.sensor(Channel::ValvePort1.name()).and_then(|s| s.response_time).unwrap_or(0.0)
+}
+
+/// [`match_valve`] for every valve of the report with what it knows of the bench
+/// (`r.bench`), by valve name.
+pub(crate) fn match_all(r: &Report) -> BTreeMap<String, ValveMatch> {
+    let tau = transmitter_tau(r);
+    r.valves
+        .iter()
+        .filter_map(|(name, vt)| Some((name.clone(), match_valve(r, Valve::from_name(name)?, vt, tau))))
+        .collect()
+}
+
 /// The bench model of `valve` matched to its measured (sampled) times: the set-up
 /// used and, per edge direction with both times measured, `(energise, matched,
 /// measured motion time)`. A known volume is used as is; an estimated one is an upper
@@ -322,7 +341,8 @@ fn match_valve(
 
 /// The measured times corrected for the sampling, per valve `[t_SOD, t_SOR, t_SCD,
 /// t_SCR]`: the bench model matched to the sampled crossing times
-/// ([`BenchModel::with_sampling`]), then its crossing times of the continuous signal.
+/// ([`BenchModel::with_sampling`], `matches` from [`match_all`]), then its crossing
+/// times of the continuous signal.
 ///
 /// Why: 1 kHz samples see a 2–3 ms edge at three or four points, and the edge starts
 /// with a kink (the valve begins to open), which no interpolation between samples
@@ -330,12 +350,15 @@ fn match_valve(
 /// and the 10–90 % time as much too long, for every edge alike, so averaging cycles
 /// does not remove it. The model's pressure response knows the shape; what it cannot
 /// match is an error (`Err`) and the sampled time stands.
-pub fn sampling_corrected(r: &Report) -> BTreeMap<String, std::result::Result<[Option<f64>; 4], String>> {
-    let tau = r.rig.sensor(Channel::ValvePort1.name()).and_then(|s| s.response_time).unwrap_or(0.0);
+pub fn sampling_corrected(
+    r: &Report,
+    matches: &BTreeMap<String, ValveMatch>,
+) -> BTreeMap<String, std::result::Result<[Option<f64>; 4], String>> {
+    let tau = transmitter_tau(r);
     let mut out = BTreeMap::new();
-    for (name, vt) in &r.valves {
+    for (name, m) in matches {
         let Some(valve) = Valve::from_name(name) else { continue };
-        let got = match_valve(r, valve, vt, tau).and_then(|(setup, found)| {
+        let got = m.clone().and_then(|(setup, found)| {
             let bm = BenchModel::new(&r.rig.rig, valve, setup, tau)?;
             let mut c = [None; 4];
             for (energise, m, _) in found {
@@ -368,15 +391,24 @@ pub fn write_rig_reporting(
     progress: &mut dyn FnMut(usize, usize, &str),
 ) -> Result<Vec<Change>> {
     let mut e = RigEdit::open(path)?;
-    let tau = r.rig.sensor(Channel::ValvePort1.name()).and_then(|s| s.response_time).unwrap_or(0.0);
+    let tau = transmitter_tau(r);
     let mut skipped = Vec::new();
-    for (i, (name, vt)) in r.valves.iter().enumerate() {
+    // The analysis matched the bench models already, unless the bench known changed.
+    let fresh;
+    let matches = match &r.matched {
+        Some((bench, m)) if *bench == r.bench => m,
+        _ => {
+            fresh = match_all(r);
+            &fresh
+        }
+    };
+    for (i, name) in r.valves.keys().enumerate() {
         progress(i, r.valves.len(), name);
-        let Some(valve) = Valve::from_name(name) else { continue };
+        let Some(m) = matches.get(name) else { continue };
         if estimate_setup(r, name).is_none() {
             return Err(IdentifyError::Fit(format!("{name}: cannot estimate the valve-timing bench set-up")));
         }
-        let (setup, found) = match match_valve(r, valve, vt, tau) {
+        let (setup, found) = match m.clone() {
             Ok(x) => x,
             Err(x) => {
                 skipped.push(format!("{name}: {x}"));
