@@ -27,7 +27,7 @@ use daq::live::LiveServer;
 use daq::runner::{RunControl, Speed};
 use daq::session::{self, BackendChoice, RunSpec};
 use std::net::{SocketAddr, TcpStream};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, ExitCode, Stdio};
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
