@@ -486,7 +486,8 @@ impl Report {
     /// (t_SOD, t_SCD after the command) and 90 % crossing (t_SOR, t_SCR after that),
     /// the 10–90 % span shaded.
     pub fn plot(&self, path: &Path) -> Result<()> {
-        let panels: Vec<EdgePanel> = self.valves.iter().map(|(name, v)| edge_panel(name, v)).collect();
+        let panels: Vec<EdgePanel> =
+            self.valves.iter().map(|(name, v)| edge_panel(name, v, self.corrected.get(name).copied())).collect();
         let title = format!(
             "Valve timing: pressure after each command edge, {} valve{}",
             panels.len(),
@@ -517,8 +518,9 @@ fn mean_trace(group: &[&EdgeTrace]) -> EdgeTrace {
         .collect()
 }
 
-/// The plot panel of one valve (ms, bar).
-fn edge_panel(name: &str, v: &ValveTiming) -> EdgePanel {
+/// The plot panel of one valve (ms, bar); `corrected`: its times corrected for the
+/// sampling, shown after the sampled ones.
+fn edge_panel(name: &str, v: &ValveTiming, corrected: Option<[Option<f64>; 4]>) -> EdgePanel {
     let st = v.stats();
     let ms = |s: &Stat| {
         if s.n > 1 {
@@ -527,10 +529,11 @@ fn edge_panel(name: &str, v: &ValveTiming) -> EdgePanel {
             format!("{:.3} ms", s.mean * 1e3)
         }
     };
+    let fixed = |k: usize| corrected.and_then(|c| c[k]);
     let mut notes = Vec::new();
     let mut groups = Vec::new();
-    for (en, (kd, kr), (sd, sr)) in
-        [(true, ("t_SOD", "t_SOR"), (st[0], st[1])), (false, ("t_SCD", "t_SCR"), (st[2], st[3]))]
+    for (en, (kd, kr), (sd, sr), k) in
+        [(true, ("t_SOD", "t_SOR"), (st[0], st[1]), 0), (false, ("t_SCD", "t_SCR"), (st[2], st[3]), 2)]
     {
         let edges: Vec<&Edge> = v.edges.iter().filter(|e| e.energise == en).collect();
         let (Some(sd), Some(sr)) = (sd, sr) else {
@@ -538,7 +541,14 @@ fn edge_panel(name: &str, v: &ValveTiming) -> EdgePanel {
             groups.push(None);
             continue;
         };
-        notes.push(format!("{kd} = {}, {kr} = {} (n = {})", ms(&sd), ms(&sr), sd.n));
+        // The corrected times where the bench model matched (the best estimate; the
+        // marks stay on the sampled crossings of the plotted samples), else the sampled.
+        notes.push(match (fixed(k), fixed(k + 1)) {
+            (Some(d), Some(r)) => {
+                format!("{kd} = {:.3} ms, {kr} = {:.3} ms (n = {}, sampling-corrected)", d * 1e3, r * 1e3, sd.n)
+            }
+            _ => format!("{kd} = {}, {kr} = {} (n = {})", ms(&sd), ms(&sr), sd.n),
+        });
         let traces: Vec<&EdgeTrace> = edges.iter().map(|e| &e.trace).collect();
         let bar = |tr: &[(f64, f64)]| -> Vec<(f64, f64)> { tr.iter().map(|&(t, p)| (t * 1e3, p / 1e5)).collect() };
         let n = edges.len() as f64;
@@ -591,7 +601,7 @@ mod tests {
     fn small_multiples_for_one_and_for_many_valves_with_missing_edges() {
         let dir = tempfile::tempdir().unwrap();
         let draw = |valves: &BTreeMap<String, ValveTiming>, file: &str| {
-            let panels: Vec<EdgePanel> = valves.iter().map(|(n, v)| edge_panel(n, v)).collect();
+            let panels: Vec<EdgePanel> = valves.iter().map(|(n, v)| edge_panel(n, v, None)).collect();
             let g = EdgeGrid {
                 title: "t",
                 x: "t [ms]",
