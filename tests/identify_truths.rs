@@ -260,9 +260,12 @@ fn valve_timing_write_back_recovers_each_truths_delays_and_omega() {
             {
                 let e = (g - w) / w;
                 eprintln!("{} {} {what}: {g:.1} rad/s, truth {w:.1} rad/s ({:+.1} %)", truth.name, v.name(), 100.0 * e);
-                // 0.17, not 0.15: since the tare phase the rebuilt V_RB omega_off comes out
-                // 15.7 % low (open in issue 17, noted there).
-                assert!(e.abs() <= 0.17, "{} {} {what}: {g} against the truth {w}", truth.name, v.name());
+                // 15 %: the closing edge of a fast LCU valve is dominated by the bench's
+                // V/β and the transmitter, so ω_off follows from a few hundredths of a
+                // millisecond and scatters with the noise (rebuilt ω_off 2700 rad/s:
+                // −8 … +4 %). It was 9–16 % low on every such valve while the delay and ω
+                // were matched one after the other (issue 17); they are matched together.
+                assert!(e.abs() <= 0.15, "{} {} {what}: {g} against the truth {w}", truth.name, v.name());
             }
         }
     }

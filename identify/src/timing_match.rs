@@ -8,11 +8,13 @@
 //! flow from the open-valve pressure and the rig's k_v, bypass from the closed
 //! level, volume from the steepest pressure rise (dp/dt = β·q/V once the valve has
 //! closed) — and the transmitter's response time from the rig's sensor list, then
-//! chooses per edge the ω whose simulated 10 → 90 % time matches the measured one
-//! (bisection in log ω: the motion time falls monotonically with ω) and the delay
-//! as the remaining difference of the 10 % time (a pure delay shifts the whole
-//! response). Written: t_SOD/omega_on and t_SCD/omega_off from the match, t_SOR and
-//! t_SCR as measured (the rig file's published, pressure-based times).
+//! chooses per edge the delay and ω together: the delay that puts the simulated
+//! 10 % time on the measured one, and the ω for which the simulated 10 → 90 % time
+//! at that delay matches the measured one (bisection in log ω: the motion time falls
+//! monotonically with ω). On sampled crossings the delay moves the edge against the
+//! samples, so it cannot be found as a shift after ω ([`BenchModel::fit`]).
+//! Written: t_SOD/omega_on and t_SCD/omega_off from the match, t_SOR and t_SCR as
+//! measured (the rig file's published, pressure-based times).
 
 use crate::error::{IdentifyError, Result};
 use crate::stats::median;
@@ -152,33 +154,106 @@ impl BenchModel {
 
     /// The (delay, ω) whose simulated crossing times match `t10` and `motion`.
     ///
-    /// Continuous crossings: a pure delay only shifts the response, so ω is found at a
-    /// reference delay and the delay follows from the 10 % time. Sampled crossings
-    /// ([`BenchModel::with_sampling`]) move with the delay's phase against the
-    /// samples: a few alternating passes converge.
+    /// Both are solved together: for a trial ω the delay is the one whose simulated
+    /// 10 % time is `t10` ([`BenchModel::delay_for`]), and ω is searched until the
+    /// simulated 10–90 % time at that delay is `motion` ([`BenchModel::omega_for`]).
+    /// With continuous crossings a delay only shifts the response, so this is the
+    /// 10 % time's difference; with sampled crossings ([`BenchModel::with_sampling`])
+    /// the delay also moves the edge against the samples, and the sampled 10–90 % time
+    /// changes with the delay's sub-sample phase by up to 0.2 ms at 1 kHz — several
+    /// times what ω changes it by on a fast valve (a 2–3 ms closing edge on a stiff
+    /// bench: 0.04 ms for 10 % of ω). Alternating between ω at a fixed delay and the
+    /// delay at a fixed ω therefore does not converge there: stopping after a few
+    /// passes left ω 8–16 % low on such valves (their own noise-free sampled times
+    /// at 6.5 ms and 2700 rad/s gave back 6.42 ms and 2409 rad/s).
     pub fn fit(&self, energise: bool, t10: f64, motion: f64, omega0: f64) -> std::result::Result<Matched, String> {
-        // A zero delay would put the solenoid edge exactly on the command instant,
-        // which the integrator's break-point logic does not see: start from 1 ms.
-        const REF: f64 = 1e-3;
-        let passes = if self.sampling.is_some() { 4 } else { 1 };
-        let (mut delay, mut omega) = (REF, omega0);
-        for _ in 0..passes {
-            omega = self.omega_for(energise, delay, motion, omega0)?;
-            let (t10_sim, _) = self.times(energise, delay, omega)?;
-            delay = (delay + t10 - t10_sim).max(0.0);
-        }
-        let (t10_sim, m_sim) = self.times(energise, delay, omega)?;
+        let omega = self.omega_for(energise, t10, motion, omega0)?;
+        let (delay, t10_sim, m_sim) = self.delay_for(energise, omega, t10, None)?;
         Ok(Matched { delay, omega, t10: t10_sim, motion: m_sim })
     }
 
-    /// The ω whose simulated 10–90 % time at `delay` is `motion`.
+    /// The delay (≥ 0) whose simulated 10 % time with natural frequency `omega` is
+    /// `t10`, with the simulated (10 % time, 10–90 % time) there; `guess` is where to
+    /// start. The 10 % time rises monotonically with the delay (sampled: with a slope
+    /// between about 0.5 and 2, as the edge moves against the samples): secant steps
+    /// kept inside a bracket, bisection when a step leaves it.
+    pub fn delay_for(
+        &self,
+        energise: bool,
+        omega: f64,
+        t10: f64,
+        guess: Option<f64>,
+    ) -> std::result::Result<(f64, f64, f64), String> {
+        // A zero delay would put the solenoid edge exactly on the command instant,
+        // which the integrator's break-point logic does not see: start from 1 ms.
+        const REF: f64 = 1e-3;
+        // Well inside the write-back's 0.1 ms acceptance and the noise of a mean of
+        // a few edges.
+        const TOL: f64 = 1e-8;
+        let at = |d: f64| self.times(energise, d, omega);
+        let mut d0 = guess.unwrap_or(REF).max(0.0);
+        let (mut t0, mut m0) = at(d0)?;
+        if guess.is_none() {
+            // A pure shift from the reference delay: exact for continuous crossings.
+            let d = (d0 + t10 - t0).max(0.0);
+            if d != d0 {
+                d0 = d;
+                (t0, m0) = at(d0)?;
+            }
+        }
+        // Bracket (delay with t10_sim below, delay with t10_sim above the target).
+        let (mut lo, mut hi): (Option<f64>, Option<f64>) = (None, None);
+        let mut prev: Option<(f64, f64)> = None;
+        for _ in 0..40 {
+            let f0 = t0 - t10;
+            if f0.abs() < TOL {
+                break;
+            }
+            if f0 < 0.0 {
+                lo = Some(lo.map_or(d0, |l: f64| l.max(d0)));
+            } else {
+                hi = Some(hi.map_or(d0, |h: f64| h.min(d0)));
+            }
+            if f0 > 0.0 && d0 == 0.0 {
+                // Even no delay is too late: the bench model cannot match (the caller
+                // checks the residual).
+                break;
+            }
+            // Secant through the last two points, slope 1 (a pure shift) for the first.
+            let slope = match prev {
+                Some((dp, fp)) if (d0 - dp).abs() > 0.0 && (f0 - fp) / (d0 - dp) > 0.0 => (f0 - fp) / (d0 - dp),
+                _ => 1.0,
+            };
+            let mut d = (d0 - f0 / slope).max(0.0);
+            if let (Some(l), Some(h)) = (lo, hi) {
+                if d <= l.min(h) || d >= l.max(h) {
+                    d = 0.5 * (l + h);
+                }
+            }
+            if (d - d0).abs() < 1e-12 {
+                break;
+            }
+            prev = Some((d0, f0));
+            d0 = d;
+            (t0, m0) = at(d0)?;
+        }
+        Ok((d0, t0, m0))
+    }
+
+    /// The ω for which the simulated 10–90 % time is `motion` at the delay that puts
+    /// the simulated 10 % time at `t10` ([`BenchModel::delay_for`]).
     ///
     /// The motion time falls with ω until the valve is so fast that the bench's own
     /// response dominates (at extreme ω it may even rise again, numerically): a coarse
     /// log-spaced scan from ω0/30 to 30·ω0 brackets the measured time on the first
     /// falling stretch, then bisection in log ω refines it.
-    fn omega_for(&self, energise: bool, delay: f64, motion: f64, omega0: f64) -> std::result::Result<f64, String> {
-        let m_at = |lw: f64| self.times(energise, delay, lw.exp()).map(|x| x.1);
+    fn omega_for(&self, energise: bool, t10: f64, motion: f64, omega0: f64) -> std::result::Result<f64, String> {
+        let mut guess = None;
+        let mut m_at = |lw: f64| -> std::result::Result<f64, String> {
+            let (d, _, m) = self.delay_for(energise, lw.exp(), t10, guess)?;
+            guess = Some(d);
+            Ok(m)
+        };
         let grid: Vec<f64> = (0..=16).map(|k| (omega0 / 30.0).ln() + k as f64 * (900f64).ln() / 16.0).collect();
         let mut vals = Vec::with_capacity(grid.len());
         let mut bracket = None;
@@ -202,10 +277,11 @@ impl BenchModel {
                 vals.first().copied().unwrap_or(f64::NAN) * 1e3
             ));
         };
-        for _ in 0..40 {
+        // To 1e-5 in log ω (0.001 %), or the motion time to 10 ns.
+        while hi - lo > 1e-5 {
             let mid = 0.5 * (lo + hi);
             let m = m_at(mid)?;
-            if (m - motion).abs() < 1e-6 {
+            if (m - motion).abs() < 1e-8 {
                 lo = mid;
                 hi = mid;
                 break;
@@ -456,5 +532,81 @@ impl crate::Report for Report {
     /// crossing times.
     fn write_rig_reporting(&self, path: &Path, progress: &mut crate::Progress<'_>) -> Result<Vec<Change>> {
         write_rig_reporting(self, path, progress)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::timing::crossings;
+
+    /// The sampled (command → 10 %, 10 → 90 %) times of a de-energising edge, taken
+    /// independently of [`BenchModel::times`]: the bench simulated at 10 µs steps,
+    /// the transmitter's lag followed at every step, 1 kHz samples from 3 ms before the
+    /// command (on the command's instant, as the virtual rig samples), the measured
+    /// edge's crossings ([`crossings`]) between the settled levels.
+    fn sampled_closing(rig: &Rig, valve: Valve, setup: TimingBenchSetup, tau: f64) -> (f64, f64) {
+        let mut b = TimingBench::new(rig, valve, setup, Default::default());
+        b.advance(0.5).unwrap();
+        let p_off = b.p_v1();
+        b.command(true);
+        b.advance(1.5).unwrap();
+        let p_on = b.p_v1();
+        let t0 = b.time();
+        b.command(false);
+        let (h, per_sample) = (1e-5, 100);
+        let mut lag = FirstOrderLag::new(tau);
+        lag.follow_after(p_on, 0.0);
+        let (mut t, mut y) = (vec![-3e-3, -2e-3, -1e-3, 0.0], vec![p_on; 4]);
+        for k in 1..=3000 {
+            b.advance(t0 + k as f64 * h).unwrap();
+            let s = lag.follow_after(b.p_v1(), h);
+            if k % per_sample == 0 {
+                t.push(k as f64 * h);
+                y.push(s);
+            }
+        }
+        let d = p_off - p_on;
+        let (t10, t90) = crossings(&t, &y, 3, p_on + 0.1 * d, p_on + 0.9 * d).unwrap();
+        (t10, t90 - t10)
+    }
+
+    #[test]
+    fn sampled_fit_recovers_a_fast_closing_valve_whatever_its_delays_phase_against_the_samples() {
+        // A fast LCU valve closing on a stiff bench: its 10–90 % time is dominated by
+        // V/β and the transmitter, and the sampled 10–90 % time moves more with the
+        // delay's sub-sample phase (≈ 0.2 ms over a sample period) than with ω (≈ 0.04
+        // ms for 10 %). The delay and ω must be matched together: matched one after
+        // the other (four alternating passes), ω came out 8–11 % low here.
+        let mut rig = model::rig::reference::ufsc();
+        rig.fluid.bulk_modulus = 1.5e9;
+        let valve = Valve::RB;
+        let setup = TimingBenchSetup {
+            volume: 5e-5,
+            flow: 14.0 / 6e4,
+            bypass: ReliefParams { p_set: 40e5, k: 1e-9 },
+            tank_pressure: 0.0,
+        };
+        let tau = 1e-3;
+        let omega = 2700.0;
+        for t_scd in [6.0e-3, 6.25e-3, 6.5e-3, 6.75e-3] {
+            let mut truth = rig.clone();
+            let p = &mut truth.valves[valve.index()];
+            (p.t_scd, p.omega_off) = (t_scd, omega);
+            let (t10, motion) = sampled_closing(&truth, valve, setup, tau);
+            // The bench model knows the bench, not the valve's timing (the rig's
+            // documented 9 ms and 2000 rad/s).
+            let bm = BenchModel::new(&rig, valve, setup, tau).unwrap().with_sampling(1e-3, 0.0);
+            let m = bm.fit(false, t10, motion, rig.valve(valve).omega_off).unwrap();
+            assert!(
+                (m.delay - t_scd).abs() < 5e-6 && (m.omega / omega - 1.0).abs() < 0.01,
+                "t_SCD {:.3} ms: matched {:.4} ms, ω {:.1} rad/s (sampled times {:.4} / {:.4} ms)",
+                t_scd * 1e3,
+                m.delay * 1e3,
+                m.omega,
+                t10 * 1e3,
+                motion * 1e3
+            );
+        }
     }
 }
