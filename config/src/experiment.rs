@@ -152,8 +152,8 @@ pub struct VelocityOpenLoopExperiment {
 /// Friction map (`kind = "friction-map"`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct FrictionMapExperiment {
-    /// Pressure on A and C [Pa] (`p_AC`).
-    pub p_ac: f64,
+    /// How the two sources are set for a driving force (`p_AC` or `back_pressure`).
+    pub supply: FrictionSupply,
     /// How the driving forces are chosen.
     pub forces: DriveForces,
     /// Longest window [s] (`hold`, default 2 s).
@@ -166,6 +166,48 @@ pub struct FrictionMapExperiment {
     pub supply_k: f64,
     /// Tare phase before the sequence [s] (`tare`, [`DEFAULT_TARE`]; 0 = none).
     pub tare: f64,
+}
+
+/// How a friction map's two pressure sources (A and C, B and D) give a driving force.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FrictionSupply {
+    /// MODEL.md §7's map: A and C at this constant pressure [Pa] (`p_AC`), B and D set
+    /// for the force. The forward force cannot exceed `p_AC·(A_A + A_C)`, and the
+    /// chambers sit near `p_AC` however small the force: a transmitter's gain error
+    /// then weighs `p_AC`, not the force.
+    ConstantAc(f64),
+    /// The chambers the rod pushes oil out of at a constant back pressure `back` [Pa]
+    /// (`back_pressure`), the other pair set for the force, up to `max` [Pa]
+    /// (`max_pressure`, default 50 bar). The chamber pressures stay as low as the force
+    /// allows (gain errors weigh little), and the force is not capped by `p_AC`.
+    BackPressure {
+        /// Pressure of the source on the outflow side [Pa].
+        back: f64,
+        /// Highest pressure of the source on the driving side [Pa].
+        max: f64,
+    },
+}
+
+impl FrictionSupply {
+    /// Source pressures (p_AC, p_BD) [Pa] for a hydraulic force `f` [N] (positive
+    /// forward), with `area_ac = A_A + A_C` and `area_bd = A_B + A_D` [m²].
+    pub fn pressures(&self, f: f64, area_ac: f64, area_bd: f64) -> (f64, f64) {
+        match *self {
+            FrictionSupply::ConstantAc(p) => (p, (p * area_ac - f) / area_bd),
+            FrictionSupply::BackPressure { back, .. } if f >= 0.0 => ((f + back * area_bd) / area_ac, back),
+            FrictionSupply::BackPressure { back, .. } => (back, (back * area_ac - f) / area_bd),
+        }
+    }
+
+    /// Largest force magnitude [N] the sources give in both directions.
+    pub fn max_force(&self, area_ac: f64, area_bd: f64) -> f64 {
+        match *self {
+            FrictionSupply::ConstantAc(p) => p * area_ac,
+            FrictionSupply::BackPressure { back, max } => {
+                (max * area_ac - back * area_bd).min(max * area_bd - back * area_ac).max(0.0)
+            }
+        }
+    }
 }
 
 /// The driving forces of a friction map: a fixed list, or placed above the
@@ -192,7 +234,8 @@ pub struct BreakawaySearch {
     /// The map stops adding windows in a direction once a window's velocity reaches
     /// this [m/s] (`max_velocity`, default 0.13 m/s).
     pub max_velocity: f64,
-    /// Largest driving force [N] (`max_drive`; default: what p_AC can give, p_BD = 0).
+    /// Largest driving force [N] (`max_drive`; default: what the sources can give,
+    /// [`FrictionSupply::max_force`]).
     pub max_drive: Option<f64>,
 }
 
@@ -341,6 +384,8 @@ fn keys_of(kind: &str) -> &'static [&'static str] {
             "kind",
             "name",
             "p_AC",
+            "back_pressure",
+            "max_pressure",
             "drive",
             "breakaway_ramp",
             "breakaway_from",
@@ -551,8 +596,36 @@ fn sequence(root: &Section<'_>, kind: &str) -> Result<ExperimentKind, FileError>
                     ))
                 }
             };
+            let supply = match (root.has("p_AC"), root.has("back_pressure")) {
+                (true, true) => {
+                    return Err(root.non_physical(
+                        "back_pressure",
+                        "either p_AC (A and C at a constant pressure) or back_pressure (the outflow side at a constant pressure), not both",
+                    ))
+                }
+                (true, false) => {
+                    if root.has("max_pressure") {
+                        return Err(root.non_physical("max_pressure", "only with back_pressure"));
+                    }
+                    FrictionSupply::ConstantAc(root.quantity("p_AC", Kind::Pressure, Rule::Any)?)
+                }
+                (false, true) => {
+                    let back = root.quantity("back_pressure", Kind::Pressure, Rule::NonNegative)?;
+                    let max = positive_or(root, "max_pressure", Kind::Pressure, 50e5)?;
+                    if max <= back {
+                        return Err(root.non_physical("max_pressure", "must be above back_pressure"));
+                    }
+                    FrictionSupply::BackPressure { back, max }
+                }
+                (false, false) => {
+                    return Err(root.missing(
+                        "p_AC",
+                        "the pressure on A and C, e.g. \"20 bar\" (or back_pressure = the outflow side's pressure, e.g. \"5 bar\")",
+                    ))
+                }
+            };
             ExperimentKind::FrictionMap(FrictionMapExperiment {
-                p_ac: root.quantity("p_AC", Kind::Pressure, Rule::Any)?,
+                supply,
                 forces,
                 hold: positive_or(root, "hold", Kind::Time, 2.0)?,
                 travel: travel(root)?,
@@ -744,6 +817,43 @@ mod tests {
         let excess: Vec<f64> = (0..13).map(BreakawaySearch::excess).collect();
         assert_eq!(&excess[..11], &BreakawaySearch::EXCESS);
         assert!((excess[11] - 1.5).abs() < 1e-12 && (excess[12] - 2.25).abs() < 1e-12, "{excess:?}");
+    }
+
+    #[test]
+    fn friction_back_pressure_gives_the_force_with_the_outflow_side_at_the_back_pressure() {
+        let (a_ac, a_bd) = (22.51e-4, 24.46e-4);
+        let s = FrictionSupply::BackPressure { back: 5e5, max: 50e5 };
+        for f in [0.0, 800.0, 4000.0, -760.0, -4000.0] {
+            let (p_ac, p_bd) = s.pressures(f, a_ac, a_bd);
+            assert!((p_ac * a_ac - p_bd * a_bd - f).abs() < 1e-6, "f {f}: {p_ac} {p_bd}");
+            // Forward the rod pushes oil out of B and D, backward out of A and C.
+            assert_eq!(if f >= 0.0 { p_bd } else { p_ac }, 5e5, "f {f}");
+        }
+        // The driving side reaches max_pressure at the largest force, in the weaker direction.
+        let f = s.max_force(a_ac, a_bd);
+        assert!((f - (50e5 * a_ac - 5e5 * a_bd)).abs() < 1e-9);
+        assert!(s.pressures(-f, a_ac, a_bd).1 < 50e5 && (s.pressures(f, a_ac, a_bd).0 - 50e5).abs() < 1e-6);
+        let c = FrictionSupply::ConstantAc(20e5);
+        let (p_ac, p_bd) = c.pressures(800.0, a_ac, a_bd);
+        assert_eq!(p_ac, 20e5);
+        assert!((p_ac * a_ac - p_bd * a_bd - 800.0).abs() < 1e-6);
+        assert_eq!(c.max_force(a_ac, a_bd), 20e5 * a_ac);
+
+        let base = "kind = \"friction-map\"\nname = \"f\"\nbreakaway_ramp = \"50 N/s\"\n";
+        let e = parse(&format!("{base}back_pressure = \"5 bar\"\n"), Path::new("f.toml")).unwrap();
+        let ExperimentKind::FrictionMap(m) = e.kind else { panic!("a friction map") };
+        assert_eq!(m.supply, FrictionSupply::BackPressure { back: 5e5, max: 50e5 });
+        let e =
+            parse(&format!("{base}back_pressure = \"5 bar\"\np_AC = \"20 bar\"\n"), Path::new("f.toml")).unwrap_err();
+        assert!(e.to_string().contains("back_pressure") && e.to_string().contains("not both"), "{e}");
+        let e =
+            parse(&format!("{base}p_AC = \"20 bar\"\nmax_pressure = \"50 bar\"\n"), Path::new("f.toml")).unwrap_err();
+        assert!(e.to_string().contains("key max_pressure"), "{e}");
+        let e = parse(&format!("{base}back_pressure = \"5 bar\"\nmax_pressure = \"4 bar\"\n"), Path::new("f.toml"))
+            .unwrap_err();
+        assert!(e.to_string().contains("key max_pressure"), "{e}");
+        let e = parse(base, Path::new("f.toml")).unwrap_err();
+        assert!(e.to_string().contains("p_AC") && e.to_string().contains("back_pressure"), "{e}");
     }
 
     #[test]

@@ -101,8 +101,10 @@ pub struct Point {
     pub t_steady: (f64, f64),
     /// Robust weight the fit gave the point (1 = full, small = outlier).
     pub weight: f64,
-    /// The phase's drive pressure p_BD [Pa], if its data has it (pairs a repeat
-    /// window with its first run).
+    /// The phase's source pressures p_AC and p_BD [Pa], where its data has them (they
+    /// pair a repeat window with its first run).
+    pub p_ac: Option<f64>,
+    /// See [`Point::p_ac`].
     pub p_bd: Option<f64>,
     /// The window repeats an earlier one (phase data `"repeat": true`).
     pub repeat: bool,
@@ -365,6 +367,7 @@ pub fn points(ds: &Dataset, warnings: &mut Vec<String>) -> Result<Vec<Point>> {
             se_f: lf.se_level.max(1e-9),
             t_steady: (t[0], t[t.len() - 1]),
             weight: 1.0,
+            p_ac: ph.f64("p_AC"),
             p_bd: ph.f64("p_BD"),
             repeat: ph.data.get("repeat").and_then(|v| v.as_bool()).unwrap_or(false),
         });
@@ -552,13 +555,18 @@ pub fn identify(ds: &Dataset, opts: &Options) -> Result<Report> {
     Ok(Report { breakaways, positive, negative, points: pts, drift, dynamic, warnings })
 }
 
-/// Each repeat window against the window of the same direction and drive pressure.
+/// Each repeat window against the window of the same direction and source pressures.
 fn drift_checks(pts: &[Point], repeats: &[Point], warnings: &mut Vec<String>) -> Vec<DriftCheck> {
     let mut out = Vec::new();
     for r in repeats {
         let same = |p: &&Point| {
             p.direction == r.direction
-                && matches!((p.p_bd, r.p_bd), (Some(a), Some(b)) if (a - b).abs() <= 1e-6 * a.abs().max(1.0))
+                && (p.p_bd.is_some() || p.p_ac.is_some())
+                && [(p.p_ac, r.p_ac), (p.p_bd, r.p_bd)].iter().all(|&pair| match pair {
+                    (Some(a), Some(b)) => (a - b).abs() <= 1e-6 * a.abs().max(1.0),
+                    (None, None) => true,
+                    _ => false,
+                })
         };
         let Some(first) = pts.iter().find(same) else {
             warnings.push(format!("repeat window {}: no earlier window at the same drive to compare with", r.window));

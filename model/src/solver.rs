@@ -79,13 +79,26 @@ pub enum SolverError {
         /// Simulated time [s].
         t: f64,
     },
+    /// [`MAX_REJECTIONS`] steps in a row were rejected at time t without the step
+    /// size falling below `h_min` (a discrete decision repeating itself).
+    Stalled {
+        /// Simulated time [s].
+        t: f64,
+    },
 }
+
+/// Rejected steps in a row at one time after which the integrator gives up rather
+/// than spin (a healthy step is rejected a few times, a valve edge some tens).
+pub const MAX_REJECTIONS: u32 = 10_000;
 
 impl std::fmt::Display for SolverError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             SolverError::StepTooSmall { t } => write!(f, "integration step fell below its minimum at t = {t:.6} s"),
             SolverError::Singular { t } => write!(f, "singular iteration matrix at t = {t:.6} s"),
+            SolverError::Stalled { t } => {
+                write!(f, "{MAX_REJECTIONS} steps in a row rejected at t = {t:.6} s (the integration does not advance)")
+            }
         }
     }
 }
@@ -115,6 +128,11 @@ pub struct Integrator {
     grad: QuadratureGradient,
     jk: DVector<f64>,
     h: f64,
+    /// Time at which the rod was last put on an end stop: it is not released at that
+    /// same instant. (Released there, a rod whose bristles still carry the force that
+    /// pressed it on the stop can fall straight back: the contact, the release and the
+    /// rejected step would repeat forever at one time.)
+    contact_t: f64,
     atol: Vec<f64>,
     /// LU of the iteration matrix and the step size it was built for, reused while
     /// the step size and the circuit's discrete state are unchanged (ROS2 keeps its
@@ -148,6 +166,7 @@ impl Integrator {
             stats: SolverStats::default(),
             integrals: net.quadrature(),
             cavitating: false,
+            contact_t: f64::NAN,
             track_volumes: false,
             grad: QuadratureGradient::default(),
             jk: DVector::zeros(n),
@@ -184,9 +203,12 @@ impl Integrator {
     /// between output points (the virtual rig's transmitters integrate their lag over
     /// the solver's own steps). [`Integrator::advance`] is a loop of these.
     pub fn step_toward(&mut self, net: &mut Network, t_end: f64) -> Result<(), SolverError> {
+        let mut rejected = 0;
         while self.t < t_end {
             net.advance_valves(self.t);
-            net.update_stop(&self.y);
+            if self.t != self.contact_t {
+                net.update_stop(&self.y);
+            }
             let bp = net.next_breakpoint(self.t).map_or(t_end, |b| b.min(t_end));
             let mut h = self.h.min(self.opts.h_max);
             let remaining = bp - self.t;
@@ -212,6 +234,10 @@ impl Integrator {
             }
             if self.h < self.opts.h_min {
                 return Err(SolverError::StepTooSmall { t: self.t });
+            }
+            rejected += 1;
+            if rejected >= MAX_REJECTIONS {
+                return Err(SolverError::Stalled { t: self.t });
             }
         }
         Ok(())
@@ -250,7 +276,9 @@ impl Integrator {
             if gh * lambda > 0.5 && h > self.opts.h_min * 2.0 {
                 self.stats.rejected += 1;
                 self.lu_age = u32::MAX;
-                return Ok((false, (0.5 / (GAMMA * lambda)).max(self.opts.h_min * 2.0)));
+                // Retry below the limit, not on it: a step of exactly 0.5/(γλ) can
+                // round to just above it and be rejected again, forever.
+                return Ok((false, (0.45 / (GAMMA * lambda)).max(self.opts.h_min * 2.0)));
             }
             let mut w = -gh * &self.jac;
             for i in 0..n {
@@ -317,6 +345,7 @@ impl Integrator {
                         self.y[ri] = b;
                         self.y[ri + 1] = 0.0;
                         net.stop = state;
+                        self.contact_t = self.t;
                         self.stats.stop_contacts += 1;
                         return Ok((false, h.max(1e-7)));
                     }

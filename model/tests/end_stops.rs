@@ -66,3 +66,44 @@ fn dynamic_check_valves_everywhere_run_and_stay_one_way() {
         }
     }
 }
+
+/// A rod pressed on its retracted stop, then driven forward hard: released at the
+/// instant the force turns, its bristles (still carrying the force that pressed it on
+/// the stop) relax faster than it moves and it falls straight back on the stop. The
+/// integrator used to repeat that contact and release at one time forever (the friction
+/// map on a bench with entrained air hung); now the rod is held for one step and leaves
+/// the stop when the force really pushes it off. Independent check: once free it moves
+/// forward at a velocity the supply restrictions allow.
+#[test]
+fn a_rod_pressed_on_its_stop_and_driven_off_it_leaves_without_stalling_the_integrator() {
+    use model::circuits::friction_bench::{FrictionBench, FrictionBenchSetup};
+    use model::rig::{EntrainedAir, Imperfections};
+    let mut rig = ufsc();
+    for set in [&mut rig.friction.positive, &mut rig.friction.negative] {
+        set.sigma0 = 3e6;
+    }
+    let imp = Imperfections {
+        entrained_air: Some(EntrainedAir { fraction: 0.005, polytropic_exponent: 1.4, atmospheric_pressure: 1.013e5 }),
+        ..Default::default()
+    };
+    let setup = FrictionBenchSetup { supply_k: 2e-7 };
+    let mut b = FrictionBench::with_imperfections(&rig, &imp, setup, 0.0201, 0.0, SolverOptions::default());
+    let a = rig.cylinder.areas;
+    let (a_ac, a_bd, back) = (a[0] + a[2], a[1] + a[3], 5e5);
+    // 2000 N backward: the rod runs onto the retracted stop and stays there.
+    b.set_pressures(back, (2000.0 + back * a_ac) / a_bd);
+    let mut t = 0.0;
+    for _ in 0..300 {
+        t += 1e-3;
+        b.advance(t).unwrap();
+    }
+    assert!(b.state().at_stop && b.state().x.abs() < 1e-9, "{:?}", b.state());
+    // 6 kN forward.
+    b.set_pressures((6000.0 + back * a_bd) / a_ac, back);
+    for _ in 0..50 {
+        t += 1e-3;
+        b.advance(t).unwrap_or_else(|e| panic!("at {t:.3} s: {e}"));
+    }
+    let s = b.state();
+    assert!(!s.at_stop && s.x > 1e-3 && s.v > 0.05, "the rod left the stop and moves forward: {s:?}");
+}

@@ -1,5 +1,7 @@
-//! Friction map (MODEL.md §7): A and C at a constant pressure p_AC, B and D at a
-//! pressure p_BD that sets the hydraulic force F_h = p_AC·(A_A + A_C) − p_BD·(A_B + A_D).
+//! Friction map (MODEL.md §7): source pressures p_AC (chambers A and C) and p_BD (B and
+//! D) that set the hydraulic force F_h = p_AC·(A_A + A_C) − p_BD·(A_B + A_D): A and C at
+//! a constant p_AC (MODEL.md's map), or the outflow side at a constant back pressure
+//! and the other raised for the force ([`config::experiment::FrictionSupply`]).
 //! First every window forward (`direction "+"`), then every window backward (`"-"`).
 //! Before each window a return move (a larger force the other way) brings the rod to
 //! the end of the travel window it starts from; a window ends after its hold time or
@@ -144,8 +146,9 @@ impl FrictionSequence {
     pub fn new(s: FrictionMapExperiment, rig: &Rig) -> FrictionSequence {
         let a = |c: Chamber| rig.cylinder.area(c);
         let area_ac = a(Chamber::A) + a(Chamber::C);
+        let area_bd = a(Chamber::B) + a(Chamber::D);
         let f_max = match &s.forces {
-            DriveForces::Breakaway(b) => b.max_drive.unwrap_or(s.p_ac * area_ac),
+            DriveForces::Breakaway(b) => b.max_drive.unwrap_or(s.supply.max_force(area_ac, area_bd)),
             DriveForces::Fixed(d) => d.iter().copied().fold(0.0, f64::max),
         };
         let step = match &s.forces {
@@ -155,7 +158,7 @@ impl FrictionSequence {
         };
         FrictionSequence {
             area_ac,
-            area_bd: a(Chamber::B) + a(Chamber::D),
+            area_bd,
             f_max,
             s,
             step,
@@ -193,24 +196,25 @@ impl FrictionSequence {
         }
     }
 
-    /// p_BD for a hydraulic force `f` (positive forward).
-    fn p_bd(&self, f: f64) -> f64 {
-        (self.s.p_ac * self.area_ac - f) / self.area_bd
+    /// Source pressures (p_AC, p_BD) for a hydraulic force `f` (positive forward).
+    fn pressures(&self, f: f64) -> (f64, f64) {
+        self.s.supply.pressures(f, self.area_ac, self.area_bd)
     }
 
     fn set(&self, f: f64, out: &mut Output) {
-        let p_bd = self.p_bd(f);
-        out.apparatus.p_ac = self.s.p_ac;
+        let (p_ac, p_bd) = self.pressures(f);
+        out.apparatus.p_ac = p_ac;
         out.apparatus.p_bd = p_bd;
-        out.setpoint = rec::Setpoint { p_ac_set: Some(self.s.p_ac), p_bd_set: Some(p_bd), ..Default::default() };
+        out.setpoint = rec::Setpoint { p_ac_set: Some(p_ac), p_bd_set: Some(p_bd), ..Default::default() };
     }
 
     fn data(&self, d: usize) -> serde_json::Map<String, serde_json::Value> {
+        let (p_ac, p_bd) = self.pressures(sign(d) * self.force);
         let mut m = data! {
             "experiment": "friction",
             "direction": dir_name(d),
-            "p_AC": self.s.p_ac,
-            "p_BD": self.p_bd(sign(d) * self.force),
+            "p_AC": p_ac,
+            "p_BD": p_bd,
         };
         if self.repeating {
             m.insert("repeat".into(), true.into());
@@ -232,10 +236,13 @@ impl FrictionSequence {
 
     fn breakaway_data(&self, d: usize) -> serde_json::Map<String, serde_json::Value> {
         let b = self.search().expect("a breakaway search");
+        // p_AC at the start of the ramp (with a back pressure the driving side then
+        // rises with the force).
+        let (p_ac, _) = self.pressures(sign(d) * b.from);
         data! {
             "experiment": "friction-breakaway",
             "direction": dir_name(d),
-            "p_AC": self.s.p_ac,
+            "p_AC": p_ac,
             "ramp": b.ramp,
             "x_start": self.x0,
             "threshold": self.threshold,

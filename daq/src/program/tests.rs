@@ -68,12 +68,12 @@ fn flow_sequence_opens_the_valve_before_the_flow_and_marks_every_step() {
 
 #[test]
 fn friction_search_without_motion_warns_and_skips_the_direction() {
-    use config::experiment::{BreakawaySearch, DriveForces, FrictionMapExperiment};
+    use config::experiment::{BreakawaySearch, DriveForces, FrictionMapExperiment, FrictionSupply};
     let rig = config::rigfile::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../rigs/ufsc-deha.toml"))
         .unwrap()
         .rig;
     let s = FrictionMapExperiment {
-        p_ac: 20e5,
+        supply: FrictionSupply::ConstantAc(20e5),
         forces: DriveForces::Breakaway(BreakawaySearch {
             ramp: 2000.0,
             from: 0.0,
@@ -276,12 +276,12 @@ fn leakage_tare_lists_only_the_reservoir_pressure_and_zero_disables_it() {
 
 #[test]
 fn friction_tare_puts_both_sources_at_tank_then_maps_as_before() {
-    use config::experiment::{DriveForces, FrictionMapExperiment};
+    use config::experiment::{DriveForces, FrictionMapExperiment, FrictionSupply};
     let rig = config::rigfile::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../rigs/ufsc-deha.toml"))
         .unwrap()
         .rig;
     let mut s = FrictionMapExperiment {
-        p_ac: 20e5,
+        supply: FrictionSupply::ConstantAc(20e5),
         forces: DriveForces::Fixed(vec![500.0]),
         hold: 0.05,
         travel: (0.02, 0.18),
