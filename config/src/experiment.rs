@@ -528,6 +528,72 @@ pub const MIN_TARE: f64 = 0.2;
 /// unit slip (`"1 min"` for `"1 s"`).
 pub const MAX_TARE: f64 = 60.0;
 
+/// Which of two alternative keys a file gives, `true` for `first`: an error naming
+/// `second` when both are there (`both` says why), or naming `missing.0` when neither
+/// is (`missing.1` says what is expected).
+fn either(root: &Section<'_>, first: &str, second: &str, both: &str, missing: (&str, &str)) -> Result<bool, FileError> {
+    match (root.has(first), root.has(second)) {
+        (true, true) => Err(root.non_physical(second, both)),
+        (true, false) => Ok(true),
+        (false, true) => Ok(false),
+        (false, false) => Err(root.missing(missing.0, missing.1)),
+    }
+}
+
+/// A friction map's driving forces: a fixed `drive` list, or a breakaway search.
+fn drive_forces(root: &Section<'_>) -> Result<DriveForces, FileError> {
+    let search = ["breakaway_ramp", "breakaway_from", "breakaway_motion", "max_velocity", "max_drive"];
+    let fixed = either(
+        root,
+        "drive",
+        "breakaway_ramp",
+        "either drive (fixed forces) or breakaway_ramp (search the breakaway force), not both",
+        (
+            "breakaway_ramp",
+            "a force rate to search the breakaway force, e.g. \"100 N/s\" (or drive = a list of driving forces, e.g. [\"150 N\", \"300 N\"])",
+        ),
+    )?;
+    if fixed {
+        if let Some(k) = search.iter().find(|k| root.has(k)) {
+            return Err(root.non_physical(k, "only with breakaway_ramp (a drive list fixes the forces)"));
+        }
+        return Ok(DriveForces::Fixed(root.quantities_opt("drive", Kind::Force, Rule::Positive)?.unwrap_or_default()));
+    }
+    Ok(DriveForces::Breakaway(BreakawaySearch {
+        ramp: root.quantity("breakaway_ramp", Kind::ForceRate, Rule::Positive)?,
+        from: root.quantity_opt("breakaway_from", Kind::Force, Rule::NonNegative)?.unwrap_or(0.0),
+        motion: positive_or(root, "breakaway_motion", Kind::Length, 1e-3)?,
+        max_velocity: positive_or(root, "max_velocity", Kind::Velocity, 0.13)?,
+        max_drive: root.quantity_opt("max_drive", Kind::Force, Rule::Positive)?,
+    }))
+}
+
+/// A friction map's sources: `p_AC`, or `back_pressure` (with `max_pressure`).
+fn friction_supply(root: &Section<'_>) -> Result<FrictionSupply, FileError> {
+    let constant = either(
+        root,
+        "p_AC",
+        "back_pressure",
+        "either p_AC (A and C at a constant pressure) or back_pressure (the outflow side at a constant pressure), not both",
+        (
+            "p_AC",
+            "the pressure on A and C, e.g. \"20 bar\" (or back_pressure = the outflow side's pressure, e.g. \"5 bar\")",
+        ),
+    )?;
+    if constant {
+        if root.has("max_pressure") {
+            return Err(root.non_physical("max_pressure", "only with back_pressure"));
+        }
+        return Ok(FrictionSupply::ConstantAc(root.quantity("p_AC", Kind::Pressure, Rule::Any)?));
+    }
+    let back = root.quantity("back_pressure", Kind::Pressure, Rule::NonNegative)?;
+    let max = positive_or(root, "max_pressure", Kind::Pressure, 50e5)?;
+    if max <= back {
+        return Err(root.non_physical("max_pressure", "must be above back_pressure"));
+    }
+    Ok(FrictionSupply::BackPressure { back, max })
+}
+
 /// `tare = "1 s"`: the tare phase every identification sequence starts with — the
 /// bench at zero flow and zero load, valves venting the transmitters to tank, the rod
 /// at rest — over which `identify` measures the zero offsets of the channels at rest.
@@ -566,64 +632,8 @@ fn sequence(root: &Section<'_>, kind: &str) -> Result<ExperimentKind, FileError>
             controller: controller(root)?,
         }),
         "friction-map" => {
-            let search = ["breakaway_ramp", "breakaway_from", "breakaway_motion", "max_velocity", "max_drive"];
-            let forces = match (root.has("drive"), root.has("breakaway_ramp")) {
-                (true, true) => {
-                    return Err(root.non_physical(
-                        "breakaway_ramp",
-                        "either drive (fixed forces) or breakaway_ramp (search the breakaway force), not both",
-                    ))
-                }
-                (true, false) => {
-                    if let Some(k) = search.iter().find(|k| root.has(k)) {
-                        return Err(root.non_physical(k, "only with breakaway_ramp (a drive list fixes the forces)"));
-                    }
-                    DriveForces::Fixed(
-                        root.quantities_opt("drive", Kind::Force, Rule::Positive)?.unwrap_or_default(),
-                    )
-                }
-                (false, true) => DriveForces::Breakaway(BreakawaySearch {
-                    ramp: root.quantity("breakaway_ramp", Kind::ForceRate, Rule::Positive)?,
-                    from: root.quantity_opt("breakaway_from", Kind::Force, Rule::NonNegative)?.unwrap_or(0.0),
-                    motion: positive_or(root, "breakaway_motion", Kind::Length, 1e-3)?,
-                    max_velocity: positive_or(root, "max_velocity", Kind::Velocity, 0.13)?,
-                    max_drive: root.quantity_opt("max_drive", Kind::Force, Rule::Positive)?,
-                }),
-                (false, false) => {
-                    return Err(root.missing(
-                        "breakaway_ramp",
-                        "a force rate to search the breakaway force, e.g. \"100 N/s\" (or drive = a list of driving forces, e.g. [\"150 N\", \"300 N\"])",
-                    ))
-                }
-            };
-            let supply = match (root.has("p_AC"), root.has("back_pressure")) {
-                (true, true) => {
-                    return Err(root.non_physical(
-                        "back_pressure",
-                        "either p_AC (A and C at a constant pressure) or back_pressure (the outflow side at a constant pressure), not both",
-                    ))
-                }
-                (true, false) => {
-                    if root.has("max_pressure") {
-                        return Err(root.non_physical("max_pressure", "only with back_pressure"));
-                    }
-                    FrictionSupply::ConstantAc(root.quantity("p_AC", Kind::Pressure, Rule::Any)?)
-                }
-                (false, true) => {
-                    let back = root.quantity("back_pressure", Kind::Pressure, Rule::NonNegative)?;
-                    let max = positive_or(root, "max_pressure", Kind::Pressure, 50e5)?;
-                    if max <= back {
-                        return Err(root.non_physical("max_pressure", "must be above back_pressure"));
-                    }
-                    FrictionSupply::BackPressure { back, max }
-                }
-                (false, false) => {
-                    return Err(root.missing(
-                        "p_AC",
-                        "the pressure on A and C, e.g. \"20 bar\" (or back_pressure = the outflow side's pressure, e.g. \"5 bar\")",
-                    ))
-                }
-            };
+            let forces = drive_forces(root)?;
+            let supply = friction_supply(root)?;
             ExperimentKind::FrictionMap(FrictionMapExperiment {
                 supply,
                 forces,
