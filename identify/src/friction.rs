@@ -559,14 +559,16 @@ pub fn identify(ds: &Dataset, opts: &Options) -> Result<Report> {
 fn drift_checks(pts: &[Point], repeats: &[Point], warnings: &mut Vec<String>) -> Vec<DriftCheck> {
     let mut out = Vec::new();
     for r in repeats {
+        // Both pressures equal where given (an absent one absent in both), one at least.
+        let equal = |a: Option<f64>, b: Option<f64>| match (a, b) {
+            (Some(a), Some(b)) => (a - b).abs() <= 1e-6 * a.abs().max(1.0),
+            (a, b) => a.is_none() && b.is_none(),
+        };
         let same = |p: &&Point| {
             p.direction == r.direction
-                && (p.p_bd.is_some() || p.p_ac.is_some())
-                && [(p.p_ac, r.p_ac), (p.p_bd, r.p_bd)].iter().all(|&pair| match pair {
-                    (Some(a), Some(b)) => (a - b).abs() <= 1e-6 * a.abs().max(1.0),
-                    (None, None) => true,
-                    _ => false,
-                })
+                && (p.p_ac, p.p_bd) != (None, None)
+                && equal(p.p_ac, r.p_ac)
+                && equal(p.p_bd, r.p_bd)
         };
         let Some(first) = pts.iter().find(same) else {
             warnings.push(format!("repeat window {}: no earlier window at the same drive to compare with", r.window));
@@ -811,6 +813,43 @@ impl crate::Report for Report {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn window(t: f64, p_ac: Option<f64>, p_bd: Option<f64>, repeat: bool) -> Point {
+        Point {
+            window: format!("at {t} s"),
+            direction: Direction::Positive,
+            v: 0.05,
+            se_v: 1e-6,
+            f: 500.0,
+            se_f: 1.0,
+            t_steady: (t, t + 1.0),
+            weight: 1.0,
+            p_ac,
+            p_bd,
+            repeat,
+        }
+    }
+
+    #[test]
+    fn a_repeat_window_pairs_with_the_window_of_both_its_source_pressures() {
+        // With a back pressure every forward window has the same p_BD: p_AC tells them apart.
+        let pts = [window(10.0, Some(9e5), Some(5e5), false), window(20.0, Some(12e5), Some(5e5), false)];
+        let rep = [window(30.0, Some(12e5), Some(5e5), true)];
+        let mut w = Vec::new();
+        let c = drift_checks(&pts, &rep, &mut w);
+        assert_eq!((c.len(), c[0].first.0), (1, 20.5), "{w:?}");
+        // A recording whose phases give p_BD only (another program's) still pairs on it.
+        let pts = [window(10.0, None, Some(15e5), false), window(20.0, None, Some(12e5), false)];
+        let c = drift_checks(&pts, &[window(30.0, None, Some(12e5), true)], &mut w);
+        assert_eq!(c[0].first.0, 20.5);
+        // Without any pressure, or with p_AC on one side only, nothing to pair with.
+        let pts = [window(10.0, None, None, false), window(20.0, None, Some(12e5), false)];
+        for r in [window(30.0, None, None, true), window(30.0, Some(2e6), Some(12e5), true)] {
+            let mut w = Vec::new();
+            assert!(drift_checks(&pts, &[r], &mut w).is_empty());
+            assert!(w[0].contains("no earlier window at the same drive"), "{w:?}");
+        }
+    }
 
     #[test]
     fn the_tare_error_adds_in_quadrature_to_the_forces_only() {
