@@ -9,8 +9,8 @@
 //!   identifiable only where this test shows, by simulating the truth's rod with and
 //!   without its σ1 on the recorded force, that the recording cannot show it;
 //! - the standard errors are honest: every identified σ0 (and F_S on A and B, whose
-//!   friction does not drift) is within 3 standard errors of the truth, and small
-//!   enough (10 %) to mean something;
+//!   friction does not drift) is within [`MAX_Z`] standard errors of the truth, their
+//!   RMS error/SE at most [`MAX_RMS_Z`], and each small enough (10 %) to mean something;
 //! - `--write-rig` writes σ0 and σ1 exactly where they are identified.
 //!
 //! The six recordings and fits run two at a time (the machine has two cores).
@@ -36,6 +36,21 @@ const TRUTHS: [Truth; 3] = [
 const SEEDS: [u64; 2] = [1, 2];
 const FRICTION_MAP: &str = "experiments/friction-map.toml";
 const DIRECTIONS: [&str; 2] = ["positive", "negative"];
+
+/// Bounds on error/SE, per check and as the RMS over all checks (σ0 both ways, F_S
+/// on A and B: 20). They must catch standard errors that are too small (the first
+/// estimate, (JᵀJ)⁻¹·χ²_red·τ, was 60–2500× too small) without failing by chance on
+/// calibrated ones. A bound of 3 per check does not: with normal errors and calibrated
+/// standard errors one check in 370 exceeds it, so one run in about 20 fails somewhere.
+/// Measured, over 24 seeds of truth A's friction map (96 checks, `identify friction
+/// --dynamic --json`): RMS error/SE 1.07, 2 of 96 beyond 3, the worst 4.3 (seed 2,
+/// positive: σ0 −0.8 % and F_S +0.7 %, 3 standard deviations of the 24 seeds' own
+/// scatter; the σ0 and F_S of one ramp move together). So: 5 per check, and an RMS of
+/// at most 2, which standard errors 2× too small on average fail (with calibrated ones
+/// the RMS of these 20 checks, about 10 independent ones since the σ0 and F_S of a
+/// ramp are correlated, exceeds 1.7 one time in 1000).
+const MAX_Z: f64 = 5.0;
+const MAX_RMS_Z: f64 = 2.0;
 
 /// One recording's dynamic fit.
 struct Case {
@@ -159,7 +174,7 @@ fn the_dynamic_fit_recovers_sigma0_and_says_when_sigma1_is_not_identifiable() {
                         Some(se) if se > 0.0 => {
                             let z = (value - want) / se;
                             z_scores.push(z);
-                            if z.abs() > 3.0 {
+                            if z.abs() > MAX_Z {
                                 failures.push(format!("{case}: {:.1} standard errors from the truth", z));
                             }
                             if se > 0.1 * value.abs() {
@@ -217,6 +232,9 @@ fn the_dynamic_fit_recovers_sigma0_and_says_when_sigma1_is_not_identifiable() {
     if !z_scores.is_empty() {
         let rms = (z_scores.iter().map(|z| z * z).sum::<f64>() / z_scores.len() as f64).sqrt();
         eprintln!("{} standard-error checks, RMS error/SE {rms:.2}", z_scores.len());
+        if rms > MAX_RMS_Z {
+            failures.push(format!("RMS error/SE {rms:.2} over {} checks (limit {MAX_RMS_Z})", z_scores.len()));
+        }
     }
     eprintln!("the test took {:.0} s", t0.elapsed().as_secs_f64());
     assert!(failures.is_empty(), "{} failures:\n{}", failures.len(), failures.join("\n"));

@@ -51,19 +51,16 @@ const EXPERIMENTS: [&str; 4] = [
 ];
 
 /// (truth, seed, parameter) where the rule does not hold yet (measured 2026-12-23).
-/// - Friction F_C on A and B: the tool's worst F_C error (0.5–2.3 %, within the 3 %
-///   tolerance) is not half the baseline's; F_C and σ2 correlate at −0.99 in both
-///   fits, so the error is the noise of the extrapolation to v = 0.
-/// - Friction on C: the truth drifts during the run (the tool warns); both fits give
-///   the run's average, 2.5 % (F_S) and 13–16 % (σ2) from the cold truth.
+/// Friction on C only: the truth drifts during the run (the tool warns: the repeat
+/// windows differ); both fits give the run's average, 3 % (F_S, F_C) and 15 % (σ2)
+/// from the cold truth. (F_C on A and B held only once the friction map went to
+/// 0.25 m/s with a back pressure: it is the sliding line extrapolated to v = 0.)
 const KNOWN_MISSES: &[(&str, u64, &str)] = &[
-    ("A", 1, "friction F_C"),
-    ("A", 2, "friction F_C"),
-    ("B", 2, "friction F_C"),
     ("C", 1, "friction F_S"),
     ("C", 1, "friction F_C"),
     ("C", 1, "friction sigma2"),
     ("C", 2, "friction F_S"),
+    ("C", 2, "friction F_C"),
     ("C", 2, "friction sigma2"),
 ];
 

@@ -241,14 +241,20 @@ pub struct BreakawaySearch {
 
 impl BreakawaySearch {
     /// Window forces above the breakaway force F_b, as F_b·(1 + e): dense in the
-    /// Stribeck region, then geometric (×1.5) into the Coulomb and viscous range.
+    /// Stribeck region, then geometric (×[`Self::GROWTH`] on the excess) into the Coulomb
+    /// and viscous range.
     pub const EXCESS: [f64; 11] = [0.005, 0.01, 0.02, 0.035, 0.06, 0.1, 0.16, 0.25, 0.4, 0.65, 1.0];
+    /// Growth of the excess past [`Self::EXCESS`]. F_C is the sliding line extrapolated
+    /// to v = 0, so its precision comes from the windows well past the Stribeck region:
+    /// ×1.25 gives twice the windows of ×1.5 there (on truth A the map's F_C scattered
+    /// by up to 0.9 % with ×1.5, within 0.6 % with ×1.25).
+    pub const GROWTH: f64 = 1.25;
 
     /// Relative excess e of window `k` (0-based) over the breakaway force.
     pub fn excess(k: usize) -> f64 {
         match Self::EXCESS.get(k) {
             Some(&e) => e,
-            None => Self::EXCESS[Self::EXCESS.len() - 1] * 1.5_f64.powi((k + 1 - Self::EXCESS.len()) as i32),
+            None => Self::EXCESS[Self::EXCESS.len() - 1] * Self::GROWTH.powi((k + 1 - Self::EXCESS.len()) as i32),
         }
     }
 }
@@ -806,7 +812,8 @@ mod tests {
         let e = load(&dir().join("experiments/friction-map.toml")).unwrap();
         let ExperimentKind::FrictionMap(f) = e.kind else { panic!("kind") };
         let DriveForces::Breakaway(b) = &f.forces else { panic!("the archived map searches the breakaway") };
-        assert_eq!((b.ramp, b.from, b.motion, b.max_velocity, b.max_drive), (50.0, 0.0, 1e-3, 0.13, None));
+        assert_eq!((b.ramp, b.from, b.motion, b.max_velocity, b.max_drive), (50.0, 0.0, 1e-3, 0.25, None));
+        assert_eq!(f.supply, FrictionSupply::BackPressure { back: 5e5, max: 50e5 }, "the archived map's sources");
         let base = "kind = \"friction-map\"\nname = \"f\"\np_AC = \"20 bar\"\n";
         let ok = parse(&format!("{base}breakaway_ramp = \"0.1 kN/s\"\n"), Path::new("f.toml")).unwrap();
         let ExperimentKind::FrictionMap(f) = ok.kind else { panic!("kind") };
@@ -826,7 +833,7 @@ mod tests {
         assert!(e.to_string().contains("force rate"), "{e}");
         let excess: Vec<f64> = (0..13).map(BreakawaySearch::excess).collect();
         assert_eq!(&excess[..11], &BreakawaySearch::EXCESS);
-        assert!((excess[11] - 1.5).abs() < 1e-12 && (excess[12] - 2.25).abs() < 1e-12, "{excess:?}");
+        assert!((excess[11] - 1.25).abs() < 1e-12 && (excess[12] - 1.5625).abs() < 1e-12, "{excess:?}");
     }
 
     #[test]
@@ -897,10 +904,12 @@ mod tests {
         let e =
             parse("kind = \"velocity-open-loop\"\nname = \"v\"\ntare = \"1 s\"\n", Path::new("v.toml")).unwrap_err();
         assert!(e.to_string().contains("v.toml:3: key tare: unknown key"), "{e}");
-        // The archived experiment files keep the default.
-        for f in ["friction-map", "flow-coefficient", "valve-timing", "pump-leakage"] {
+        // The archived experiment files keep the default, but for the friction map's 3 s.
+        for (f, want) in
+            [("friction-map", 3.0), ("flow-coefficient", 1.0), ("valve-timing", 1.0), ("pump-leakage", 1.0)]
+        {
             let e = load(&dir().join(format!("experiments/{f}.toml"))).unwrap();
-            assert_eq!(tare_of(&e), 1.0, "{f}");
+            assert_eq!(tare_of(&e), want, "{f}");
         }
     }
 

@@ -293,6 +293,16 @@ impl LmResult {
     /// (JᵀJ)⁻¹ over the free parameters (zero rows/columns for the fixed), the
     /// covariance for whitened residuals of unit variance; `None` when singular.
     pub fn covariance(&self) -> Option<DMatrix<f64>> {
+        self.free_covariance(|_, bread| Some(bread.clone()))
+    }
+
+    /// A covariance of the free parameters, `of(J_free, (J_freeᵀJ_free)⁻¹)`, put into
+    /// the full parameter matrix (zero rows/columns for the fixed parameters); all
+    /// zero when none is free, `None` when JᵀJ is singular or `of` gives none.
+    fn free_covariance(
+        &self,
+        of: impl FnOnce(&DMatrix<f64>, &DMatrix<f64>) -> Option<DMatrix<f64>>,
+    ) -> Option<DMatrix<f64>> {
         let idx: Vec<usize> = (0..self.free.len()).filter(|&k| self.free[k]).collect();
         let p = self.free.len();
         let mut out = DMatrix::zeros(p, p);
@@ -300,10 +310,11 @@ impl LmResult {
             return Some(out);
         }
         let js = self.jacobian.select_columns(&idx);
-        let inv = (js.transpose() * &js).try_inverse()?;
+        let bread = (js.transpose() * &js).try_inverse()?;
+        let cov = of(&js, &bread)?;
         for (a, &i) in idx.iter().enumerate() {
             for (b, &j) in idx.iter().enumerate() {
-                out[(i, j)] = inv[(a, b)];
+                out[(i, j)] = cov[(a, b)];
             }
         }
         Some(out)
@@ -323,36 +334,75 @@ impl LmResult {
     /// for fixed parameters; `None` when JᵀJ is singular or there are fewer than two
     /// blocks.
     pub fn cluster_covariance(&self, blocks: &[std::ops::Range<usize>]) -> Option<DMatrix<f64>> {
-        let idx: Vec<usize> = (0..self.free.len()).filter(|&k| self.free[k]).collect();
-        let p = self.free.len();
-        let mut out = DMatrix::zeros(p, p);
-        if idx.is_empty() {
-            return Some(out);
-        }
-        if blocks.len() < 2 {
-            return None;
-        }
-        let js = self.jacobian.select_columns(&idx);
-        let bread = (js.transpose() * &js).try_inverse()?;
-        let q = idx.len();
-        let mut meat = DMatrix::<f64>::zeros(q, q);
-        for b in blocks {
-            let mut g = DVector::<f64>::zeros(q);
-            for i in b.clone() {
-                for a in 0..q {
-                    g[a] += js[(i, a)] * self.residuals[i];
+        self.free_covariance(|js, bread| {
+            if blocks.len() < 2 {
+                return None;
+            }
+            let q = js.ncols();
+            let mut meat = DMatrix::<f64>::zeros(q, q);
+            for b in blocks {
+                let mut g = DVector::<f64>::zeros(q);
+                for i in b.clone() {
+                    for a in 0..q {
+                        g[a] += js[(i, a)] * self.residuals[i];
+                    }
+                }
+                meat += &g * g.transpose();
+            }
+            let g = blocks.len() as f64;
+            Some(bread * meat * bread * (g / (g - 1.0)))
+        })
+    }
+
+    /// Covariance of the free parameters for residuals that are stationary
+    /// correlated noise (an autocorrelation-consistent sandwich with one
+    /// autocovariance for the whole record):
+    ///
+    /// ```text
+    /// cov = (JᵀJ)⁻¹ · Σ_{|k|≤L} w_k γ_k Σ_t J_t J_{t+k}ᵀ · (JᵀJ)⁻¹,   w_k = 1 − |k|/(L+1)
+    /// ```
+    ///
+    /// γ_k the lag-k autocovariance of the residuals within the contiguous `segments`
+    /// (index ranges; no lag crosses a segment boundary), pooled over all of them,
+    /// and w_k the Bartlett window (it keeps the covariance positive semi-definite).
+    /// Unlike [`LmResult::cluster_covariance`] it does not rest on how the residuals
+    /// of a few blocks happen to line up with the Jacobian: where the information sits
+    /// in a short stretch (a few blocks), the cluster estimate scatters by a factor of
+    /// 2.5 from one noise realisation to the next, this one only with the Jacobian.
+    /// It assumes the residual is noise of one spectrum along the record, so it does
+    /// not see model error; callers take the larger of it and a robust estimate.
+    /// `None` when JᵀJ is singular or there are no residuals.
+    pub fn stationary_covariance(&self, segments: &[std::ops::Range<usize>], max_lag: usize) -> Option<DMatrix<f64>> {
+        self.free_covariance(|js, bread| {
+            let n: usize = segments.iter().map(|s| s.len()).sum();
+            if n == 0 {
+                return None;
+            }
+            let q = js.ncols();
+            let r = &self.residuals;
+            let mut meat = DMatrix::<f64>::zeros(q, q);
+            for k in 0..=max_lag {
+                let mut gamma = 0.0;
+                let mut cross = DMatrix::<f64>::zeros(q, q);
+                for s in segments {
+                    for t in s.start..s.end.saturating_sub(k) {
+                        gamma += r[t] * r[t + k];
+                        for a in 0..q {
+                            for b in 0..q {
+                                cross[(a, b)] += js[(t, a)] * js[(t + k, b)];
+                            }
+                        }
+                    }
+                }
+                let w = (1.0 - k as f64 / (max_lag + 1) as f64) * gamma / n as f64;
+                if k == 0 {
+                    meat += cross * w;
+                } else {
+                    meat += (&cross + cross.transpose()) * w;
                 }
             }
-            meat += &g * g.transpose();
-        }
-        let g = blocks.len() as f64;
-        let cov = &bread * meat * &bread * (g / (g - 1.0));
-        for (a, &i) in idx.iter().enumerate() {
-            for (b, &j) in idx.iter().enumerate() {
-                out[(i, j)] = cov[(a, b)];
-            }
-        }
-        Some(out)
+            Some(bread * meat * bread)
+        })
     }
 
     /// Variance inflation factor of every free parameter's Jacobian column: 1/(1 − R²)
@@ -516,5 +566,45 @@ mod cluster_tests {
         let halves = r.cluster_covariance(&[0..n / 2, n / 2..n]).unwrap();
         assert!(halves[(1, 1)] > 0.0);
         assert!(r.cluster_covariance(std::slice::from_ref(&(0..n))).is_none());
+    }
+
+    /// The mean of AR(1) noise x_t = ρ·x_{t−1} + e_t: its variance is the long-run
+    /// variance over n, σ²·(1 + ρ)/(1 − ρ)/n with σ² = σ_e²/(1 − ρ²) (the marginal
+    /// variance), nine times σ²/n at ρ = 0.8. The stationary covariance of the fitted
+    /// level must find it from the residuals alone; lag 0 alone gives σ²/n.
+    #[test]
+    fn the_stationary_covariance_of_a_mean_of_ar1_noise_is_its_long_run_variance() {
+        let (n, rho, sigma_e) = (200_000, 0.8, 0.3);
+        // xorshift64 and Box–Muller: deterministic Gaussian innovations.
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut uniform = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut y = Vec::with_capacity(n);
+        let mut x = 0.0;
+        for _ in 0..n {
+            let g = (-2.0 * (1.0 - uniform()).ln()).sqrt() * (std::f64::consts::TAU * uniform()).cos();
+            x = rho * x + sigma_e * g;
+            y.push(5.0 + x);
+        }
+        let res = |th: &[f64]| -> Option<Vec<f64>> { Some(y.iter().map(|v| v - th[0]).collect()) };
+        let pr = LmProblem { lower: &[-1e3], upper: &[1e3], scale: &[1.0], free: &[true] };
+        let r = levenberg_marquardt(&res, &[0.0], &pr, 50).unwrap();
+        let var = sigma_e * sigma_e / (1.0 - rho * rho);
+        let want = var * (1.0 + rho) / (1.0 - rho) / n as f64;
+        // The Bartlett window's own shortfall at L lags, 2ρ/((1 − ρ)²(L + 1)) of σ²/n
+        // (3 % here), and the estimate's scatter, √(4L/3n) = 3 %: within 10 %.
+        let lag = 150;
+        let got = r.stationary_covariance(std::slice::from_ref(&(0..n)), lag).unwrap()[(0, 0)];
+        let shortfall = 2.0 * rho / ((1.0 - rho).powi(2) * (lag + 1) as f64) * var / n as f64;
+        assert!((got / (want - shortfall) - 1.0).abs() < 0.1, "{got:.4e} against the long-run variance {want:.4e}");
+        let white = r.stationary_covariance(std::slice::from_ref(&(0..n)), 0).unwrap()[(0, 0)];
+        assert!((white / (var / n as f64) - 1.0).abs() < 0.1, "lag 0: {white:.4e} against {:.4e}", var / n as f64);
+        // Two segments: no lag crosses the boundary, and the result barely changes.
+        let split = r.stationary_covariance(&[0..n / 2, n / 2..n], lag).unwrap()[(0, 0)];
+        assert!((split / got - 1.0).abs() < 0.02, "{split:.4e} against {got:.4e}");
     }
 }

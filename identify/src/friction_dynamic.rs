@@ -123,22 +123,29 @@
 //! propagated through the creep, model error near the breakaway), and the information
 //! on F_S and σ0 is concentrated at the end of each ramp, where the creep is fastest.
 //! (JᵀJ)⁻¹·χ²_red·τ, used before, gave σ0 ± 3–30 N/m against true errors of
-//! 1e4–3e4 N/m (60–2500 standard errors). Two estimates now, the larger reported:
+//! 1e4–3e4 N/m (60–2500 standard errors). Three estimates now, the largest reported:
 //!
 //! - the cluster-robust sandwich [`crate::fit::LmResult::cluster_covariance`] over
 //!   contiguous blocks of at least [`MIN_BLOCK`] samples and 20 correlation times,
 //!   which makes no assumption on the residuals within a block;
 //! - a delete-one-block jackknife over [`JACKKNIFE_BLOCKS`] blocks per ramp, each
 //!   deletion refitted from the optimum: it also sees the fit's nonlinearity (F_S
-//!   near the end of the ramp).
+//!   near the end of the ramp);
+//! - the stationary sandwich [`crate::fit::LmResult::stationary_covariance`] (the
+//!   residuals' autocovariance to [`STATIONARY_LAG`] lags): the first two rest on a
+//!   few blocks at the end of a ramp and scatter by a factor of three from one noise
+//!   realisation to the next (σ0 ± 0.14–0.58 % on 24 seeds of truth A, whose σ0
+//!   errors scatter by 0.27 %); this one does not, so a realisation whose blocks
+//!   happen to line up small is not reported as more precise than it is.
 //!
-//! On the six recordings of tests/dynamic_friction.rs (three truths, two seeds, two
-//! directions) the sandwich alone left σ0 errors up to 3.2 and F_S errors up to 4.5
-//! standard errors; with the larger of the two every σ0 is within 2 and every F_S of
-//! truths A and B within 3 (σ0 errors 0–0.6 %, standard errors 0.25–0.55 %). On
-//! truth C the negative ramp's F_S comes out 2.5–3 % below the cold value, beyond its
-//! standard error: that ramp runs 63 s into the run, when the friction has drifted
-//! (−6 %·(1 − e^(−63/150)) ≈ −2 %), so it is measured, not missed.
+//! Measured on 24 seeds of truth A's friction map (`identify friction --dynamic --json`,
+//! 96 checks of σ0 and F_S): σ0 errors scatter by 0.27–0.31 %, F_S by 0.22–0.25 %, the
+//! reported standard errors average 0.28–0.32 % and 0.21–0.25 %; RMS error/SE 1.07, 2
+//! of 96 beyond 3 (one ramp, seed 2 forward: σ0 −0.8 %, F_S +0.7 %, 3 standard
+//! deviations of the seeds' own scatter), the worst 4.3. On
+//! truth C the negative ramp's F_S comes out 2.5–3.1 % below the cold value, beyond its
+//! standard error: that ramp runs 90–100 s into the run, when the friction has drifted
+//! (−6 %·(1 − e^(−95/150)) ≈ −2.8 %), so it is measured, not missed.
 //!
 //! **Identifiability** of σ0 and F_S: not identifiable when at a bound, when the
 //! Jacobian column is (nearly) a combination of the others (variance inflation factor
@@ -213,6 +220,12 @@ pub const MAX_VIF: f64 = 100.0;
 /// Shortest block [samples] of the cluster-robust covariance; a block is also at
 /// least 20 residual correlation times long ([`crate::stats::inflation`]).
 pub const MIN_BLOCK: usize = 100;
+/// Longest lag [samples] of the residual autocovariance in the stationary
+/// covariance ([`crate::fit::LmResult::stationary_covariance`]): the residuals of a
+/// ramp stay correlated for a few tenths of a second (the smoothed force noise carried
+/// through the creep). On 24 seeds of truth A's friction map, 100 lags left the
+/// standard errors of F_S 1.65× too small (RMS error/SE), 400 lags 1.4×.
+pub const STATIONARY_LAG: usize = 400;
 /// Blocks per segment of the delete-one-block jackknife of the standard errors.
 pub const JACKKNIFE_BLOCKS: usize = 8;
 /// Smallest excitation E of σ1 (module doc) for it to be fitted at all. E is the
@@ -703,6 +716,7 @@ fn fit_direction(
     struct Stage {
         r: crate::fit::LmResult,
         cov: Option<nalgebra::DMatrix<f64>>,
+        stationary: Option<nalgebra::DMatrix<f64>>,
         sse: f64,
         dof: f64,
         tau: f64,
@@ -719,8 +733,10 @@ fn fit_direction(
             off += k;
         }
         let tau = tau_sum / off.max(1) as f64;
-        let cov = r.cluster_covariance(&blocks(&lens, MIN_BLOCK.max((20.0 * tau).ceil() as usize)));
-        Ok(Stage { cov, sse, dof, tau, r })
+        let block = MIN_BLOCK.max((20.0 * tau).ceil() as usize);
+        let cov = r.cluster_covariance(&blocks(&lens, block));
+        let stationary = r.stationary_covariance(&blocks(&lens, usize::MAX), STATIONARY_LAG);
+        Ok(Stage { cov, stationary, sse, dof, tau, r })
     };
     let crit = 2.0 * (s0 * mass).sqrt();
     let scale = [s0, crit, f_s0];
@@ -880,10 +896,10 @@ fn fit_direction(
             cov
         })
     };
-    let se_final = |k: usize| match (&jk, se_of(&final_stage, k)) {
-        (Some(c), Some(s)) => Some(c[(k, k)].max(0.0).sqrt().max(s)),
-        (Some(c), None) => Some(c[(k, k)].max(0.0).sqrt()),
-        (None, s) => s,
+    // The largest of the three estimates (module doc, "Uncertainties").
+    let se_final = |k: usize| {
+        let diag = |c: &Option<nalgebra::DMatrix<f64>>| c.as_ref().map(|c| c[(k, k)].max(0.0).sqrt());
+        [diag(&jk), se_of(&final_stage, k), diag(&final_stage.stationary)].into_iter().flatten().reduce(f64::max)
     };
     let kept = [set.sigma0, set.sigma1, set.f_s];
     let param = |k: usize| {
