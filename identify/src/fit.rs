@@ -575,18 +575,9 @@ mod cluster_tests {
     #[test]
     fn the_stationary_covariance_of_a_mean_of_ar1_noise_is_its_long_run_variance() {
         let (n, rho, sigma_e) = (200_000, 0.8, 0.3);
-        // xorshift64 and Box–Muller: deterministic Gaussian innovations.
-        let mut state = 0x9E37_79B9_7F4A_7C15u64;
-        let mut uniform = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
         let mut y = Vec::with_capacity(n);
         let mut x = 0.0;
-        for _ in 0..n {
-            let g = (-2.0 * (1.0 - uniform()).ln()).sqrt() * (std::f64::consts::TAU * uniform()).cos();
+        for g in crate::stats::normal_deviates(n, 0x9E37_79B9_7F4A_7C15) {
             x = rho * x + sigma_e * g;
             y.push(5.0 + x);
         }

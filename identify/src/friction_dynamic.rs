@@ -109,12 +109,20 @@
 //! against 5 µm noise): σ1 is not identifiable from this experiment on any bench,
 //! including truth C's 2000 N·s/m (which moves x by 0.01–0.03 σ_x RMS).
 //!
-//! **Stage 2** (only when excited): σ1 free in [0, 2·crit] with what stage 1 kept
-//! free, from 0.1·crit. σ1 is identified only if it is not at a bound, its relative
-//! standard error is below [`MAX_RSE`], and freeing it improves the fit
+//! **Stage 2** (only when excited): σ1 free in [0, 2·crit] with σ0 and F_S, from the
+//! stage-1 optimum with σ1 = 0.1·crit, and the verdicts on σ0 and F_S made again
+//! with σ1 free: stage 1's, made with σ1 = 0, do not hold on a record that shows the
+//! bristle damping (on force steps below the breakaway, σ1 = 0 misfitted the ringing,
+//! drove F_S to its bound and σ0 to 4.5e6 for a truth of 3e6, and both were then
+//! called not identifiable). σ1 is identified only if it is not at a bound, its
+//! relative standard error is below [`MAX_RSE`], and freeing it improves the fit
 //! significantly: the likelihood ratio Λ = (S₁ − S₂)/(s²·τ)
-//! ([`crate::stats::lr_statistic`], S the residual sums of squares of the two stages)
-//! is at least [`MIN_LR`] = 10.83 (the 99.9 % point of χ²₁). The relative standard
+//! ([`crate::stats::lr_statistic`], S the residual sums of squares without and with
+//! σ1, the same σ0 and F_S free in both) is at least [`MIN_LR`] = 10.83 (the 99.9 %
+//! point of χ²₁). The unit test
+//! `sigma1_is_identified_within_a_factor_two_where_force_steps_excite_the_bristles`
+//! shows the branch on such a record: σ0 = 3.005e6 ± 6e3 and σ1 = 1999 ± 12 N·s/m for
+//! 3e6 and 2000, F_S held (the force never nears the breakaway). The relative standard
 //! error alone let model error make σ1 "identified" (truth B seed 1: 6.6e4 N·s/m for a
 //! truth of 0.1); with the search range capped at 2·crit such a value sits at the bound.
 //!
@@ -175,7 +183,10 @@
 //! σ1 = critical makes, and Λ with its χ²₁ tail probability (null when not fitted).
 //! The simulation of the report (plot, `x_rmse`) uses σ1 = 0 where σ1 is not identified.
 //!
-//! # Not done: an experiment that excites σ1
+//! # Not done: an experiment on this bench that excites σ1
+//!
+//! The fit finds σ1 where the record shows it (the unit test above, with the force
+//! on the rod known); the friction bench's records do not show it:
 //!
 //! σ1 needs fast bristle motion: a force step, or a stop. Every friction map already
 //! holds one transient of that kind per direction, the stop before each breakaway
@@ -694,8 +705,12 @@ fn fit_direction(
     // Start values from the quasi-static creep law (module doc), fitted to the force
     // and position of the ramps: no simulation needed.
     let (s0, f_s0) = creep_start(segs, sgn).unwrap_or((set.sigma0, set.f_s));
-    let lo = [1e4, 0.0, 0.7 * f_s0];
-    let mut hi = [1e10, 0.0, 1.3 * f_s0];
+    // F_S within 30 % of the creep law's and of the steady-state map's: a record that
+    // stays well below the breakaway (force steps, a short ramp) gives a creep F_S
+    // just above its largest force, and the F_S held when it is not identifiable is
+    // the steady-state map's, which the range must contain.
+    let lo = [1e4, 0.0, 0.7 * f_s0.min(set.f_s)];
+    let mut hi = [1e10, 0.0, 1.3 * f_s0.max(set.f_s)];
     let lens: Vec<usize> = segs.iter().map(|s| s.t.len()).collect();
     let n_total: usize = lens.iter().sum();
     let sims = |th: &[f64]| -> Option<Vec<Vec<f64>>> {
@@ -771,7 +786,7 @@ fn fit_direction(
     };
     // Stage 1: σ0 and F_S with σ1 = 0, holding the worst non-identifiable one and
     // refitting until the rest are identified.
-    let mut theta = vec![s0, 0.0, f_s0];
+    let theta = vec![s0, 0.0, f_s0];
     let mut free = vec![true, false, true];
     let mut reasons: [Option<String>; 3] = [None, None, None];
     let mut fitted = [s0, f64::NAN, f_s0];
@@ -779,23 +794,35 @@ fn fit_direction(
     for k in [0, 2] {
         fitted[k] = stage.r.theta[k];
     }
-    loop {
-        theta = stage.r.theta.clone();
-        let worst = [0, 2]
-            .into_iter()
-            .filter(|&k| free[k])
-            .filter_map(|k| verdict(&stage, k, &hi).map(|(b, r)| (b, k, r)))
-            .max_by(|a, b| a.0.total_cmp(&b.0));
-        let Some((_, k, reason)) = worst else { break };
-        reasons[k] = Some(reason);
-        free[k] = false;
-        theta[k] = [set.sigma0, 0.0, set.f_s][k];
-        if !free.iter().any(|&f| f) {
-            stage = run(&theta, &free, &hi, &scale)?;
-            break;
+    // The stage-1 optimum with σ0 and F_S both free: stage 2 starts from it, and the
+    // likelihood ratio compares with it (the two differ by σ1 alone).
+    let (stage1_theta, stage1_sse) = (stage.r.theta.clone(), stage.sse);
+    // Holds the worst non-identifiable one of σ0 and F_S and refits, until the rest
+    // are identified (σ1 as `free` has it).
+    let hold_unidentified = |mut stage: Stage,
+                             free: &mut Vec<bool>,
+                             reasons: &mut [Option<String>; 3],
+                             hi: &[f64],
+                             scale: &[f64]|
+     -> std::result::Result<Stage, String> {
+        loop {
+            let mut theta = stage.r.theta.clone();
+            let worst = [0, 2]
+                .into_iter()
+                .filter(|&k| free[k])
+                .filter_map(|k| verdict(&stage, k, hi).map(|(b, r)| (b, k, r)))
+                .max_by(|a, b| a.0.total_cmp(&b.0));
+            let Some((_, k, reason)) = worst else { return Ok(stage) };
+            reasons[k] = Some(reason);
+            free[k] = false;
+            theta[k] = [set.sigma0, 0.0, set.f_s][k];
+            stage = run(&theta, free, hi, scale)?;
+            if !free.iter().any(|&f| f) {
+                return Ok(stage);
+            }
         }
-        stage = run(&theta, &free, &hi, &scale)?;
-    }
+    };
+    stage = hold_unidentified(stage, &mut free, &mut reasons, &hi, &scale)?;
     // Excitation of σ1: how much σ1 at critical damping 2√(σ0·M) would move the
     // simulated x, against the residual noise (the non-centrality of the test below).
     let s0_fit = stage.r.theta[0];
@@ -831,16 +858,28 @@ fn fit_direction(
             test.excitation
         ));
     } else {
-        // Stage 2: σ1 free in [0, 2·critical] with what stage 1 kept free.
+        // Stage 2: σ1 free in [0, 2·critical] with σ0 and F_S, from the stage-1
+        // optimum. Stage 1's verdicts on σ0 and F_S were made with σ1 = 0, which
+        // misfits a record that shows the bristle damping (on force steps it drove
+        // F_S to its bound and σ0 50 % off), so they are made again below.
         hi[1] = 2.0 * crit;
         let scale2 = [scale[0], crit, scale[2]];
-        let mut th2 = final_stage.r.theta.clone();
+        let mut th2 = stage1_theta.clone();
         th2[1] = 0.1 * crit;
-        let mut free2 = free.clone();
-        free2[1] = true;
+        let mut free2 = vec![true, true, true];
+        let mut reasons2: [Option<String>; 3] = [None, None, None];
         let st2 = run(&th2, &free2, &hi, &scale2)?;
+        let st2 = hold_unidentified(st2, &mut free2, &mut reasons2, &hi, &scale2)?;
         fitted[1] = st2.r.theta[1];
-        let lr = crate::stats::lr_statistic(final_stage.sse, st2.sse, st2.dof, st2.tau);
+        // The fit without σ1 with the same σ0 and F_S free: the two differ by σ1 alone.
+        let sse_without = if free2 == [true, true, true] {
+            stage1_sse
+        } else {
+            let mut th = st2.r.theta.clone();
+            th[1] = 0.0;
+            run(&th, &[free2[0], false, free2[2]], &hi, &scale)?.sse
+        };
+        let lr = crate::stats::lr_statistic(sse_without, st2.sse, st2.dof, st2.tau);
         test.lr = Some(lr);
         test.p = Some(crate::stats::chi2_1_tail(lr));
         let v = verdict(&st2, 1, &hi);
@@ -853,6 +892,10 @@ fn fit_direction(
             ));
         } else {
             final_stage = st2;
+            (reasons[0], reasons[2]) = (reasons2[0].take(), reasons2[2].take());
+            for k in [0, 2] {
+                fitted[k] = if free2[k] { final_stage.r.theta[k] } else { fitted[k] };
+            }
         }
     }
     let th = final_stage.r.theta.clone();
@@ -1102,6 +1145,46 @@ mod tests {
             t,
             substeps: 1,
         }
+    }
+
+    /// Where the data show the bristle damping, the fit finds it. A force held below
+    /// the breakaway and stepped by ±150 N every 0.25 s: after each step the bristles
+    /// ring at √(σ0/M) ≈ 53 Hz, damped by σ1 + σ2 (ζ = 0.28, 40 % of it σ1). The
+    /// record is simulated with eight times the fit's sub-steps, 5 µm of position
+    /// noise added; the fit starts from the rig's σ0 = 5e6 and σ1 = 0.1, σ2 held at
+    /// the truth (the steady-state map's job).
+    #[test]
+    fn sigma1_is_identified_within_a_factor_two_where_force_steps_excite_the_bristles() {
+        let truth =
+            LuGreSet { sigma0: 3e6, sigma1: 2000.0, sigma2: 3000.0, f_s: 740.0, f_c: 230.0, v_s: 0.05, alpha: 2.0 };
+        let (n, dt, mass, noise) = (4000, 1e-3, 27.0, 5e-6);
+        let t: Vec<f64> = (0..n).map(|i| i as f64 * dt).collect();
+        let f_h: Vec<f64> = t
+            .iter()
+            .map(|&t| 200.0 + 40.0 * t + if (t / 0.25).floor() as i64 % 2 == 0 { 150.0 } else { -150.0 })
+            .collect();
+        let mut seg = Segment {
+            direction: Direction::Positive,
+            label: "steps".into(),
+            t,
+            f_l: vec![0.0; n],
+            f_h,
+            x: vec![0.0; n],
+            substeps: 8 * substeps(dt, mass, &truth, 0.05),
+        };
+        let clean = simulate(&seg, mass, &Friction { positive: truth, negative: truth }).unwrap();
+        seg.x = clean.iter().zip(crate::stats::normal_deviates(n, 17)).map(|(x, g)| x + noise * g).collect();
+        seg.substeps /= 8;
+        let rig = LuGreSet { sigma0: 5e6, sigma1: 0.1, ..truth };
+        let fit = fit(vec![seg], mass, &Friction { positive: rig, negative: rig }).unwrap();
+        let d = &fit.positive;
+        assert!(d.sigma0.identified && (d.sigma0.value / 3e6 - 1.0).abs() < 0.2, "σ0 {:?}", d.sigma0);
+        assert!(d.sigma1.identified, "σ1 not identified: {:?} ({:?})", d.sigma1.reason, fit.sigma1_tests[0]);
+        let ratio = d.sigma1.value / truth.sigma1;
+        assert!((0.5..=2.0).contains(&ratio), "σ1 = {:.4e} for a truth of 2000 ({:?})", d.sigma1.value, d.sigma1);
+        let se = d.sigma1.se.expect("a standard error");
+        assert!((d.sigma1.value - truth.sigma1).abs() < 4.0 * se, "σ1 = {:.4e} ± {se:.2e}", d.sigma1.value);
+        assert!(fit.sigma1_tests[0].excitation >= MIN_EXCITATION, "{:?}", fit.sigma1_tests[0]);
     }
 
     #[test]

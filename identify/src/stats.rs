@@ -38,6 +38,20 @@ pub fn mean_std(x: &[f64]) -> (f64, f64) {
     (m, var.sqrt())
 }
 
+/// `n` standard normal deviates, reproducible from `seed` (xorshift64 and Box–Muller):
+/// noise for the tests' synthetic records.
+#[cfg(test)]
+pub(crate) fn normal_deviates(n: usize, seed: u64) -> Vec<f64> {
+    let mut state = seed.max(1);
+    let mut uniform = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    (0..n).map(|_| (-2.0 * (1.0 - uniform()).ln()).sqrt() * (std::f64::consts::TAU * uniform()).cos()).collect()
+}
+
 /// Variance inflation of a mean of correlated samples: the integrated
 /// autocorrelation time 1 + 2·Σρ_k, summed while ρ_k stays above 0.05 (at most
 /// n/4 lags). Sensor response times (a turbine flow meter's 50 ms) and ripple make
