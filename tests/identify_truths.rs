@@ -245,10 +245,11 @@ fn valve_timing_write_back_recovers_each_truths_delays_and_omega() {
         let flow = recording(truth, "experiments/flow-coefficient.toml", 1);
         identify::flow::identify(&open(&flow)).unwrap().write_rig(&rig).unwrap();
         let timing = recording(truth, experiment, 1);
-        let mut r = identify::timing::identify(&open(&timing)).unwrap();
-        r.bench = identify::timing::BenchKnown { volume: Some(volume), flow: Some(exp.flow) };
+        let bench = identify::timing::BenchKnown { volume: Some(volume), flow: Some(exp.flow) };
+        let r = identify::timing::identify_with(&open(&timing), bench).unwrap();
         r.write_rig(&rig).unwrap();
         let written = config::rigfile::load(&rig).unwrap().rig;
+        let mut z_omega = Vec::new();
         for &v in &exp.valves {
             let (got, want) = (written.valve(v), t.valve(v));
             for (what, g, w) in [("t_SOD", got.t_sod, want.t_sod), ("t_SCD", got.t_scd, want.t_scd)] {
@@ -259,7 +260,18 @@ fn valve_timing_write_back_recovers_each_truths_delays_and_omega() {
                 [("omega_on", got.omega_on, want.omega_on), ("omega_off", got.omega_off, want.omega_off)]
             {
                 let e = (g - w) / w;
-                eprintln!("{} {} {what}: {g:.1} rad/s, truth {w:.1} rad/s ({:+.1} %)", truth.name, v.name(), 100.0 * e);
+                // ω's standard error, from the 10–90 % time's (the bench volume given).
+                let (m, se) = r.model_edge(v.name(), what == "omega_on").expect("a matched edge");
+                assert!(((m.omega - g) / g).abs() < 1e-3, "{what}: the report's {} against the written {g}", m.omega);
+                let se = se.unwrap_or_else(|| panic!("{} {} {what}: no standard error", truth.name, v.name()));
+                z_omega.push((g - w) / se);
+                eprintln!(
+                    "{} {} {what}: {g:.1} ± {se:.1} rad/s, truth {w:.1} rad/s ({:+.1} %, {:+.1} SE)",
+                    truth.name,
+                    v.name(),
+                    100.0 * e,
+                    (g - w) / se
+                );
                 // 15 %: the closing edge of a fast LCU valve is dominated by the bench's
                 // V/β and the transmitter, so ω_off follows from a few hundredths of a
                 // millisecond and scatters with the noise (rebuilt ω_off 2700 rad/s:
@@ -268,5 +280,12 @@ fn valve_timing_write_back_recovers_each_truths_delays_and_omega() {
                 assert!(e.abs() <= 0.15, "{} {} {what}: {g} against the truth {w}", truth.name, v.name());
             }
         }
+        let rms = (z_omega.iter().map(|z| z * z).sum::<f64>() / z_omega.len() as f64).sqrt();
+        let worst = z_omega.iter().fold(0.0f64, |m, z| m.max(z.abs()));
+        eprintln!("{}: ω error/SE RMS {rms:.2}, worst {worst:.1} over {} edges", truth.name, z_omega.len());
+        // Each standard error rests on the scatter of five edges (a t distribution with
+        // four degrees of freedom: RMS √2 when calibrated, and heavy tails, so no bound
+        // per edge). Measured: RMS 1.25 (UFSC), 1.48 (rebuilt).
+        assert!(rms <= 3.0, "{}: ω's standard errors are too small (RMS error/SE {rms:.2})", truth.name);
     }
 }

@@ -24,7 +24,11 @@
 //! These are pressure-based times (they include the fluid's compressibility and the
 //! transmitter's response), not the model's parameters: `--write-rig` finds the
 //! model's solenoid delay and ω by simulating the model's valve-timing bench
-//! ([`crate::timing_match`]) until its crossing times match the measured ones.
+//! ([`crate::timing_match`]) until its crossing times match the measured ones. The
+//! JSON's `model` per valve gives them (`t_SOD`, `omega_on`, `t_SCD`, `omega_off`, SI)
+//! with ω's standard error (`omega_on_se`, `omega_off_se`: from the standard errors
+//! of the mean 10 % and 10–90 % times; null without `--bench-volume`, when the data
+//! bound the bench volume but do not determine ω, or with a single edge).
 
 use crate::error::{IdentifyError, Result};
 use crate::input::{label, Dataset};
@@ -432,6 +436,13 @@ impl Report {
                 })
                 .collect();
             o.insert("edges".into(), th.into());
+            let edge = |energise: bool| self.model_edge(name, energise);
+            let (on, off) = (edge(true), edge(false));
+            o.insert(
+                "model".into(),
+                json!({"t_SOD": on.map(|e| e.0.delay), "omega_on": on.map(|e| e.0.omega), "omega_on_se": on.and_then(|e| e.1),
+                       "t_SCD": off.map(|e| e.0.delay), "omega_off": off.map(|e| e.0.omega), "omega_off_se": off.and_then(|e| e.1)}),
+            );
             m.insert(name.clone(), Value::Object(o));
         }
         json!({ "valves": m, "warnings": self.warnings })

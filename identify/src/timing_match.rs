@@ -14,7 +14,9 @@
 //! monotonically with ω). On sampled crossings the delay moves the edge against the
 //! samples, so it cannot be found as a shift after ω ([`BenchModel::fit`]).
 //! Written: t_SOD/omega_on and t_SCD/omega_off from the match, t_SOR and t_SCR as
-//! measured (the rig file's published, pressure-based times).
+//! measured (the rig file's published, pressure-based times). ω's standard error
+//! (printed, and `model` in the JSON) is the change of the matched ω over the
+//! standard errors of the mean times ([`Report::model_edge`]).
 
 use crate::error::{IdentifyError, Result};
 use crate::stats::median;
@@ -338,8 +340,26 @@ pub fn estimate_setup(r: &Report, name: &str) -> Option<TimingBenchSetup> {
     })
 }
 
-/// One edge direction matched: `(energise, matched, measured motion time)`.
-type MatchedEdge = (bool, Matched, f64);
+/// One edge direction matched.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct MatchedEdge {
+    /// The energising edge (else the de-energising one).
+    energise: bool,
+    /// The model's delay and ω.
+    matched: Matched,
+    /// The measured (sampled) 10 → 90 % time [s], mean over the edges.
+    motion: f64,
+    /// Edges averaged.
+    edges: usize,
+    /// Standard error of ω [rad/s]: half the ω range that the standard error of the
+    /// mean 10 → 90 % time spans, and that of the mean 10 % time (which moves the
+    /// sampled motion time through the delay's sub-sample phase), in quadrature.
+    /// `None` for a single edge, or when the bench volume was not given (ω is then not
+    /// determined by the data: a smaller volume with a slower valve gives the same
+    /// times). On the UFSC and rebuilt truths' valve-timing recordings the ω errors
+    /// are 1.25 and 1.48 of these RMS (tests/identify_truths.rs).
+    omega_se: Option<f64>,
+}
 
 /// A valve's bench model matched to its measured times ([`match_all`]): the set-up
 /// used and the edges matched, or why it could not be matched.
@@ -394,7 +414,23 @@ fn match_valve(
             let omega0 = if energise { p.omega_on } else { p.omega_off };
             match bm.fit(energise, sd.mean, sr.mean, omega0) {
                 Ok(m) if (m.t10 - sd.mean).abs() <= 1e-4 && (m.motion - sr.mean).abs() <= 1e-4 => {
-                    found.push((energise, m, sr.mean))
+                    // ω at the motion time ± its standard error, and at the 10 % time
+                    // ± its own (on sampled crossings the delay's sub-sample phase
+                    // moves the sampled motion time), added in quadrature.
+                    let (se_m, se_d) = (sr.std / (sr.n as f64).sqrt(), sd.std / (sd.n as f64).sqrt());
+                    let omega_se = (r.bench.volume.is_some() && sr.n >= 2 && se_m > 0.0)
+                        .then(|| {
+                            let half = |t10: [f64; 2], motion: [f64; 2]| -> Option<f64> {
+                                let a = bm.omega_for(energise, t10[0], motion[0], m.omega).ok()?;
+                                let b = bm.omega_for(energise, t10[1], motion[1], m.omega).ok()?;
+                                Some(0.5 * (a - b).abs())
+                            };
+                            let by_motion = half([sd.mean; 2], [sr.mean - se_m, sr.mean + se_m])?;
+                            let by_t10 = half([sd.mean - se_d, sd.mean + se_d], [sr.mean; 2])?;
+                            Some(by_motion.hypot(by_t10))
+                        })
+                        .flatten();
+                    found.push(MatchedEdge { energise, matched: m, motion: sr.mean, edges: sr.n, omega_se })
                 }
                 Ok(m) => {
                     last_err = format!(
@@ -426,7 +462,7 @@ fn match_valve(
 /// and the 10–90 % time as much too long, for every edge alike, so averaging cycles
 /// does not remove it. The model's pressure response knows the shape; what it cannot
 /// match is an error (`Err`) and the sampled time stands.
-pub fn sampling_corrected(
+pub(crate) fn sampling_corrected(
     r: &Report,
     matches: &BTreeMap<String, ValveMatch>,
 ) -> BTreeMap<String, std::result::Result<[Option<f64>; 4], String>> {
@@ -437,7 +473,7 @@ pub fn sampling_corrected(
         let got = m.clone().and_then(|(setup, found)| {
             let bm = BenchModel::new(&r.rig.rig, valve, setup, tau)?;
             let mut c = [None; 4];
-            for (energise, m, _) in found {
+            for MatchedEdge { energise, matched: m, .. } in found {
                 let (t10, motion) = bm.times(energise, m.delay, m.omega)?;
                 let i = if energise { 0 } else { 2 };
                 (c[i], c[i + 1]) = (Some(t10), Some(motion));
@@ -499,8 +535,20 @@ pub fn write_rig_reporting(
             tau * 1e3
         );
         let t = ["valves", name.as_str()];
-        for (energise, m, motion) in found {
+        for MatchedEdge { energise, matched: m, motion, edges, omega_se } in found {
             let (kd, kw, kr) = if energise { ("t_SOD", "omega_on", "t_SOR") } else { ("t_SCD", "omega_off", "t_SCR") };
+            match omega_se {
+                Some(se) => eprintln!(
+                    "  {kw} = {:.1} ± {se:.1} rad/s (± from the standard errors of the mean 10 % and 10–90 % times, {edges} edges)",
+                    m.omega
+                ),
+                None if r.bench.volume.is_none() => eprintln!(
+                    "  {kw} = {:.1} rad/s, no standard error: without --bench-volume the data bound the volume, \
+                     not ω (a smaller volume with a slower valve gives the same times)",
+                    m.omega
+                ),
+                None => eprintln!("  {kw} = {:.1} rad/s, no standard error ({edges} edge)", m.omega),
+            }
             e.set(&t, kd, quantity(m.delay * 1e3, "ms"));
             e.set(&t, kw, quantity(m.omega, "rad/s"));
             e.set(&t, kr, quantity(motion * 1e3, "ms"));
@@ -513,6 +561,25 @@ pub fn write_rig_reporting(
         return Err(IdentifyError::Fit(format!("no valve edge could be matched: {}", skipped.join("; "))));
     }
     Ok(e.save()?)
+}
+
+impl Report {
+    /// The model's solenoid delay and ω matched to `valve`'s energising (or
+    /// de-energising) edges with the bench as [`Report::bench`] knows it, and ω's
+    /// standard error: what `--write-rig` writes. `None` where the edge was not
+    /// matched (or the valve is unknown).
+    pub fn model_edge(&self, valve: &str, energise: bool) -> Option<(Matched, Option<f64>)> {
+        let fresh;
+        let m = match &self.matched {
+            Some((bench, m)) if *bench == self.bench => m.get(valve)?,
+            _ => {
+                fresh = match_valve(self, Valve::from_name(valve)?, self.valves.get(valve)?, transmitter_tau(self));
+                &fresh
+            }
+        };
+        let (_, found) = m.as_ref().ok()?;
+        found.iter().find(|e| e.energise == energise).map(|e| (e.matched, e.omega_se))
+    }
 }
 
 /// The valve-timing report: its analysis (JSON, text, plot) from [`crate::timing`],
