@@ -731,7 +731,6 @@ fn fit_direction(
     struct Stage {
         r: crate::fit::LmResult,
         cov: Option<nalgebra::DMatrix<f64>>,
-        stationary: Option<nalgebra::DMatrix<f64>>,
         sse: f64,
         dof: f64,
         tau: f64,
@@ -750,8 +749,7 @@ fn fit_direction(
         let tau = tau_sum / off.max(1) as f64;
         let block = MIN_BLOCK.max((20.0 * tau).ceil() as usize);
         let cov = r.cluster_covariance(&blocks(&lens, block));
-        let stationary = r.stationary_covariance(&blocks(&lens, usize::MAX), STATIONARY_LAG);
-        Ok(Stage { cov, stationary, sse, dof, tau, r })
+        Ok(Stage { cov, sse, dof, tau, r })
     };
     let crit = 2.0 * (s0 * mass).sqrt();
     let scale = [s0, crit, f_s0];
@@ -800,7 +798,7 @@ fn fit_direction(
     // Holds the worst non-identifiable one of σ0 and F_S and refits, until the rest
     // are identified (σ1 as `free` has it).
     let hold_unidentified = |mut stage: Stage,
-                             free: &mut Vec<bool>,
+                             free: &mut [bool],
                              reasons: &mut [Option<String>; 3],
                              hi: &[f64],
                              scale: &[f64]|
@@ -893,8 +891,8 @@ fn fit_direction(
         } else {
             final_stage = st2;
             (reasons[0], reasons[2]) = (reasons2[0].take(), reasons2[2].take());
-            for k in [0, 2] {
-                fitted[k] = if free2[k] { final_stage.r.theta[k] } else { fitted[k] };
+            for k in [0, 2].into_iter().filter(|&k| free2[k]) {
+                fitted[k] = final_stage.r.theta[k];
             }
         }
     }
@@ -939,10 +937,12 @@ fn fit_direction(
             cov
         })
     };
-    // The largest of the three estimates (module doc, "Uncertainties").
+    // The largest of the three estimates (module doc, "Uncertainties"); the stationary
+    // one, the costliest (STATIONARY_LAG lags), for the final stage only.
+    let stationary = final_stage.r.stationary_covariance(&blocks(&lens, usize::MAX), STATIONARY_LAG);
     let se_final = |k: usize| {
         let diag = |c: &Option<nalgebra::DMatrix<f64>>| c.as_ref().map(|c| c[(k, k)].max(0.0).sqrt());
-        [diag(&jk), se_of(&final_stage, k), diag(&final_stage.stationary)].into_iter().flatten().reduce(f64::max)
+        [diag(&jk), se_of(&final_stage, k), diag(&stationary)].into_iter().flatten().reduce(f64::max)
     };
     let kept = [set.sigma0, set.sigma1, set.f_s];
     let param = |k: usize| {

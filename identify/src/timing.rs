@@ -417,6 +417,7 @@ impl Report {
 impl Report {
     /// The `--json` object.
     pub fn to_json(&self) -> Value {
+        let matches = crate::timing_match::current_matches(self);
         let mut m = serde_json::Map::new();
         for (name, v) in &self.valves {
             let mut o = serde_json::Map::new();
@@ -436,7 +437,7 @@ impl Report {
                 })
                 .collect();
             o.insert("edges".into(), th.into());
-            let edge = |energise: bool| self.model_edge(name, energise);
+            let edge = |energise: bool| crate::timing_match::edge_of(&matches, name, energise);
             let (on, off) = (edge(true), edge(false));
             o.insert(
                 "model".into(),

@@ -505,18 +505,10 @@ pub fn write_rig_reporting(
     let mut e = RigEdit::open(path)?;
     let tau = transmitter_tau(r);
     let mut skipped = Vec::new();
-    // The analysis matched the bench models already, unless the bench known changed.
-    let fresh;
-    let matches = match &r.matched {
-        Some((bench, m)) if *bench == r.bench => m,
-        _ => {
-            fresh = match_all(r);
-            &fresh
-        }
-    };
+    let matches = current_matches(r);
     for (i, name) in r.valves.keys().enumerate() {
         progress(i, r.valves.len(), name);
-        let Some(m) = matches.get(name) else { continue };
+        let Some(m) = matches.get(name.as_str()) else { continue };
         if estimate_setup(r, name).is_none() {
             return Err(IdentifyError::Fit(format!("{name}: cannot estimate the valve-timing bench set-up")));
         }
@@ -569,17 +561,28 @@ impl Report {
     /// standard error: what `--write-rig` writes. `None` where the edge was not
     /// matched (or the valve is unknown).
     pub fn model_edge(&self, valve: &str, energise: bool) -> Option<(Matched, Option<f64>)> {
-        let fresh;
-        let m = match &self.matched {
-            Some((bench, m)) if *bench == self.bench => m.get(valve)?,
-            _ => {
-                fresh = match_valve(self, Valve::from_name(valve)?, self.valves.get(valve)?, transmitter_tau(self));
-                &fresh
-            }
-        };
-        let (_, found) = m.as_ref().ok()?;
-        found.iter().find(|e| e.energise == energise).map(|e| (e.matched, e.omega_se))
+        edge_of(&current_matches(self), valve, energise)
     }
+}
+
+/// The bench models matched with the bench as `r.bench` knows it: the analysis's,
+/// unless the caller changed what is known of the bench since (then matched again).
+pub(crate) fn current_matches(r: &Report) -> std::borrow::Cow<'_, BTreeMap<String, ValveMatch>> {
+    match &r.matched {
+        Some((bench, m)) if *bench == r.bench => std::borrow::Cow::Borrowed(m),
+        _ => std::borrow::Cow::Owned(match_all(r)),
+    }
+}
+
+/// `valve`'s matched energising (or de-energising) edge in `matches`, with ω's
+/// standard error.
+pub(crate) fn edge_of(
+    matches: &BTreeMap<String, ValveMatch>,
+    valve: &str,
+    energise: bool,
+) -> Option<(Matched, Option<f64>)> {
+    let (_, found) = matches.get(valve)?.as_ref().ok()?;
+    found.iter().find(|e| e.energise == energise).map(|e| (e.matched, e.omega_se))
 }
 
 /// The valve-timing report: its analysis (JSON, text, plot) from [`crate::timing`],
