@@ -51,18 +51,12 @@ const EXPERIMENTS: [&str; 4] = [
 ];
 
 /// (truth, seed, parameter) where the rule does not hold yet (measured 2026-12-23).
-/// Friction on C only: the truth drifts during the run (the tool warns: the repeat
-/// windows differ); both fits give the run's average, 3 % (F_S, F_C) and 15 % (σ2)
-/// from the cold truth. (F_C on A and B held only once the friction map went to
-/// 0.25 m/s with a back pressure: it is the sliding line extrapolated to v = 0.)
-const KNOWN_MISSES: &[(&str, u64, &str)] = &[
-    ("C", 1, "friction F_S"),
-    ("C", 1, "friction F_C"),
-    ("C", 1, "friction sigma2"),
-    ("C", 2, "friction F_S"),
-    ("C", 2, "friction F_C"),
-    ("C", 2, "friction sigma2"),
-];
+/// F_C of truth C, seed 2: the tool 1.76 %, the baseline 2.39 %. Truth C's friction
+/// drifts during the run; the tool fits the drift (the repeat windows show it) and
+/// extrapolates to the recording's start, the baseline averages over the run. What is
+/// left is the chamber transmitters' gain errors (p_B ×1.012, p_D ×0.99): with them
+/// and no drift the tool's F_C is 1.65 % low backward.
+const KNOWN_MISSES: &[(&str, u64, &str)] = &[("C", 2, "friction F_C")];
 
 /// One row of the table.
 struct Row {

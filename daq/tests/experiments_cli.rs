@@ -149,9 +149,9 @@ travel = ["40 mm", "160 mm"]
         assert!((p_bd - s.data["p_BD"].as_f64().unwrap()).abs() < 1.0);
         speeds.push(v.abs());
     }
-    // First both forward windows, then both backward ones.
-    assert_eq!(w.iter().map(|(s, _)| s.data["direction"].as_str().unwrap()).collect::<Vec<_>>(), ["+", "+", "-", "-"]);
-    assert!(speeds[1] > speeds[0] && speeds[3] > speeds[2], "more force, faster: {speeds:?}");
+    // The directions alternate, each direction's forces rising.
+    assert_eq!(w.iter().map(|(s, _)| s.data["direction"].as_str().unwrap()).collect::<Vec<_>>(), ["+", "-", "+", "-"]);
+    assert!(speeds[2] > speeds[0] && speeds[3] > speeds[1], "more force, faster: {speeds:?}");
 }
 
 #[test]
@@ -196,6 +196,29 @@ return_drive = "2000 N"
         let a = (15.44e-4 + 7.07e-4, 11.02e-4 + 13.44e-4);
         let f = (20e5 * a.0 - s.data["p_BD"].as_f64().unwrap() * a.1).abs();
         assert!(f >= 1.004 * f_b, "window {d} at {f} N, breakaway {f_b} N");
+    }
+    // Regular windows alternate while both directions have some; then the repeat
+    // windows, each at the forces of an earlier window of its direction, the
+    // direction's last (fastest) window among them.
+    let first_repeat = w.iter().position(|p| p.data.get("repeat").is_some()).expect("repeat windows");
+    let (regular, repeats) = w.split_at(first_repeat);
+    assert!(repeats.iter().all(|p| p.data["repeat"] == true), "repeat windows come last");
+    let dirs: Vec<&str> = regular.iter().map(|p| p.data["direction"].as_str().unwrap()).collect();
+    let alternating = dirs.windows(2).take_while(|p| p[0] != p[1]).count() + 1;
+    let both = dirs.iter().filter(|&&d| d == "+").count().min(dirs.iter().filter(|&&d| d == "-").count());
+    assert!(alternating >= 2 * both - 1, "the directions alternate: {dirs:?}");
+    for d in ["+", "-"] {
+        let mine: Vec<_> = regular.iter().filter(|p| p.data["direction"] == d).collect();
+        let again: Vec<_> = repeats.iter().filter(|p| p.data["direction"] == d).collect();
+        assert!(!again.is_empty(), "{d}: no repeat window");
+        for r in &again {
+            assert!(
+                mine.iter().any(|p| p.data["p_BD"] == r.data["p_BD"] && p.data["p_AC"] == r.data["p_AC"]),
+                "{d}: {r:?}"
+            );
+        }
+        let last = mine.last().unwrap();
+        assert!(again.iter().any(|r| r.data["p_BD"] == last.data["p_BD"]), "{d}: the fastest window is repeated");
     }
 }
 

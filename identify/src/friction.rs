@@ -19,11 +19,24 @@
 //! (`--dynamic`, the report's `dynamic`: σ0 and F_S; σ1 only when the recording
 //! excites it), and `--write-rig` then writes those where they were identified.
 //!
-//! A window the daemon ran twice (the map's repeat window, phase data `"repeat": true`,
-//! at the same drive pressure as an earlier window) is kept out of the fit and compared
-//! with its first run: a velocity change beyond the noise means the friction changed
-//! during the run (the oil warming, seals bedding in), and the tool says so — the
-//! fitted curve is then an average over the run's temperatures (`drift` in the JSON).
+//! A window the daemon ran twice (the map's repeat windows, phase data `"repeat": true`,
+//! at the same drive pressures as an earlier window) is compared with its first run: a
+//! change of velocity or force beyond the noise means the friction changed during the
+//! run (the oil warming, seals bedding in), and the tool says so (`drift` in the JSON).
+//! A direction that drifted is then fitted with a drift linear in time, t from the
+//! recording's start, repeat windows included:
+//!
+//! ```text
+//! F_S(t) = F_S·(1 + r_F·t),   F_C(t) = F_C·(1 + r_F·t),   σ2(t) = σ2·(1 + r_σ·t)
+//! ```
+//!
+//! (the boundary friction of the seals moving by one fraction, the viscous friction,
+//! which follows the oil's viscosity, by its own), and F_S, F_C, σ2 reported are those
+//! at t = 0, the bench as the recording found it ([`DriftFit`]). Without the drift
+//! model the curve is an average over the run's temperatures; with it, the values are
+//! an extrapolation to the run's start, good to a fraction of the drift (a warm-up
+//! slows down over the run; a straight line extrapolates it too far), and the report
+//! says so. Neither replaces a map at a steady oil temperature.
 //!
 //! A recording whose friction map searched the breakaway force (`friction-breakaway`
 //! phases, one force ramp per direction) also gets the breakaway force per
@@ -119,6 +132,8 @@ pub struct DriftCheck {
     pub first: (f64, f64, f64),
     /// See `first`.
     pub repeat: (f64, f64, f64),
+    /// The friction force of the first run and the repeat, (F, se_F) [N] (signed).
+    pub force: [(f64, f64); 2],
 }
 
 impl DriftCheck {
@@ -129,7 +144,18 @@ impl DriftCheck {
             direction: first.direction,
             first: (mid(first), first.v, first.se_v),
             repeat: (mid(repeat), repeat.v, repeat.se_v),
+            force: [(first.f, first.se_f), (repeat.f, repeat.se_f)],
         }
+    }
+
+    /// Relative force change (F_repeat − F_first)/|F_first|.
+    pub fn force_change(&self) -> f64 {
+        (self.force[1].0 - self.force[0].0) / self.force[0].0.abs()
+    }
+
+    /// The force change in standard errors of the difference.
+    pub fn force_sigmas(&self) -> f64 {
+        (self.force[1].0 - self.force[0].0).abs() / self.force[0].1.hypot(self.force[1].1)
     }
 
     /// Relative velocity change (v_repeat − v_first)/|v_first|.
@@ -142,9 +168,12 @@ impl DriftCheck {
         (self.repeat.1 - self.first.1).abs() / self.first.2.hypot(self.repeat.2)
     }
 
-    /// The change exceeds both 4 standard errors and 1 %: the friction changed.
+    /// The velocity changed by more than 4 standard errors and 1 %, or the force by
+    /// more than 4 standard errors and 0.5 %: the friction changed. (Where the supply
+    /// restrictions set the velocity, a change of friction moves mostly the force.)
     pub fn significant(&self) -> bool {
-        self.sigmas() > 4.0 && self.change().abs() > 0.01
+        (self.sigmas() > 4.0 && self.change().abs() > 0.01)
+            || (self.force_sigmas() > 4.0 && self.force_change().abs() > 0.005)
     }
 }
 
@@ -174,6 +203,9 @@ pub struct DirectionFit {
     pub sigma1: f64,
     /// Standard errors, same order as [`Self::PARAMS`].
     pub stderr: Vec<f64>,
+    /// The drift fitted over the run (module doc), when the repeat windows showed one;
+    /// F_S, F_C and σ2 above are then at t = 0.
+    pub drift: Option<DriftFit>,
     /// Points used.
     pub points: usize,
     /// RMS of the force residuals [N].
@@ -188,9 +220,48 @@ impl DirectionFit {
     /// Parameter names in fit order (α last, only when fitted).
     pub const PARAMS: [&'static str; 5] = ["F_S", "F_C", "v_s", "sigma2", "alpha"];
 
-    /// Steady-state force magnitude at speed |v|.
+    /// Steady-state force magnitude at speed |v| (at t = 0 where a drift was fitted).
     pub fn force(&self, speed: f64) -> f64 {
         curve(&[self.f_s, self.f_c, self.v_s, self.sigma2, self.alpha], speed)
+    }
+
+    /// The curve at time `t` of the recording: F_S, F_C and σ2 moved by the fitted
+    /// drift (unchanged without one).
+    pub fn at(&self, t: f64) -> DirectionFit {
+        let mut f = self.clone();
+        if let Some(d) = &self.drift {
+            let (kf, ks) = d.factors(t);
+            f.f_s *= kf;
+            f.f_c *= kf;
+            f.sigma2 *= ks;
+        }
+        f
+    }
+}
+
+/// A friction drift linear in time (module doc), fitted where repeat windows showed
+/// the friction changing during the run.
+#[derive(Debug, Clone, Copy)]
+pub struct DriftFit {
+    /// r_F: relative rate of F_S and F_C [1/s].
+    pub rate_force: f64,
+    /// Its standard error [1/s].
+    pub rate_force_se: f64,
+    /// r_σ: relative rate of σ2 [1/s].
+    pub rate_viscous: f64,
+    /// Its standard error [1/s].
+    pub rate_viscous_se: f64,
+    /// The recording's start, t = 0 of the drift [s of the recording's clock].
+    pub t0: f64,
+    /// The windows' times, first and last [s of the recording's clock].
+    pub span: (f64, f64),
+}
+
+impl DriftFit {
+    /// The factors (1 + r_F·t, 1 + r_σ·t) at recording time `t`.
+    pub fn factors(&self, t: f64) -> (f64, f64) {
+        let dt = t - self.t0;
+        (1.0 + self.rate_force * dt, 1.0 + self.rate_viscous * dt)
     }
 }
 
@@ -386,8 +457,11 @@ pub fn points(ds: &Dataset, warnings: &mut Vec<String>) -> Result<Vec<Point>> {
     Ok(out)
 }
 
+/// The steady-state fit of one direction; with `repeats` (the direction drifted), the
+/// drift fit over `pts` and `repeats` together, started from the plain one.
 fn fit_direction(
     pts: &[&Point],
+    repeats: &[&Point],
     dir: Direction,
     ds: &Dataset,
     opts: &Options,
@@ -441,6 +515,15 @@ fn fit_direction(
             .collect();
         res = fit(&model, &v, &f, &w, std::slice::from_ref(&res.theta), &tr, true)?;
     }
+    let t0 = ds.rec.sensors.t().first().copied().unwrap_or(0.0);
+    let (res, drift, v, f, n_fit) = if repeats.is_empty() {
+        let n = v.len();
+        (res, None, v, f, n)
+    } else {
+        let (res, d, v, f) = fit_drift(pts, repeats, &res.theta, np, t0)?;
+        let n = v.len();
+        (res, Some(d), v, f, n)
+    };
     let th = &res.theta;
     let set = match dir {
         Direction::Positive => ds.rig.rig.friction.positive,
@@ -448,7 +531,7 @@ fn fit_direction(
     };
     let sigma0 = opts.sigma0.unwrap_or(set.sigma0);
     let sigma1 = opts.sigma1.unwrap_or_else(|| (2.0 * (sigma0 * ds.rig.rig.mass).sqrt() - th[3]).max(0.0));
-    let n = v.len();
+    let n = n_fit;
     let ss_res: f64 = res.residuals.iter().map(|r| r * r).sum();
     let fm = f.iter().sum::<f64>() / n as f64;
     let ss_tot: f64 = f.iter().map(|y| (y - fm).powi(2)).sum();
@@ -461,7 +544,7 @@ fn fit_direction(
             th[2]
         ));
     }
-    for (i, (&value, &se)) in th.iter().zip(&res.stderr).enumerate() {
+    for (i, (&value, &se)) in th.iter().zip(&res.stderr).enumerate().take(np) {
         for j in i + 1..np {
             let c = res.correlation(i, j);
             if c.abs() > 0.95 {
@@ -490,16 +573,75 @@ fn fit_direction(
         f_c: th[1],
         v_s: th[2],
         sigma2: th[3],
-        alpha: th.get(4).copied().unwrap_or(2.0),
+        alpha: if opts.free_alpha { th[4] } else { 2.0 },
         alpha_fitted: opts.free_alpha,
         sigma0,
         sigma1,
-        stderr: with_tare_error(&res.stderr, tare_force_variance(ds)),
+        stderr: with_tare_error(&res.stderr[..np], tare_force_variance(ds)),
+        drift,
         points: n,
         rmse: (ss_res / n as f64).sqrt(),
         r2: if ss_tot > 0.0 { 1.0 - ss_res / ss_tot } else { f64::NAN },
         fit: res,
     })
+}
+
+/// The drift fit of one direction (module doc): θ = [F_S, F_C, v_s, σ2, (α), r_F, r_σ]
+/// over the regular and the repeat windows, each at its steady part's mid-time,
+/// weighted by the effective variance as the plain fit, started from its `plain` θ.
+/// Returns the fit (the residuals and robust weights of `pts` first, then of
+/// `repeats`), the drift, and the |v|, |F| fitted.
+fn fit_drift(
+    pts: &[&Point],
+    repeats: &[&Point],
+    plain: &[f64],
+    np: usize,
+    t0: f64,
+) -> std::result::Result<(FitResult, DriftFit, Vec<f64>, Vec<f64>), String> {
+    let all: Vec<&Point> = pts.iter().chain(repeats).copied().collect();
+    let v: Vec<f64> = all.iter().map(|p| p.v.abs()).collect();
+    let f: Vec<f64> = all.iter().map(|p| p.f.abs()).collect();
+    let t: Vec<f64> = all.iter().map(|p| 0.5 * (p.t_steady.0 + p.t_steady.1) - t0).collect();
+    let at = |th: &[f64], v: f64, t: f64| {
+        let (kf, ks) = (1.0 + th[np] * t, 1.0 + th[np + 1] * t);
+        let mut c = th[..np].to_vec();
+        c[0] *= kf;
+        c[1] *= kf;
+        c[3] *= ks;
+        curve(&c, v)
+    };
+    // x is the point's index: the model needs both its velocity and its time.
+    let idx: Vec<f64> = (0..all.len()).map(|i| i as f64).collect();
+    let model = |th: &[f64], i: f64| at(th, v[i as usize], t[i as usize]);
+    let mut tr = vec![Transform::Positive; np];
+    tr.extend([Transform::Free, Transform::Free]);
+    let mut start = plain.to_vec();
+    start.extend([0.0, 0.0]);
+    let weights = |th: &[f64]| -> Vec<f64> {
+        all.iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let h = 1e-6_f64.max(1e-4 * v[i]);
+                let lo = (v[i] - h).max(0.0);
+                let slope = (at(th, v[i] + h, t[i]) - at(th, lo, t[i])) / (v[i] + h - lo);
+                1.0 / (p.se_f * p.se_f + (slope * p.se_v).powi(2))
+            })
+            .collect()
+    };
+    let mut res = fit(&model, &idx, &f, &weights(&start), &[start], &tr, true)?;
+    for _ in 0..2 {
+        res = fit(&model, &idx, &f, &weights(&res.theta), std::slice::from_ref(&res.theta), &tr, true)?;
+    }
+    let span = t.iter().fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x + t0), b.max(x + t0)));
+    let drift = DriftFit {
+        rate_force: res.theta[np],
+        rate_force_se: res.stderr[np],
+        rate_viscous: res.theta[np + 1],
+        rate_viscous_se: res.stderr[np + 1],
+        t0,
+        span,
+    };
+    Ok((res, drift, v, f))
 }
 
 /// Variance [N²] of the hydraulic force that the tare's offset estimates leave in
@@ -536,7 +678,11 @@ pub fn identify(ds: &Dataset, opts: &Options) -> Result<Report> {
             warnings.push(format!("{}: no usable window in this direction: it is not identified", dir.name()));
             continue;
         }
-        match fit_direction(&mine, dir, ds, opts, &mut warnings) {
+        // The repeat windows join the fit (with the drift model) where they showed a drift.
+        let drifted = drift.iter().any(|c| c.direction == dir && c.significant());
+        let again: Vec<&Point> =
+            if drifted { repeats.iter().filter(|p| p.direction == dir).collect() } else { Vec::new() };
+        match fit_direction(&mine, &again, dir, ds, opts, &mut warnings) {
             Ok(f) => fits[k] = Some(f),
             Err(e) => warnings.push(format!("{}: fit failed: {e}", dir.name())),
         }
@@ -550,8 +696,17 @@ pub fn identify(ds: &Dataset, opts: &Options) -> Result<Report> {
             p.weight = *w;
         }
     }
+    // The transients see the friction of their time: each direction's curve at the
+    // middle of its breakaway ramp (the same curve without a drift).
+    let at_ramp = |f: &Option<DirectionFit>| {
+        f.as_ref().map(|f| match breakaways.iter().find(|b| b.direction == f.direction) {
+            Some(b) => f.at(0.5 * (b.t.0 + b.t.1.unwrap_or(b.t.0))),
+            None => f.clone(),
+        })
+    };
+    let (pos_ramp, neg_ramp) = (at_ramp(&positive), at_ramp(&negative));
     let dynamic =
-        if opts.dynamic { dynamic_fit(ds, [positive.as_ref(), negative.as_ref()], &mut warnings)? } else { None };
+        if opts.dynamic { dynamic_fit(ds, [pos_ramp.as_ref(), neg_ramp.as_ref()], &mut warnings)? } else { None };
     Ok(Report { breakaways, positive, negative, points: pts, drift, dynamic, warnings })
 }
 
@@ -574,20 +729,29 @@ fn drift_checks(pts: &[Point], repeats: &[Point], warnings: &mut Vec<String>) ->
             warnings.push(format!("repeat window {}: no earlier window at the same drive to compare with", r.window));
             continue;
         };
-        let c = DriftCheck::of(first, r);
-        if c.significant() {
+        out.push(DriftCheck::of(first, r));
+    }
+    // One warning per direction that drifted, naming its clearest pair.
+    for dir in [Direction::Positive, Direction::Negative] {
+        let clearest = out
+            .iter()
+            .filter(|c| c.direction == dir && c.significant())
+            .max_by(|a, b| a.sigmas().max(a.force_sigmas()).total_cmp(&b.sigmas().max(b.force_sigmas())));
+        if let Some(c) = clearest {
             warnings.push(format!(
-                "{}: {DRIFT}: at the same drive the rod moved at {:.4} m/s at t = {:.0} s and {:.4} m/s at t = {:.0} s ({:+.1} %, {:.0}σ) — the oil warming or the seals bedding in? The curve is an average over the run; repeat the map at a steady oil temperature",
-                r.direction.name(),
+                "{}: {DRIFT}: at the same drive the rod moved at {:.4} m/s at t = {:.0} s and {:.4} m/s at t = {:.0} s ({:+.1} %) with a friction force of {:.1} N and {:.1} N ({:+.1} %, {:.0}σ) — the oil warming or the seals bedding in? Fitted with a drift linear in time: F_S, F_C and sigma2 are extrapolated to the recording's start (t = 0 s); map at a steady oil temperature for values that need no drift model",
+                dir.name(),
                 c.first.1,
                 c.first.0,
                 c.repeat.1,
                 c.repeat.0,
                 100.0 * c.change(),
-                c.sigmas()
+                c.force[0].0,
+                c.force[1].0,
+                100.0 * c.force_change(),
+                c.sigmas().max(c.force_sigmas())
             ));
         }
-        out.push(c);
     }
     out
 }
@@ -658,6 +822,11 @@ impl crate::Report for Report {
                     "F_S": f.f_s, "F_C": f.f_c, "v_s": f.v_s, "sigma2": f.sigma2, "alpha": f.alpha,
                     "alpha_fitted": f.alpha_fitted, "sigma0": f.sigma0, "sigma1": f.sigma1,
                     "stderr": se, "points": f.points, "rmse": f.rmse, "r2": f.r2,
+                    "drift": f.drift.map_or(Value::Null, |d| json!({
+                        "rate_force": d.rate_force, "rate_force_se": d.rate_force_se,
+                        "rate_sigma2": d.rate_viscous, "rate_sigma2_se": d.rate_viscous_se,
+                        "t0": d.t0, "span": [d.span.0, d.span.1],
+                    })),
                 })
             }
         };
@@ -679,7 +848,8 @@ impl crate::Report for Report {
                 "direction": c.direction.name(),
                 "first": {"t": c.first.0, "v": c.first.1, "se_v": c.first.2},
                 "repeat": {"t": c.repeat.0, "v": c.repeat.1, "se_v": c.repeat.2},
-                "change": c.change(), "significant": c.significant(),
+                "F": [c.force[0].0, c.force[1].0], "se_F": [c.force[0].1, c.force[1].1],
+                "change": c.change(), "force_change": c.force_change(), "significant": c.significant(),
             })).collect::<Vec<_>>(),
             "dynamic": self.dynamic.as_ref().map_or(Value::Null, |d| d.to_json()),
             "warnings": self.warnings,
@@ -721,16 +891,31 @@ impl crate::Report for Report {
                 f.sigma1,
                 "critical damping 2·√(σ0·m) − σ2, or as given"
             );
+            if let Some(d) = &f.drift {
+                s += &format!(
+                    "  drift  : F_S, F_C {:+.2} ± {:.2} %/min, sigma2 {:+.2} ± {:.2} %/min (linear in time, windows at t = {:.0}..{:.0} s; the values above are extrapolated to t = {:.0} s)\n",
+                    6e3 * d.rate_force,
+                    6e3 * d.rate_force_se,
+                    6e3 * d.rate_viscous,
+                    6e3 * d.rate_viscous_se,
+                    d.span.0,
+                    d.span.1,
+                    d.t0
+                );
+            }
         }
         for c in &self.drift {
             s += &format!(
-                "{} repeat window: v = {:.4} m/s at t = {:.0} s, {:.4} m/s at t = {:.0} s ({:+.2} %{})\n",
+                "{} repeat window: v = {:.4} m/s at t = {:.0} s, {:.4} m/s at t = {:.0} s ({:+.2} %), F {:.1} N, {:.1} N ({:+.2} %{})\n",
                 c.direction.name(),
                 c.first.1,
                 c.first.0,
                 c.repeat.1,
                 c.repeat.0,
                 100.0 * c.change(),
+                c.force[0].0,
+                c.force[1].0,
+                100.0 * c.force_change(),
                 if c.significant() { format!(": {DRIFT}") } else { ", within the noise: no drift seen".to_string() }
             );
         }
@@ -746,6 +931,10 @@ impl crate::Report for Report {
     /// Plot: F against signed v per direction, fitted curves (parameters in the
     /// legend), residuals below.
     fn plot(&self, path: &Path) -> Result<()> {
+        // The fitted drift of the force at the point's velocity between t = 0 and its time.
+        let drifted = |f: &DirectionFit, p: &Point| {
+            f.at(0.5 * (p.t_steady.0 + p.t_steady.1)).force(p.v.abs()) - f.force(p.v.abs())
+        };
         let mut series = Vec::new();
         for f in self.fits() {
             let sg = f.direction.sign();
@@ -760,13 +949,21 @@ impl crate::Report for Report {
                     f.v_s * 1e3,
                     f.sigma2
                 ),
-                points: pts.iter().map(|p| (p.v * 1e3, p.f)).collect(),
+                // With a drift fitted, each point moved to t = 0 by the drift between.
+                points: pts.iter().map(|p| (p.v * 1e3, p.f - sg * drifted(f, p))).collect(),
                 curve: (0..=200).map(|k| vmax * k as f64 / 200.0).map(|v| (sg * v * 1e3, sg * f.force(v))).collect(),
-                residuals: pts.iter().map(|p| (p.v * 1e3, p.f - sg * f.force(p.v.abs()))).collect(),
+                residuals: pts
+                    .iter()
+                    .map(|p| (p.v * 1e3, p.f - sg * drifted(f, p) - sg * f.force(p.v.abs())))
+                    .collect(),
             });
         }
         let l = Labels {
-            title: "Friction map: friction force at steady velocity, LuGre steady-state fit",
+            title: if self.fits().any(|f| f.drift.is_some()) {
+                "Friction map: friction force at steady velocity (moved to t = 0 by the fitted drift), LuGre steady-state fit"
+            } else {
+                "Friction map: friction force at steady velocity, LuGre steady-state fit"
+            },
             x: "velocity v [mm/s]",
             y: "friction force F [N]",
             residual: "residual [N]",
@@ -849,6 +1046,43 @@ mod tests {
             assert!(drift_checks(&pts, &[r], &mut w).is_empty());
             assert!(w[0].contains("no earlier window at the same drive"), "{w:?}");
         }
+    }
+
+    /// Points on a drifting curve, exact: the drift fit gives the curve at t = 0 and
+    /// the rates, where the plain fit gives an average (an independent check: the
+    /// points come from the written-out law, not from the fit's model function).
+    #[test]
+    fn the_drift_fit_recovers_the_curve_at_the_start_and_both_rates() {
+        let (fs, fc, vs, s2, rf, rs) = (740.0, 420.0, 0.03, 3000.0, -3e-4, -1.5e-3);
+        let law = |v: f64, t: f64| {
+            let (f_s, f_c, sigma2) = (fs * (1.0 + rf * t), fc * (1.0 + rf * t), s2 * (1.0 + rs * t));
+            f_c + (f_s - f_c) * (-(v / vs).powi(2)).exp() + sigma2 * v
+        };
+        let point = |v: f64, t: f64, repeat: bool| Point {
+            v,
+            f: law(v, t),
+            t_steady: (t - 0.5, t + 0.5),
+            repeat,
+            ..window(t, None, None, false)
+        };
+        // Interleaved in time like the map: velocities rising from t = 40 s to 140 s,
+        // three of them again at the end.
+        let speeds: Vec<f64> = (0..20).map(|k| 0.002 * 1.2f64.powi(k)).collect();
+        let pts: Vec<Point> = speeds.iter().enumerate().map(|(k, &v)| point(v, 40.0 + 5.0 * k as f64, false)).collect();
+        let again: Vec<Point> =
+            [5, 10, 19].iter().enumerate().map(|(j, &k)| point(speeds[k], 145.0 + 3.0 * j as f64, true)).collect();
+        let (p, r): (Vec<&Point>, Vec<&Point>) = (pts.iter().collect(), again.iter().collect());
+        let plain = [fs, fc, vs, s2];
+        let (res, d, _, _) = fit_drift(&p, &r, &plain, 4, 0.0).unwrap();
+        let th = &res.theta;
+        for (got, want) in [(th[0], fs), (th[1], fc), (th[2], vs), (th[3], s2)] {
+            assert!((got / want - 1.0).abs() < 1e-6, "{th:?}");
+        }
+        assert!((d.rate_force / rf - 1.0).abs() < 1e-4 && (d.rate_viscous / rs - 1.0).abs() < 1e-4, "{d:?}");
+        assert_eq!(d.span, (40.0, 151.0));
+        // The residuals are the repeat windows' last, and all but zero.
+        assert_eq!(res.residuals.len(), 23);
+        assert!(res.residuals.iter().all(|e| e.abs() < 1e-6), "{:?}", res.residuals);
     }
 
     #[test]

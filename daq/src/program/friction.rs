@@ -2,15 +2,20 @@
 //! D) that set the hydraulic force F_h = p_AC·(A_A + A_C) − p_BD·(A_B + A_D): A and C at
 //! a constant p_AC (MODEL.md's map), or the outflow side at a constant back pressure
 //! and the other raised for the force ([`config::experiment::FrictionSupply`]).
-//! First every window forward (`direction "+"`), then every window backward (`"-"`).
-//! Before each window a return move (a larger force the other way) brings the rod to
-//! the end of the travel window it starts from; a window ends after its hold time or
-//! when the rod reaches the other end. Setpoints `p_AC_set`, `p_BD_set`; phase data as
+//! The windows alternate: forward (`direction "+"`), backward (`"-"`), forward, ...,
+//! each direction's forces in rising order, so that both directions see the same
+//! part of the run (friction that drifts as the oil warms then drifts alike in both,
+//! and `identify friction` can fit the drift over the whole run for each). Before
+//! each window a return move (a larger force the other way) brings the rod to the
+//! end of the travel window it starts from (after a window the other way the rod is
+//! mostly there already); a window ends after its hold time or when the rod reaches
+//! the other end. A direction that has run out of windows leaves the other to go on
+//! alone. Setpoints `p_AC_set`, `p_BD_set`; phase data as
 //! FORMAT.md says.
 //!
 //! The driving forces are either the experiment's fixed list (`drive`), or found by
-//! the bench itself (`breakaway_ramp`): in each direction, before that direction's
-//! windows, a breakaway search — after a return move the force is set to
+//! the bench itself (`breakaway_ramp`): in each direction, before the windows, a
+//! breakaway search — after a return move the force is set to
 //! `breakaway_from`, the rod left to settle (its position and position noise
 //! measured), then the force ramped at `breakaway_ramp` until the rod has moved more
 //! than `breakaway_motion` (at least six noise σ) from where it was, sustained for
@@ -21,11 +26,13 @@
 //! geometric — until a window's velocity (over its last 0.2 s) reaches
 //! `max_velocity` or the force reaches `max_drive` (default: p_BD = 0).
 //!
-//! In search mode each direction ends with a repeat window: the window nearest
-//! F_b·1.25 (the middle of the map, where both Coulomb and viscous friction carry the
-//! force) run again at the same force, its phase data marked `"repeat": true`. Its
-//! velocity against the first run's tells whether the friction changed during the run
-//! (the oil warming, seals bedding in); `identify friction` compares the two.
+//! In search mode the map ends with repeat windows, run again at the same forces
+//! (phase data `"repeat": true`), alternating directions like the map: per direction
+//! the windows nearest F_b·1.25 (mostly Coulomb friction) and F_b·2 and its last,
+//! fastest window (mostly viscous friction). Their velocities against the first
+//! runs' tell whether the friction changed during the run (the oil warming, seals
+//! bedding in), at low and at high velocity; `identify friction` compares them, and
+//! fits the drift when they differ.
 //!
 //! A tare phase comes first ([`super::tare`]): both sources at tank, no hydraulic
 //! force, the rod at rest; `p_A p_B p_C p_D` at rest (0).
@@ -101,9 +108,14 @@ pub struct FrictionSequence {
     /// Ramp: consecutive samples beyond the threshold and the force at the first.
     beyond: u32,
     f_onset: f64,
+    /// Next regular window per direction; `None` once the direction is done (or
+    /// before its breakaway was found).
+    next: [Option<usize>; 2],
     /// Index of the last regular window per direction, once it has run.
     last_window: [Option<usize>; 2],
-    /// The current window is the direction's repeat window.
+    /// Repeat windows still to run, (direction, window), once the map is done.
+    repeats: Option<std::collections::VecDeque<(usize, usize)>>,
+    /// The current window is a repeat window.
     repeating: bool,
     /// Recent (t, x) of the current window, a ring of [`RING`] samples.
     ring: Vec<(f64, f64)>,
@@ -122,8 +134,10 @@ const MAX_WINDOWS: usize = 30;
 const RING: usize = 256;
 /// Span of the final velocity [s].
 const VELOCITY_SPAN: f64 = 0.2;
-/// Excess over F_b of the window each direction repeats at its end.
-const REPEAT_EXCESS: f64 = 0.25;
+/// Excesses over F_b of the windows each direction repeats at the end (and its last).
+const REPEAT_EXCESSES: [f64; 2] = [0.25, 1.0];
+/// Most repeat windows per direction.
+const MAX_REPEATS: usize = REPEAT_EXCESSES.len() + 1;
 
 fn sign(d: usize) -> f64 {
     if d == 0 {
@@ -151,10 +165,10 @@ impl FrictionSequence {
             DriveForces::Breakaway(b) => b.max_drive.unwrap_or(s.supply.max_force(area_ac, area_bd)),
             DriveForces::Fixed(d) => d.iter().copied().fold(0.0, f64::max),
         };
-        let step = match &s.forces {
-            DriveForces::Fixed(d) if d.is_empty() => Step::Done,
-            DriveForces::Fixed(_) => Step::Return(0, Then::Window(0)),
-            DriveForces::Breakaway(_) => Step::Return(0, Then::Search),
+        let (step, next) = match &s.forces {
+            DriveForces::Fixed(d) if d.is_empty() => (Step::Done, [None; 2]),
+            DriveForces::Fixed(_) => (Step::Return(0, Then::Window(0)), [Some(0); 2]),
+            DriveForces::Breakaway(_) => (Step::Return(0, Then::Search), [None; 2]),
         };
         FrictionSequence {
             area_ac,
@@ -171,7 +185,9 @@ impl FrictionSequence {
             threshold: 0.0,
             beyond: 0,
             f_onset: 0.0,
+            next,
             last_window: [None; 2],
+            repeats: None,
             repeating: false,
             ring: vec![(0.0, 0.0); RING],
             ring_n: 0,
@@ -222,16 +238,23 @@ impl FrictionSequence {
         m
     }
 
-    /// The window direction `d` repeats after its last regular window `last`: the
-    /// one whose excess is nearest [`REPEAT_EXCESS`].
-    fn repeat_index(last: usize) -> usize {
-        (0..=last)
-            .min_by(|&a, &b| {
-                let da = (BreakawaySearch::excess(a) - REPEAT_EXCESS).abs();
-                let db = (BreakawaySearch::excess(b) - REPEAT_EXCESS).abs();
-                da.total_cmp(&db)
+    /// The windows a direction repeats after its last regular window `last`: those
+    /// whose excesses are nearest [`REPEAT_EXCESSES`], and `last`, in rising order.
+    fn repeat_indices(last: usize) -> Vec<usize> {
+        let mut out: Vec<usize> = REPEAT_EXCESSES
+            .iter()
+            .map(|&e| {
+                (0..=last)
+                    .min_by(|&a, &b| {
+                        (BreakawaySearch::excess(a) - e).abs().total_cmp(&(BreakawaySearch::excess(b) - e).abs())
+                    })
+                    .unwrap_or(0)
             })
-            .unwrap_or(0)
+            .chain([last])
+            .collect();
+        out.sort_unstable();
+        out.dedup();
+        out
     }
 
     fn breakaway_data(&self, d: usize) -> serde_json::Map<String, serde_json::Value> {
@@ -260,20 +283,57 @@ impl FrictionSequence {
         self.search().map_or(0.0, |b| (self.f_max - b.from).max(0.0) / b.ramp)
     }
 
-    /// After direction `d`'s windows (or its failed search): the next direction or the end.
-    fn next_direction(&mut self, d: usize, out: &mut Output) {
+    /// After direction `d`'s search (found or not): the other direction's search, or
+    /// the windows.
+    fn after_search(&mut self, d: usize, out: &mut Output) {
         if d == 0 {
-            let then = if self.search().is_some() { Then::Search } else { Then::Window(0) };
-            self.step = Step::Return(1, then);
+            self.step = Step::Return(1, Then::Search);
         } else {
-            self.step = Step::Done;
-            out.done = true;
+            self.advance(None, out);
+        }
+    }
+
+    /// The next window after one of direction `just` (or after the searches): the
+    /// other direction's next regular window, else this one's, else the next repeat
+    /// window (search mode), else the end.
+    fn advance(&mut self, just: Option<usize>, out: &mut Output) {
+        let order = match just {
+            Some(d) => [1 - d, d],
+            None => [0, 1],
+        };
+        if let Some((d, k)) = order.into_iter().find_map(|d| self.next[d].map(|k| (d, k))) {
+            self.repeating = false;
+            self.step = Step::Return(d, Then::Window(k));
+            return;
+        }
+        if self.repeats.is_none() {
+            let mut queue = std::collections::VecDeque::new();
+            if self.search().is_some() {
+                let lists = self.last_window.map(|l| l.map(Self::repeat_indices).unwrap_or_default());
+                for i in 0..MAX_REPEATS {
+                    for (d, list) in lists.iter().enumerate() {
+                        if let Some(&k) = list.get(i) {
+                            queue.push_back((d, k));
+                        }
+                    }
+                }
+            }
+            self.repeats = Some(queue);
+        }
+        match self.repeats.as_mut().and_then(|q| q.pop_front()) {
+            Some((d, k)) => {
+                self.repeating = true;
+                self.step = Step::Return(d, Then::Window(k));
+            }
+            None => {
+                self.step = Step::Done;
+                out.done = true;
+            }
         }
     }
 
     /// Starts window `k` of direction `d` at `t`.
     fn start_window(&mut self, t: f64, d: usize, k: usize, out: &mut Output) {
-        self.repeating = self.last_window[d].is_some();
         self.force = self.window_force(d, k).expect("a window to start");
         self.step = Step::Window(d, k);
         self.ring_n = 0;
@@ -327,7 +387,7 @@ impl Program for FrictionSequence {
             // Typically about 14 windows a direction and a ramp to a quarter of the
             // largest force.
             DriveForces::Breakaway(b) => {
-                2.0 * (1.0 + SETTLE + (0.25 * self.f_max - b.from).max(0.0) / b.ramp + 15.0 * (self.s.hold + 1.0))
+                2.0 * (1.0 + SETTLE + (0.25 * self.f_max - b.from).max(0.0) / b.ramp + 17.0 * (self.s.hold + 1.0))
             }
         }
     }
@@ -337,7 +397,11 @@ impl Program for FrictionSequence {
             DriveForces::Fixed(d) => 2.0 * d.len() as f64 * (self.s.hold + RETURN_TIMEOUT) + 1.0,
             DriveForces::Breakaway(_) => {
                 let ramp = self.ramp_time() + 2.0;
-                2.0 * (RETURN_TIMEOUT + SETTLE + ramp + (MAX_WINDOWS + 1) as f64 * (self.s.hold + RETURN_TIMEOUT)) + 1.0
+                2.0 * (RETURN_TIMEOUT
+                    + SETTLE
+                    + ramp
+                    + (MAX_WINDOWS + MAX_REPEATS) as f64 * (self.s.hold + RETURN_TIMEOUT))
+                    + 1.0
             }
         }
     }
@@ -409,11 +473,12 @@ impl Program for FrictionSequence {
                 if self.beyond >= SUSTAIN {
                     let fb = self.f_onset;
                     self.f_b[d] = Some(fb);
+                    self.next[d] = Some(0);
                     let mut e = phase_end(t, "friction-breakaway", self.breakaway_data(d));
                     e.data.insert("F_breakaway".into(), fb.into());
                     out.events.push(e);
                     self.clock.restart(t);
-                    self.step = Step::Return(d, Then::Window(0));
+                    self.after_search(d, out);
                 } else if f >= self.f_max && self.clock.elapsed(t) > self.ramp_time() + 1.0 {
                     out.events.push(phase_end(t, "friction-breakaway", self.breakaway_data(d)));
                     out.events.push(
@@ -422,7 +487,7 @@ impl Program for FrictionSequence {
                             .with("F_max", self.f_max),
                     );
                     self.clock.restart(t);
-                    self.next_direction(d, out);
+                    self.after_search(d, out);
                 }
             }
             Step::Window(d, k) => {
@@ -437,16 +502,15 @@ impl Program for FrictionSequence {
                         Some(b) => sign(d) * self.final_velocity() >= b.max_velocity || self.force >= self.f_max,
                         None => false,
                     };
-                    match self.window_force(d, k + 1) {
-                        _ if self.repeating => self.next_direction(d, out),
-                        Some(_) if !fast => self.step = Step::Return(d, Then::Window(k + 1)),
-                        // The map is done: repeat one window (search mode), then on.
-                        _ if self.search().is_some() => {
+                    if !self.repeating {
+                        if self.window_force(d, k + 1).is_some() && !fast {
+                            self.next[d] = Some(k + 1);
+                        } else {
+                            self.next[d] = None;
                             self.last_window[d] = Some(k);
-                            self.step = Step::Return(d, Then::Window(Self::repeat_index(k)));
                         }
-                        _ => self.next_direction(d, out),
                     }
+                    self.advance(Some(d), out);
                 }
             }
             Step::Done => out.done = true,
