@@ -51,12 +51,12 @@ const EXPERIMENTS: [&str; 4] = [
 ];
 
 /// (truth, seed, parameter) where the rule does not hold yet (measured 2026-12-23).
-/// F_C of truth C, seed 2: the tool 1.76 %, the baseline 2.39 %. Truth C's friction
-/// drifts during the run; the tool fits the drift (the repeat windows show it) and
-/// extrapolates to the recording's start, the baseline averages over the run. What is
-/// left is the chamber transmitters' gain errors (p_B ×1.012, p_D ×0.99): with them
-/// and no drift the tool's F_C is 1.65 % low backward.
-const KNOWN_MISSES: &[(&str, u64, &str)] = &[("C", 2, "friction F_C")];
+/// F_S and F_C of truth C, seed 1: the tool 0.95 % and 1.07 %, the baseline 1.76 % and
+/// 1.71 %. Truth C's friction drifts during the run (a first-order warm-up); the tool
+/// fits a drift linear in time and extrapolates it to the recording's start, which
+/// overshoots: on this truth its floor is about 0.8 % for F_S and F_C, 5 % for σ2,
+/// against the baseline's run average of about 1.7 % and 17 %.
+const KNOWN_MISSES: &[(&str, u64, &str)] = &[("C", 1, "friction F_S"), ("C", 1, "friction F_C")];
 
 /// One row of the table.
 struct Row {

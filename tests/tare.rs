@@ -48,6 +48,11 @@ fn record(experiment: &Path, name: &str) -> PathBuf {
 /// Copies `src` to `name`.mcap, adding `offsets` (channel, SI) to the sensor samples
 /// and dropping the tare phase's events unless `keep_tare`.
 fn rewrite(src: &Path, name: &str, offsets: &[(&str, f64)], keep_tare: bool) -> PathBuf {
+    rewrite_scaled(src, name, offsets, &[], keep_tare)
+}
+
+/// [`rewrite`], also multiplying the samples of the channels in `gains` (a gain error).
+fn rewrite_scaled(src: &Path, name: &str, offsets: &[(&str, f64)], gains: &[(&str, f64)], keep_tare: bool) -> PathBuf {
     let dst = dir().join(format!("{name}.mcap"));
     let _ = std::fs::remove_file(&dst);
     let r = Recording::open(src).unwrap();
@@ -56,7 +61,8 @@ fn rewrite(src: &Path, name: &str, offsets: &[(&str, f64)], keep_tare: bool) -> 
     let cols: Vec<&[f64]> = channels.iter().map(|c| r.sensors.f64(c).unwrap()).collect();
     let add: Vec<f64> =
         channels.iter().map(|c| offsets.iter().find(|(n, _)| n == c).map_or(0.0, |(_, v)| *v)).collect();
-    for (n, _) in offsets {
+    let mul: Vec<f64> = channels.iter().map(|c| gains.iter().find(|(n, _)| n == c).map_or(1.0, |(_, g)| *g)).collect();
+    for (n, _) in offsets.iter().chain(gains) {
         assert!(channels.iter().any(|c| c == n), "{n} is recorded");
     }
     let mut events = r.events.iter().filter(|e| keep_tare || e.name != "tare").peekable();
@@ -65,7 +71,7 @@ fn rewrite(src: &Path, name: &str, offsets: &[(&str, f64)], keep_tare: bool) -> 
         while let Some(e) = events.next_if(|e| e.t <= t[i]) {
             assert!(w.push_waiting(Message::Event(e.clone())));
         }
-        let v: Vec<f64> = cols.iter().zip(&add).map(|(c, a)| c[i] + a).collect();
+        let v: Vec<f64> = cols.iter().zip(&add).zip(&mul).map(|((c, a), g)| g * c[i] + a).collect();
         assert!(w.push_waiting(Message::Sensors(Sensors::new(seq[i], t[i], &v))));
     }
     for e in events {
@@ -241,4 +247,51 @@ fn flow_coefficient_tare_removes_port_and_flow_meter_offsets() {
         }
     }
     assert!(worst_uncorrected > 0.02, "the offsets matter: uncorrected, the worst k_v is off by {worst_uncorrected}");
+}
+
+/// The friction map's span phase: on the clean virtual bench every chamber
+/// transmitter already reads its pair's pressure (factors 1 within the noise); with a
+/// 2 % gain error put on p_B, the span scales p_B and p_D to read alike (the pair's
+/// mean: p_B by 1.01/1.02, p_D by 1.01); with 15 % the factor is implausible and the
+/// pair is left as it is, with a warning.
+#[test]
+fn friction_map_span_matches_the_gains_of_each_chamber_pair() {
+    let clean_path = record(&root().join("experiments/friction-map.toml"), "friction-span");
+    let clean = open(&clean_path);
+    assert!(clean.tare.span_phase.is_some(), "the archived friction map has a span phase");
+    let names: Vec<&str> = clean.tare.gains.iter().map(|g| g.channel.as_str()).collect();
+    assert_eq!(names, ["p_A", "p_C", "p_B", "p_D"]);
+    for g in &clean.tare.gains {
+        eprintln!("clean {}: level {:.4e} ± {:.1e} Pa, factor {:.6}", g.channel, g.level, g.se, g.factor);
+        assert!(g.applied && g.level > 10e5, "{g:?}");
+        assert!((g.factor - 1.0).abs() < 4.0 * g.se / g.level, "{g:?}: a gain error on a clean bench");
+    }
+    let scaled = open(&rewrite_scaled(&clean_path, "friction-span-2pc", &[], &[("p_B", 1.02)], true));
+    let factor = |ds: &Dataset, c: &str| ds.tare.gains.iter().find(|g| g.channel == c).unwrap().factor;
+    let (f_b, f_d) = (factor(&scaled, "p_B"), factor(&scaled, "p_D"));
+    eprintln!("p_B x1.02: factors p_B {f_b:.6}, p_D {f_d:.6}");
+    assert!((f_b * 1.02 - f_d).abs() < 2e-4, "p_B and p_D read alike after the span: {f_b} {f_d}");
+    assert!((f_d - 1.01).abs() < 2e-4 && (f_b - 1.01 / 1.02).abs() < 2e-4, "{f_b} {f_d}");
+    for c in ["p_A", "p_C"] {
+        assert!((factor(&scaled, c) - factor(&clean, c)).abs() < 1e-9, "{c}: the other pair is untouched");
+    }
+    // The recording as identify fits it: p_B scaled back, p_D up, the clean bench × 1.01.
+    let mean_ratio = |c: &str| {
+        let (a, b) = (scaled.rec.sensors.f64(c).unwrap(), clean.rec.sensors.f64(c).unwrap());
+        let big: Vec<usize> = (0..a.len()).filter(|&i| b[i].abs() > 5e5).collect();
+        big.iter().map(|&i| a[i] / b[i]).sum::<f64>() / big.len() as f64
+    };
+    for c in ["p_B", "p_D"] {
+        let r = mean_ratio(c);
+        eprintln!("{c}: fitted samples / clean ones {r:.6}");
+        assert!((r - 1.01).abs() < 3e-4, "{c}: {r}");
+    }
+    let wild = open(&rewrite_scaled(&clean_path, "friction-span-15pc", &[], &[("p_B", 1.15)], true));
+    assert!(wild.tare.gains.iter().filter(|g| g.group == 1).all(|g| !g.applied), "{:?}", wild.tare.gains);
+    assert!(
+        wild.tare.warnings.iter().any(|w| w.contains("p_B") && w.contains("not matched")),
+        "{:?}",
+        wild.tare.warnings
+    );
+    assert!(wild.tare.gains.iter().filter(|g| g.group == 0).all(|g| g.applied), "the other pair still matched");
 }

@@ -166,6 +166,11 @@ pub struct FrictionMapExperiment {
     pub supply_k: f64,
     /// Tare phase before the sequence [s] (`tare`, [`DEFAULT_TARE`]; 0 = none).
     pub tare: f64,
+    /// Pressure of the span phase after the tare [Pa] (`span_pressure`, default 0 =
+    /// none): both sources pressurised, the rod at rest, so that each chamber pair on
+    /// one source (A and C, B and D) reads one pressure and `identify` can match the
+    /// pair's transmitter gains.
+    pub span_pressure: f64,
 }
 
 /// How a friction map's two pressure sources (A and C, B and D) give a driving force.
@@ -403,6 +408,7 @@ fn keys_of(kind: &str) -> &'static [&'static str] {
             "return_drive",
             "supply_k",
             "tare",
+            "span_pressure",
         ],
         "flow-coefficient" => &["kind", "name", "valves", "directions", "flows", "hold", "rest", "tare"],
         "valve-timing" => {
@@ -648,6 +654,7 @@ fn sequence(root: &Section<'_>, kind: &str) -> Result<ExperimentKind, FileError>
                 return_drive: positive_or(root, "return_drive", Kind::Force, 800.0)?,
                 supply_k: positive_or(root, "supply_k", Kind::OrificeCoefficient, 2e-7)?,
                 tare: tare(root)?,
+                span_pressure: root.quantity_opt("span_pressure", Kind::Pressure, Rule::NonNegative)?.unwrap_or(0.0),
             })
         }
         "flow-coefficient" => {
@@ -814,9 +821,15 @@ mod tests {
         let DriveForces::Breakaway(b) = &f.forces else { panic!("the archived map searches the breakaway") };
         assert_eq!((b.ramp, b.from, b.motion, b.max_velocity, b.max_drive), (50.0, 0.0, 1e-3, 0.25, None));
         assert_eq!(f.supply, FrictionSupply::BackPressure { back: 5e5, max: 50e5 }, "the archived map's sources");
+        assert_eq!(f.span_pressure, 20e5, "the archived map's span phase");
         let base = "kind = \"friction-map\"\nname = \"f\"\np_AC = \"20 bar\"\n";
         let ok = parse(&format!("{base}breakaway_ramp = \"0.1 kN/s\"\n"), Path::new("f.toml")).unwrap();
         let ExperimentKind::FrictionMap(f) = ok.kind else { panic!("kind") };
+        assert_eq!(f.span_pressure, 0.0, "no span phase unless asked");
+        let e =
+            parse(&format!("{base}breakaway_ramp = \"0.1 kN/s\"\nspan_pressure = \"-2 bar\"\n"), Path::new("f.toml"))
+                .unwrap_err();
+        assert!(e.to_string().contains("key span_pressure"), "{e}");
         let DriveForces::Breakaway(b) = &f.forces else { panic!("search") };
         assert_eq!((b.ramp, b.from, b.motion, b.max_velocity), (100.0, 0.0, 1e-3, 0.13), "defaults");
         let old = parse(&format!("{base}drive = [\"805 N\", \"1 kN\"]\n"), Path::new("f.toml")).unwrap();

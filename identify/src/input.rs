@@ -56,9 +56,11 @@ impl Dataset {
                 (config::rigfile::parse(&text, &name)?, name.display().to_string())
             }
         };
-        let tare = TareReport::measure(&rec, &rig)?;
+        let mut tare = TareReport::measure(&rec, &rig)?;
         if remove_offsets {
             tare.apply(&mut rec);
+            tare.measure_span(&rec)?;
+            tare.apply_span(&mut rec);
         }
         Ok(Dataset { rec, rig, rig_source, tare })
     }

@@ -23,6 +23,23 @@
 //! bench was not at rest or the transmitter is faulty: subtracting such a number
 //! would shift the whole recording by an error, not remove one. A tare measures
 //! offsets only: a gain error is invisible at zero.
+//!
+//! A **span phase** (`span`, `data = {"experiment": "span", "groups": [["p_A",
+//! "p_C"], ["p_B", "p_D"]]}`; the friction map's `span_pressure`) then shows gain
+//! errors *within* a group: the bench at rest with every channel of a group at one
+//! pressure, whose value is not known. After the offsets are removed each channel's
+//! level over the phase is measured as above, and each channel is scaled by
+//!
+//! ```text
+//! factor = mean of the group's levels / the channel's level
+//! ```
+//!
+//! over the whole recording, so that the group reads alike ([`ChannelGain`]). A gain
+//! error common to a group stays (no reference pressure is known); what goes is the
+//! difference, which on the friction map grows into the forces with the flow (the
+//! chambers of one source then sit at different pressures). A group is left as it is,
+//! with a warning, when a channel was not steady, its level is not clearly above the
+//! noise, or a factor is further than [`PLAUSIBLE_GAIN`] from 1.
 
 use crate::error::{IdentifyError, Result};
 use crate::stats::{self, Steady};
@@ -40,6 +57,10 @@ pub const PLAUSIBLE_FRACTION: f64 = 0.05;
 /// Shortest steady part, as a fraction of the tare phase, for a channel to count as
 /// at rest.
 pub const STEADY_FRACTION: f64 = 0.5;
+
+/// Largest plausible gain correction of the span phase, |factor − 1|: transmitters
+/// are specified to a fraction of a per cent; more means a fault or a bench not at rest.
+pub const PLAUSIBLE_GAIN: f64 = 0.05;
 
 /// The report's note when the recording has no tare phase.
 pub const NO_TARE: &str = "no tare phase: transmitter zero offsets not removed";
@@ -65,6 +86,23 @@ pub struct ChannelOffset {
     pub applied: bool,
 }
 
+/// The gain match of one channel in the span phase.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChannelGain {
+    /// Channel (field of `/bench/sensors`).
+    pub channel: String,
+    /// Index of its group in the phase's `groups`.
+    pub group: usize,
+    /// Its level over the steady part, offset removed (SI).
+    pub level: f64,
+    /// Standard error of `level` (SI).
+    pub se: f64,
+    /// The group's mean level over this channel's: the samples' scale factor.
+    pub factor: f64,
+    /// Whether the channel was scaled.
+    pub applied: bool,
+}
+
 /// What the tare phase measured and what was done with it.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct TareReport {
@@ -72,6 +110,10 @@ pub struct TareReport {
     pub phase: Option<(f64, f64)>,
     /// One entry per rest channel measured.
     pub offsets: Vec<ChannelOffset>,
+    /// The span phase (start, end) [s]; `None` when the recording has none.
+    pub span_phase: Option<(f64, f64)>,
+    /// The gains matched in the span phase (module doc).
+    pub gains: Vec<ChannelGain>,
     /// Warnings (implausible offsets, unsteady channels, channels not recorded).
     pub warnings: Vec<String>,
 }
@@ -134,6 +176,95 @@ impl TareReport {
         }
     }
 
+    /// Measures the span phase of `rec` (after [`TareReport::apply`]: the levels are
+    /// offset-free), module doc. Nothing is changed yet: [`TareReport::apply_span`].
+    pub fn measure_span(&mut self, rec: &Recording) -> Result<()> {
+        let span = recording::tare::SPAN_PHASE;
+        let Some(phase) = rec.phases().into_iter().find(|p| p.name == span || p.experiment() == Some(span)) else {
+            return Ok(());
+        };
+        let groups = recording::tare::span_groups(&phase).map_err(|e| {
+            IdentifyError::input(
+                rec.path.as_path(),
+                format!("span phase at t = {:.3} s data.{}", phase.t_start, e.field),
+                e.reason,
+            )
+        })?;
+        let t_end = phase.t_end.unwrap_or_else(|| rec.sensors.t().last().copied().unwrap_or(phase.t_start));
+        self.span_phase = Some((phase.t_start, t_end));
+        for (g, group) in groups.iter().enumerate() {
+            let mut got = Vec::new();
+            for channel in group {
+                if rec.sensors.f64(channel).is_none() {
+                    self.warnings.push(format!("span: {channel} is listed but not recorded; skipped"));
+                    continue;
+                }
+                match measure_channel(rec, &phase, channel, 0.0) {
+                    Ok(o) => got.push(o),
+                    Err(e) => self.warnings.push(format!("span: {channel}: {e}; gain not matched")),
+                }
+            }
+            if got.len() < 2 {
+                continue;
+            }
+            let mean = got.iter().map(|o| o.offset).sum::<f64>() / got.len() as f64;
+            let names = group.join(", ");
+            let mut ok = true;
+            for o in &got {
+                let factor = mean / o.offset;
+                let why = if !o.steady {
+                    Some(format!("{} was not steady", o.channel))
+                } else if o.offset.abs() < 50.0 * o.se.max(f64::MIN_POSITIVE) {
+                    Some(format!(
+                        "{} reads {} ± {}, too little to scale by",
+                        o.channel,
+                        show(&o.channel, o.offset),
+                        show(&o.channel, o.se).trim_start_matches('+')
+                    ))
+                } else if (factor - 1.0).abs() > PLAUSIBLE_GAIN || !factor.is_finite() {
+                    Some(format!(
+                        "{} would be scaled by {factor:.4}, beyond ±{:.0} %",
+                        o.channel,
+                        100.0 * PLAUSIBLE_GAIN
+                    ))
+                } else {
+                    None
+                };
+                if let Some(why) = why {
+                    self.warnings.push(format!(
+                        "span: {why}: the gains of {names} not matched — was the bench at rest, the transmitter sound?"
+                    ));
+                    ok = false;
+                }
+            }
+            for o in got {
+                self.gains.push(ChannelGain {
+                    factor: mean / o.offset,
+                    channel: o.channel,
+                    group: g,
+                    level: o.offset,
+                    se: o.se,
+                    applied: ok,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Scales every matched channel by its factor, whole recording.
+    pub fn apply_span(&self, rec: &mut Recording) {
+        for g in self.gains.iter().filter(|g| g.applied) {
+            if let Some(y) = rec.sensors.f64_mut(&g.channel) {
+                y.iter_mut().for_each(|v| *v *= g.factor);
+            }
+        }
+    }
+
+    /// The gain factor applied to `channel` (1 without one).
+    pub fn gain_factor(&self, channel: &str) -> f64 {
+        self.gains.iter().find(|g| g.channel == channel && g.applied).map_or(1.0, |g| g.factor)
+    }
+
     /// The offset measured on `channel`, if any.
     pub fn offset(&self, channel: &str) -> Option<&ChannelOffset> {
         self.offsets.iter().find(|o| o.channel == channel)
@@ -154,7 +285,17 @@ impl TareReport {
                 }),
             );
         }
-        json!({ "phase": [t0, t1], "channels": channels, "warnings": self.warnings })
+        let span = self.span_phase.map_or(serde_json::Value::Null, |(s0, s1)| {
+            let mut ch = serde_json::Map::new();
+            for g in &self.gains {
+                ch.insert(
+                    g.channel.clone(),
+                    json!({ "group": g.group, "level": g.level, "se": g.se, "factor": g.factor, "applied": g.applied }),
+                );
+            }
+            json!({ "phase": [s0, s1], "channels": ch })
+        });
+        json!({ "phase": [t0, t1], "channels": channels, "span": span, "warnings": self.warnings })
     }
 
     /// The text block of a report.
@@ -175,6 +316,22 @@ impl TareReport {
                 o.samples,
                 if o.applied { "removed" } else { "NOT removed" }
             ));
+        }
+        if let Some((s0, s1)) = self.span_phase {
+            s.push_str(&format!(
+                "span phase t = {s0:.3}..{s1:.3} s: gains matched at one pressure per group (group mean / channel level)\n"
+            ));
+            for g in &self.gains {
+                s.push_str(&format!(
+                    "  {:<5} {} ± {} (group {})  ×{:.5} {}\n",
+                    g.channel,
+                    show(&g.channel, g.level),
+                    show(&g.channel, g.se).trim_start_matches('+'),
+                    g.group + 1,
+                    g.factor,
+                    if g.applied { "applied" } else { "NOT applied" }
+                ));
+            }
         }
         for w in &self.warnings {
             s.push_str(&format!("warning: {w}\n"));

@@ -59,6 +59,43 @@ pub fn rest(phase: &Phase) -> Result<Vec<(String, f64)>, BadTareData> {
         .collect()
 }
 
+/// Phase name and `data.experiment` of the span phase: the bench at rest with groups
+/// of channels that each see one pressure (its value not known), so a reader can
+/// match the gains within each group.
+pub const SPAN_PHASE: &str = "span";
+
+/// The span phase's `data` for its groups of channels (each group one pressure).
+pub fn span_data(groups: &[&[&str]]) -> Map<String, Value> {
+    let mut m = Map::new();
+    m.insert("experiment".into(), SPAN_PHASE.into());
+    let g: Vec<Value> = groups.iter().map(|g| g.iter().map(|c| Value::from(*c)).collect::<Vec<_>>().into()).collect();
+    m.insert("groups".into(), g.into());
+    m
+}
+
+/// The groups of channels of a span phase.
+pub fn span_groups(phase: &Phase) -> Result<Vec<Vec<String>>, BadTareData> {
+    let bad = |field: String, reason: &str| BadTareData { field, reason: reason.into() };
+    let groups = phase
+        .data
+        .get("groups")
+        .and_then(Value::as_array)
+        .ok_or_else(|| bad("groups".into(), "missing or not a list (docs/recording-format.md, phase \"span\")"))?;
+    groups
+        .iter()
+        .enumerate()
+        .map(|(i, g)| {
+            let list = g.as_array().ok_or_else(|| bad(format!("groups[{i}]"), "not a list of channel names"))?;
+            list.iter()
+                .enumerate()
+                .map(|(j, c)| {
+                    c.as_str().map(str::to_string).ok_or_else(|| bad(format!("groups[{i}][{j}]"), "not a channel name"))
+                })
+                .collect()
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -73,6 +110,19 @@ mod tests {
         assert_eq!(d["experiment"], PHASE);
         let r = rest(&phase(d)).unwrap();
         assert_eq!(r, vec![("p_v1".into(), 0.0), ("q_m".into(), 0.0), ("p_T".into(), 1e5)]);
+    }
+
+    #[test]
+    fn the_span_groups_read_back_and_bad_ones_name_the_member() {
+        let d = span_data(&[&["p_A", "p_C"], &["p_B", "p_D"]]);
+        assert_eq!(d["experiment"], SPAN_PHASE);
+        let ph = Phase { name: SPAN_PHASE.into(), t_start: 0.0, t_end: Some(1.0), data: d };
+        assert_eq!(span_groups(&ph).unwrap(), vec![vec!["p_A", "p_C"], vec!["p_B", "p_D"]]);
+        let mut bad = ph.clone();
+        bad.data.insert("groups".into(), serde_json::json!([["p_A", 3]]));
+        assert_eq!(span_groups(&bad).unwrap_err().field, "groups[0][1]");
+        bad.data.remove("groups");
+        assert_eq!(span_groups(&bad).unwrap_err().field, "groups");
     }
 
     #[test]

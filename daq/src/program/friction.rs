@@ -35,7 +35,14 @@
 //! fits the drift when they differ.
 //!
 //! A tare phase comes first ([`super::tare`]): both sources at tank, no hydraulic
-//! force, the rod at rest; `p_A p_B p_C p_D` at rest (0).
+//! force, the rod at rest; `p_A p_B p_C p_D` at rest (0). With a `span_pressure` a
+//! span phase follows ([`SPAN_HOLD`] long, phase `span`, `data = {"experiment":
+//! "span", "groups": [["p_A", "p_C"], ["p_B", "p_D"]]}`): B and D at the span
+//! pressure, A and C at the pressure that makes the hydraulic force zero by the rig's
+//! areas, the rod at rest and no flow, so each pair on one source reads one pressure
+//! and `identify` matches the pair's transmitter gains (a gain error between B and D
+//! otherwise grows into the forces with the flow, where the two chambers' supply
+//! drops differ).
 
 use super::tare::{TarePhase, TareState, Tared};
 use super::{phase_end, phase_start, Clock, HeldChannel, Output, Program};
@@ -57,6 +64,8 @@ enum Then {
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Step {
+    /// The span phase (started yet?), then `Then` of direction 0.
+    Span(bool),
     /// Return move of direction `d` (0 forward, 1 backward) to its start position.
     Return(usize, Then),
     /// Force at `breakaway_from`, the rod settling before the ramp.
@@ -134,6 +143,9 @@ const MAX_WINDOWS: usize = 30;
 const RING: usize = 256;
 /// Span of the final velocity [s].
 const VELOCITY_SPAN: f64 = 0.2;
+/// Length of the span phase [s]: the chambers fill through the supply restrictions
+/// in well under a second; the rest is averaged.
+pub const SPAN_HOLD: f64 = 3.0;
 /// Excesses over F_b of the windows each direction repeats at the end (and its last).
 const REPEAT_EXCESSES: [f64; 2] = [0.25, 1.0];
 /// Most repeat windows per direction.
@@ -170,6 +182,7 @@ impl FrictionSequence {
             DriveForces::Fixed(_) => (Step::Return(0, Then::Window(0)), [Some(0); 2]),
             DriveForces::Breakaway(_) => (Step::Return(0, Then::Search), [None; 2]),
         };
+        let step = if s.span_pressure > 0.0 && step != Step::Done { Step::Span(false) } else { step };
         FrictionSequence {
             area_ac,
             area_bd,
@@ -255,6 +268,18 @@ impl FrictionSequence {
         out.sort_unstable();
         out.dedup();
         out
+    }
+
+    /// The step after the span phase: direction 0's search or first window.
+    fn first_step(&self) -> Step {
+        match self.search() {
+            Some(_) => Step::Return(0, Then::Search),
+            None => Step::Return(0, Then::Window(0)),
+        }
+    }
+
+    fn span_data() -> serde_json::Map<String, serde_json::Value> {
+        rec::tare::span_data(&[&[ChamberA.name(), ChamberC.name()], &[ChamberB.name(), ChamberD.name()]])
     }
 
     fn breakaway_data(&self, d: usize) -> serde_json::Map<String, serde_json::Value> {
@@ -382,7 +407,8 @@ impl Program for FrictionSequence {
     }
 
     fn planned_duration(&self) -> f64 {
-        match &self.s.forces {
+        let span = if self.s.span_pressure > 0.0 { SPAN_HOLD } else { 0.0 };
+        span + match &self.s.forces {
             DriveForces::Fixed(d) => 2.0 * d.len() as f64 * (self.s.hold + 1.0),
             // Typically about 14 windows a direction and a ramp to a quarter of the
             // largest force.
@@ -393,7 +419,8 @@ impl Program for FrictionSequence {
     }
 
     fn max_duration(&self) -> f64 {
-        match &self.s.forces {
+        let span = if self.s.span_pressure > 0.0 { SPAN_HOLD } else { 0.0 };
+        span + match &self.s.forces {
             DriveForces::Fixed(d) => 2.0 * d.len() as f64 * (self.s.hold + RETURN_TIMEOUT) + 1.0,
             DriveForces::Breakaway(_) => {
                 let ramp = self.ramp_time() + 2.0;
@@ -410,6 +437,23 @@ impl Program for FrictionSequence {
         let x = self.x.read(values);
         out.commands = [false; 11];
         match self.step {
+            Step::Span(started) => {
+                // No force: A and C at the span pressure scaled by the area ratio.
+                let p_bd = self.s.span_pressure;
+                let p_ac = p_bd * self.area_bd / self.area_ac;
+                out.apparatus.p_ac = p_ac;
+                out.apparatus.p_bd = p_bd;
+                out.setpoint = rec::Setpoint { p_ac_set: Some(p_ac), p_bd_set: Some(p_bd), ..Default::default() };
+                if !started {
+                    self.clock.restart(t);
+                    self.step = Step::Span(true);
+                    out.events.push(phase_start(t, rec::tare::SPAN_PHASE, Self::span_data()));
+                } else if self.clock.elapsed(t) >= SPAN_HOLD {
+                    out.events.push(phase_end(t, rec::tare::SPAN_PHASE, Self::span_data()));
+                    self.clock.restart(t);
+                    self.step = self.first_step();
+                }
+            }
             Step::Return(d, then) => {
                 // Start forward windows at the low end, backward ones at the high end.
                 let (start, arrived) = if d == 0 {

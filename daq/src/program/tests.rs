@@ -86,6 +86,7 @@ fn friction_search_without_motion_warns_and_skips_the_direction() {
         return_drive: 2000.0,
         supply_k: 2e-7,
         tare: 0.0,
+        span_pressure: 0.0,
     };
     let mut p = FrictionMapProgram::new(s, &rig);
     p.bind(&["x".to_string()]).unwrap();
@@ -288,6 +289,7 @@ fn friction_tare_puts_both_sources_at_tank_then_maps_as_before() {
         return_drive: 2000.0,
         supply_k: 2e-7,
         tare: 0.0,
+        span_pressure: 0.0,
     };
     let mut a = FrictionMapProgram::new(s.clone(), &rig);
     s.tare = 0.04;
