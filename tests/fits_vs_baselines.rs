@@ -50,13 +50,11 @@ const EXPERIMENTS: [&str; 4] = [
     "experiments/valve-timing.toml",
 ];
 
-/// (truth, seed, parameter) where the rule does not hold yet (measured 2026-12-23).
-/// F_S and F_C of truth C, seed 1: the tool 0.95 % and 1.07 %, the baseline 1.76 % and
-/// 1.71 %. Truth C's friction drifts during the run (a first-order warm-up); the tool
-/// fits a drift linear in time and extrapolates it to the recording's start, which
-/// overshoots: on this truth its floor is about 0.8 % for F_S and F_C, 5 % for σ2,
-/// against the baseline's run average of about 1.7 % and 17 %.
-const KNOWN_MISSES: &[(&str, u64, &str)] = &[("C", 1, "friction F_S"), ("C", 1, "friction F_C")];
+/// (truth, seed, parameter) where the rule does not hold yet: none (measured
+/// 2026-12-23). Kept, so that a change that breaks a row can be seen and named here
+/// while it is worked on; the test fails on any other miss and on a listed row that
+/// holds.
+const KNOWN_MISSES: &[(&str, u64, &str)] = &[];
 
 /// One row of the table.
 struct Row {

@@ -60,7 +60,7 @@ fn within_or_warned(what: &str, got: &Value, want: f64, rel: f64, warned: &[Stri
 const SEEDS: [u64; 2] = [1, 2];
 
 #[test]
-fn friction_on_the_mismatch_truth_is_within_tolerance_or_the_drift_is_named() {
+fn friction_on_the_mismatch_truth_is_within_tolerance_with_its_drift_and_gains_named() {
     let t = truth();
     let rig: &Rig = &t.truth.rig;
     let offsets: HashMap<String, f64> = t.sensors.iter().map(|s| (s.spec.name.clone(), s.offset)).collect();
@@ -81,15 +81,39 @@ fn friction_on_the_mismatch_truth_is_within_tolerance_or_the_drift_is_named() {
             eprintln!("truth C seed {seed} tare {ch}: {:+.4} bar, truth {:+.4} bar", got / 1e5, offsets[ch] / 1e5);
             assert!((got - offsets[ch]).abs() < 2e3, "tare {ch}: {got} Pa against {} Pa", offsets[ch]);
         }
+        // The span phase matched p_B and p_D (gains 1.012 and 0.99): after it both read
+        // alike, within 0.05 %; p_A and p_C (no gain error) stay.
+        let gain = |ch: &str| t.sensors.iter().find(|s| s.spec.name == ch).map_or(1.0, |s| s.gain);
+        let factor = |ch: &str| j["tare"]["span"]["channels"][ch]["factor"].as_f64().unwrap();
+        for (a, b) in [("p_A", "p_C"), ("p_B", "p_D")] {
+            let (ea, eb) = (gain(a) * factor(a), gain(b) * factor(b));
+            eprintln!(
+                "truth C seed {seed} span: {a} ×{:.5}, {b} ×{:.5}: gains after {ea:.5}, {eb:.5}",
+                factor(a),
+                factor(b)
+            );
+            assert!((ea / eb - 1.0).abs() < 5e-4, "{a}, {b} read alike after the span: {ea} {eb}");
+        }
+        // The drift fitted along the warm-up the reference windows show: τ within 25 %.
         let drift = "the friction changed during the run";
         for (dir, set) in [("positive", rig.friction.positive), ("negative", rig.friction.negative)] {
             let p = &j[dir];
+            let tau = p["drift"]["tau"].as_f64().unwrap_or_else(|| panic!("seed {seed} {dir}: no τ: {}", p["drift"]));
+            let want = t.imperfections.friction_drift.expect("truth C drifts").tau;
+            eprintln!("truth C seed {seed} {dir} drift: τ = {tau:.1} s, truth {want} s");
+            assert!((tau / want - 1.0).abs() < 0.25, "seed {seed} {dir}: τ = {tau} against {want}");
             let name = |k: &str| format!("seed {seed} {dir} {k}");
             within_or_warned(&name("breakaway (F_h peak)"), &j["breakaway"][dir]["F"], set.f_s, 0.02, &w, drift);
-            within_or_warned(&name("F_S"), &p["F_S"], set.f_s, 0.03, &w, drift);
-            within_or_warned(&name("F_C"), &p["F_C"], set.f_c, 0.03, &w, drift);
-            within_or_warned(&name("sigma2"), &p["sigma2"], set.sigma2, 0.05, &w, drift);
-            within_or_warned(&name("v_s"), &p["v_s"], set.v_s, 0.10, &w, drift);
+            // At the recording's start, the truth's cold values: within the tolerances.
+            for (k, want, tol) in
+                [("F_S", set.f_s, 0.03), ("F_C", set.f_c, 0.03), ("sigma2", set.sigma2, 0.05), ("v_s", set.v_s, 0.10)]
+            {
+                assert!(
+                    !within_or_warned(&name(k), &p[k], want, tol, &[], drift),
+                    "{}: outside the tolerance",
+                    name(k)
+                );
+            }
         }
     }
 }

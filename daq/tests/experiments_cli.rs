@@ -197,27 +197,38 @@ return_drive = "2000 N"
         let f = (20e5 * a.0 - s.data["p_BD"].as_f64().unwrap() * a.1).abs();
         assert!(f >= 1.004 * f_b, "window {d} at {f} N, breakaway {f_b} N");
     }
-    // Regular windows alternate while both directions have some; then the repeat
-    // windows, each at the forces of an earlier window of its direction, the
-    // direction's last (fastest) window among them.
-    let first_repeat = w.iter().position(|p| p.data.get("repeat").is_some()).expect("repeat windows");
-    let (regular, repeats) = w.split_at(first_repeat);
-    assert!(repeats.iter().all(|p| p.data["repeat"] == true), "repeat windows come last");
-    let dirs: Vec<&str> = regular.iter().map(|p| p.data["direction"].as_str().unwrap()).collect();
-    let alternating = dirs.windows(2).take_while(|p| p[0] != p[1]).count() + 1;
-    let both = dirs.iter().filter(|&&d| d == "+").count().min(dirs.iter().filter(|&&d| d == "-").count());
-    assert!(alternating >= 2 * both - 1, "the directions alternate: {dirs:?}");
+    // The windows alternate directions while both have some. Each direction starts
+    // with its reference window and runs it again (`repeat`) after every 4 of its map
+    // windows and at the end, always at one force; the repeat windows proper come
+    // last, at the forces of earlier windows of their direction, its last (fastest)
+    // window among them.
+    let is = |p: &&recording::Phase, k: &str| p.data.get(k) == Some(&serde_json::Value::Bool(true));
+    let dirs: Vec<&str> = w.iter().map(|p| p.data["direction"].as_str().unwrap()).collect();
+    // Up to the first direction's last map window.
+    let done = ["+", "-"]
+        .iter()
+        .map(|d| w.iter().rposition(|p| p.data["direction"] == *d && !is(p, "repeat") && !is(p, "reference")).unwrap())
+        .min()
+        .unwrap();
+    assert!(done >= 3 && (0..done).all(|i| dirs[i] != dirs[i + 1]), "the directions alternate: {dirs:?}");
+    let first_repeat = w.iter().position(|p| is(p, "repeat") && !is(p, "reference")).expect("repeat windows");
+    assert!(w[first_repeat..].iter().all(|p| is(p, "repeat")), "repeat windows come last");
     for d in ["+", "-"] {
-        let mine: Vec<_> = regular.iter().filter(|p| p.data["direction"] == d).collect();
-        let again: Vec<_> = repeats.iter().filter(|p| p.data["direction"] == d).collect();
-        assert!(!again.is_empty(), "{d}: no repeat window");
+        let mine: Vec<_> = w.iter().filter(|p| p.data["direction"] == d).collect();
+        assert!(is(mine[0], "reference") && !is(mine[0], "repeat"), "{d}: the reference window first");
+        let refs: Vec<_> = mine.iter().filter(|p| is(p, "reference")).collect();
+        let map: Vec<_> = mine.iter().filter(|p| !is(p, "reference") && !is(p, "repeat")).collect();
+        assert!(refs.len() >= 2 && refs.iter().all(|p| p.data["p_BD"] == refs[0].data["p_BD"]), "{d}: {refs:?}");
+        // Before map windows 0, 4, 8, ... and once at the end.
+        assert_eq!(refs.len(), 2 + (map.len() - 1) / 4, "{d}: {} map windows, {refs:?}", map.len());
+        let again: Vec<_> = mine.iter().filter(|p| is(p, "repeat") && !is(p, "reference")).collect();
         for r in &again {
             assert!(
-                mine.iter().any(|p| p.data["p_BD"] == r.data["p_BD"] && p.data["p_AC"] == r.data["p_AC"]),
+                map.iter().any(|p| p.data["p_BD"] == r.data["p_BD"] && p.data["p_AC"] == r.data["p_AC"]),
                 "{d}: {r:?}"
             );
         }
-        let last = mine.last().unwrap();
+        let last = map.last().unwrap();
         assert!(again.iter().any(|r| r.data["p_BD"] == last.data["p_BD"]), "{d}: the fastest window is repeated");
     }
 }

@@ -23,20 +23,24 @@
 //! at the same drive pressures as an earlier window) is compared with its first run: a
 //! change of velocity or force beyond the noise means the friction changed during the
 //! run (the oil warming, seals bedding in), and the tool says so (`drift` in the JSON).
-//! A direction that drifted is then fitted with a drift linear in time, t from the
+//! A direction that drifted is then fitted with a drift in time, t from the
 //! recording's start, repeat windows included:
 //!
 //! ```text
-//! F_S(t) = F_S·(1 + r_F·t),   F_C(t) = F_C·(1 + r_F·t),   σ2(t) = σ2·(1 + r_σ·t)
+//! F_S(t) = F_S·(1 + r_F·s(t)),   F_C(t) = F_C·(1 + r_F·s(t)),   σ2(t) = σ2·(1 + r_σ·s(t))
+//! s(t) = τ·(1 − exp(−t/τ))   (a first-order warm-up; s(t) = t, a linear drift, as τ → ∞)
 //! ```
 //!
 //! (the boundary friction of the seals moving by one fraction, the viscous friction,
-//! which follows the oil's viscosity, by its own), and F_S, F_C, σ2 reported are those
-//! at t = 0, the bench as the recording found it ([`DriftFit`]). Without the drift
-//! model the curve is an average over the run's temperatures; with it, the values are
-//! an extrapolation to the run's start, good to a fraction of the drift (a warm-up
-//! slows down over the run; a straight line extrapolates it too far), and the report
-//! says so. Neither replaces a map at a steady oil temperature.
+//! which follows the oil's viscosity, by its own; r_F and r_σ are the rates at t = 0),
+//! and F_S, F_C, σ2 reported are those at t = 0, the bench as the recording found it
+//! ([`DriftFit`]). τ comes from the reference windows (phase data `"reference": true`:
+//! one force run again and again over the run, so their forces show the drift's time
+//! course apart from the velocity dependence; [`warm_up_time_constant`]): one τ for
+//! both directions (one oil). Without references, or where they do not determine τ,
+//! the drift is linear in time, and a warm-up that slows down over the run is then
+//! extrapolated too far back. Without the drift model the curve is an average over
+//! the run's temperatures. Neither replaces a map at a steady oil temperature.
 //!
 //! A recording whose friction map searched the breakaway force (`friction-breakaway`
 //! phases, one force ramp per direction) also gets the breakaway force per
@@ -121,6 +125,9 @@ pub struct Point {
     pub p_bd: Option<f64>,
     /// The window repeats an earlier one (phase data `"repeat": true`).
     pub repeat: bool,
+    /// The window is a run of its direction's reference window (phase data
+    /// `"reference": true`): the friction at one velocity sampled over the run.
+    pub reference: bool,
 }
 
 /// A repeated window against its first run: did the friction change during the run?
@@ -134,6 +141,8 @@ pub struct DriftCheck {
     pub repeat: (f64, f64, f64),
     /// The friction force of the first run and the repeat, (F, se_F) [N] (signed).
     pub force: [(f64, f64); 2],
+    /// The repeat is a run of the direction's reference window.
+    pub reference: bool,
 }
 
 impl DriftCheck {
@@ -145,6 +154,7 @@ impl DriftCheck {
             first: (mid(first), first.v, first.se_v),
             repeat: (mid(repeat), repeat.v, repeat.se_v),
             force: [(first.f, first.se_f), (repeat.f, repeat.se_f)],
+            reference: repeat.reference,
         }
     }
 
@@ -239,7 +249,7 @@ impl DirectionFit {
     }
 }
 
-/// A friction drift linear in time (module doc), fitted where repeat windows showed
+/// A friction drift in time (module doc: a warm-up, or linear), fitted where repeat windows showed
 /// the friction changing during the run.
 #[derive(Debug, Clone, Copy)]
 pub struct DriftFit {
@@ -255,14 +265,85 @@ pub struct DriftFit {
     pub t0: f64,
     /// The windows' times, first and last [s of the recording's clock].
     pub span: (f64, f64),
+    /// The warm-up's time constant τ [s] and its standard error, from the reference
+    /// windows; `None`: a drift linear in time.
+    pub tau: Option<(f64, f64)>,
 }
 
 impl DriftFit {
-    /// The factors (1 + r_F·t, 1 + r_σ·t) at recording time `t`.
+    /// The factors (1 + r_F·s(t), 1 + r_σ·s(t)) at recording time `t`.
     pub fn factors(&self, t: f64) -> (f64, f64) {
-        let dt = t - self.t0;
-        (1.0 + self.rate_force * dt, 1.0 + self.rate_viscous * dt)
+        let s = warm_up(self.tau.map(|t| t.0), t - self.t0);
+        (1.0 + self.rate_force * s, 1.0 + self.rate_viscous * s)
     }
+}
+
+/// The drift's time course s(t) = τ·(1 − exp(−t/τ)), or t without a τ (module doc).
+fn warm_up(tau: Option<f64>, t: f64) -> f64 {
+    match tau {
+        Some(tau) => tau * -(-t / tau).exp_m1(),
+        None => t,
+    }
+}
+
+/// Fewest reference windows of a direction for its share in τ.
+const MIN_REFERENCES: usize = 4;
+
+/// The warm-up's time constant τ [s] with its standard error from the reference
+/// windows (module doc): per direction with at least [`MIN_REFERENCES`] of them,
+/// |F|(t) = c·(1 + k·τ·(1 − exp(−t/τ))), one τ for all, weighted by the forces'
+/// standard errors, t from `t0`. `None` where the data leave τ undetermined (the fit
+/// fails, τ is beyond ten times the references' time span — the drift is then as good
+/// as linear — or its standard error exceeds half of it).
+pub fn warm_up_time_constant(refs: &[&Point], t0: f64) -> Option<(f64, f64)> {
+    let dirs: Vec<Vec<&Point>> = [Direction::Positive, Direction::Negative]
+        .iter()
+        .map(|&d| refs.iter().copied().filter(|p| p.direction == d).collect::<Vec<_>>())
+        .filter(|r| r.len() >= MIN_REFERENCES)
+        .collect();
+    if dirs.is_empty() {
+        return None;
+    }
+    let mid = |p: &Point| 0.5 * (p.t_steady.0 + p.t_steady.1) - t0;
+    let (mut t, mut f, mut w, mut dir) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for (k, r) in dirs.iter().enumerate() {
+        for p in r {
+            t.push(mid(p));
+            f.push(p.f.abs());
+            w.push(1.0 / (p.se_f * p.se_f));
+            dir.push(k);
+        }
+    }
+    let span = t.iter().fold(0.0f64, |a, &x| a.max(x)) - t.iter().fold(f64::MAX, |a, &x| a.min(x));
+    let nd = dirs.len();
+    // θ = [c, k per direction..., τ].
+    let model = |th: &[f64], i: f64| {
+        let i = i as usize;
+        let (c, k) = (th[2 * dir[i]], th[2 * dir[i] + 1]);
+        c * (1.0 + k * warm_up(Some(th[2 * nd]), t[i]))
+    };
+    let idx: Vec<f64> = (0..t.len()).map(|i| i as f64).collect();
+    let mut tr = Vec::new();
+    for _ in 0..nd {
+        tr.extend([Transform::Positive, Transform::Free]);
+    }
+    tr.push(Transform::Positive);
+    let starts: Vec<Vec<f64>> = [0.3, 1.0, 3.0]
+        .iter()
+        .map(|m| {
+            let mut s = Vec::new();
+            for r in &dirs {
+                let (a, b) = (r[0], r[r.len() - 1]);
+                let slope = (b.f.abs() - a.f.abs()) / (mid(b) - mid(a)).max(1e-9) / a.f.abs();
+                s.extend([a.f.abs(), slope]);
+            }
+            s.push(m * span.max(1.0));
+            s
+        })
+        .collect();
+    let r = fit(&model, &idx, &f, &w, &starts, &tr, false).ok()?;
+    let (tau, se) = (r.theta[2 * nd], r.stderr[2 * nd]);
+    (tau.is_finite() && tau < 10.0 * span && se < 0.5 * tau).then_some((tau, se))
 }
 
 /// The breakaway force of one direction, from a `friction-breakaway` phase.
@@ -441,6 +522,7 @@ pub fn points(ds: &Dataset, warnings: &mut Vec<String>) -> Result<Vec<Point>> {
             p_ac: ph.f64("p_AC"),
             p_bd: ph.f64("p_BD"),
             repeat: ph.data.get("repeat").and_then(|v| v.as_bool()).unwrap_or(false),
+            reference: ph.data.get("reference").and_then(|v| v.as_bool()).unwrap_or(false),
         });
     }
     if out.is_empty() {
@@ -462,6 +544,7 @@ pub fn points(ds: &Dataset, warnings: &mut Vec<String>) -> Result<Vec<Point>> {
 fn fit_direction(
     pts: &[&Point],
     repeats: &[&Point],
+    tau: Option<(f64, f64)>,
     dir: Direction,
     ds: &Dataset,
     opts: &Options,
@@ -520,7 +603,7 @@ fn fit_direction(
         let n = v.len();
         (res, None, v, f, n)
     } else {
-        let (res, d, v, f) = fit_drift(pts, repeats, &res.theta, np, t0)?;
+        let (res, d, v, f) = fit_drift(pts, repeats, &res.theta, np, t0, tau)?;
         let n = v.len();
         (res, Some(d), v, f, n)
     };
@@ -597,11 +680,14 @@ fn fit_drift(
     plain: &[f64],
     np: usize,
     t0: f64,
+    tau: Option<(f64, f64)>,
 ) -> std::result::Result<(FitResult, DriftFit, Vec<f64>, Vec<f64>), String> {
     let all: Vec<&Point> = pts.iter().chain(repeats).copied().collect();
     let v: Vec<f64> = all.iter().map(|p| p.v.abs()).collect();
     let f: Vec<f64> = all.iter().map(|p| p.f.abs()).collect();
-    let t: Vec<f64> = all.iter().map(|p| 0.5 * (p.t_steady.0 + p.t_steady.1) - t0).collect();
+    let times: Vec<f64> = all.iter().map(|p| 0.5 * (p.t_steady.0 + p.t_steady.1) - t0).collect();
+    // The model sees the drift's time course s(t), not t.
+    let t: Vec<f64> = times.iter().map(|&x| warm_up(tau.map(|t| t.0), x)).collect();
     let at = |th: &[f64], v: f64, t: f64| {
         let (kf, ks) = (1.0 + th[np] * t, 1.0 + th[np + 1] * t);
         let mut c = th[..np].to_vec();
@@ -632,7 +718,7 @@ fn fit_drift(
     for _ in 0..2 {
         res = fit(&model, &idx, &f, &weights(&res.theta), std::slice::from_ref(&res.theta), &tr, true)?;
     }
-    let span = t.iter().fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x + t0), b.max(x + t0)));
+    let span = times.iter().fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x + t0), b.max(x + t0)));
     let drift = DriftFit {
         rate_force: res.theta[np],
         rate_force_se: res.stderr[np],
@@ -640,6 +726,7 @@ fn fit_drift(
         rate_viscous_se: res.stderr[np + 1],
         t0,
         span,
+        tau,
     };
     Ok((res, drift, v, f))
 }
@@ -671,6 +758,9 @@ pub fn identify(ds: &Dataset, opts: &Options) -> Result<Report> {
     let breakaways = breakaways(ds, &mut warnings)?;
     let (repeats, mut pts): (Vec<Point>, Vec<Point>) = points(ds, &mut warnings)?.into_iter().partition(|p| p.repeat);
     let drift = drift_checks(&pts, &repeats, &mut warnings);
+    let t0 = ds.rec.sensors.t().first().copied().unwrap_or(0.0);
+    let refs: Vec<&Point> = pts.iter().chain(&repeats).filter(|p| p.reference).collect();
+    let tau = if drift.iter().any(|c| c.significant()) { warm_up_time_constant(&refs, t0) } else { None };
     let mut fits = [None, None];
     for (k, dir) in [Direction::Positive, Direction::Negative].into_iter().enumerate() {
         let mine: Vec<&Point> = pts.iter().filter(|p| p.direction == dir).collect();
@@ -682,7 +772,7 @@ pub fn identify(ds: &Dataset, opts: &Options) -> Result<Report> {
         let drifted = drift.iter().any(|c| c.direction == dir && c.significant());
         let again: Vec<&Point> =
             if drifted { repeats.iter().filter(|p| p.direction == dir).collect() } else { Vec::new() };
-        match fit_direction(&mine, &again, dir, ds, opts, &mut warnings) {
+        match fit_direction(&mine, &again, tau, dir, ds, opts, &mut warnings) {
             Ok(f) => fits[k] = Some(f),
             Err(e) => warnings.push(format!("{}: fit failed: {e}", dir.name())),
         }
@@ -826,6 +916,7 @@ impl crate::Report for Report {
                         "rate_force": d.rate_force, "rate_force_se": d.rate_force_se,
                         "rate_sigma2": d.rate_viscous, "rate_sigma2_se": d.rate_viscous_se,
                         "t0": d.t0, "span": [d.span.0, d.span.1],
+                        "tau": d.tau.map(|t| t.0), "tau_se": d.tau.map(|t| t.1),
                     })),
                 })
             }
@@ -848,7 +939,7 @@ impl crate::Report for Report {
                 "direction": c.direction.name(),
                 "first": {"t": c.first.0, "v": c.first.1, "se_v": c.first.2},
                 "repeat": {"t": c.repeat.0, "v": c.repeat.1, "se_v": c.repeat.2},
-                "F": [c.force[0].0, c.force[1].0], "se_F": [c.force[0].1, c.force[1].1],
+                "F": [c.force[0].0, c.force[1].0], "se_F": [c.force[0].1, c.force[1].1], "reference": c.reference,
                 "change": c.change(), "force_change": c.force_change(), "significant": c.significant(),
             })).collect::<Vec<_>>(),
             "dynamic": self.dynamic.as_ref().map_or(Value::Null, |d| d.to_json()),
@@ -893,11 +984,15 @@ impl crate::Report for Report {
             );
             if let Some(d) = &f.drift {
                 s += &format!(
-                    "  drift  : F_S, F_C {:+.2} ± {:.2} %/min, sigma2 {:+.2} ± {:.2} %/min (linear in time, windows at t = {:.0}..{:.0} s; the values above are extrapolated to t = {:.0} s)\n",
+                    "  drift  : F_S, F_C {:+.2} ± {:.2} %/min, sigma2 {:+.2} ± {:.2} %/min at t = 0 ({}, windows at t = {:.0}..{:.0} s; the values above are extrapolated to t = {:.0} s)\n",
                     6e3 * d.rate_force,
                     6e3 * d.rate_force_se,
                     6e3 * d.rate_viscous,
                     6e3 * d.rate_viscous_se,
+                    match d.tau {
+                        Some((tau, se)) => format!("a warm-up, τ = {tau:.0} ± {se:.0} s from the reference windows"),
+                        None => "linear in time".to_string(),
+                    },
                     d.span.0,
                     d.span.1,
                     d.t0
@@ -906,8 +1001,9 @@ impl crate::Report for Report {
         }
         for c in &self.drift {
             s += &format!(
-                "{} repeat window: v = {:.4} m/s at t = {:.0} s, {:.4} m/s at t = {:.0} s ({:+.2} %), F {:.1} N, {:.1} N ({:+.2} %{})\n",
+                "{} {} window: v = {:.4} m/s at t = {:.0} s, {:.4} m/s at t = {:.0} s ({:+.2} %), F {:.1} N, {:.1} N ({:+.2} %{})\n",
                 c.direction.name(),
+                if c.reference { "reference" } else { "repeat" },
                 c.first.1,
                 c.first.0,
                 c.repeat.1,
@@ -1024,6 +1120,7 @@ mod tests {
             p_ac,
             p_bd,
             repeat,
+            reference: false,
         }
     }
 
@@ -1073,7 +1170,7 @@ mod tests {
             [5, 10, 19].iter().enumerate().map(|(j, &k)| point(speeds[k], 145.0 + 3.0 * j as f64, true)).collect();
         let (p, r): (Vec<&Point>, Vec<&Point>) = (pts.iter().collect(), again.iter().collect());
         let plain = [fs, fc, vs, s2];
-        let (res, d, _, _) = fit_drift(&p, &r, &plain, 4, 0.0).unwrap();
+        let (res, d, _, _) = fit_drift(&p, &r, &plain, 4, 0.0, None).unwrap();
         let th = &res.theta;
         for (got, want) in [(th[0], fs), (th[1], fc), (th[2], vs), (th[3], s2)] {
             assert!((got / want - 1.0).abs() < 1e-6, "{th:?}");
@@ -1083,6 +1180,46 @@ mod tests {
         // The residuals are the repeat windows' last, and all but zero.
         assert_eq!(res.residuals.len(), 23);
         assert!(res.residuals.iter().all(|e| e.abs() < 1e-6), "{:?}", res.residuals);
+    }
+
+    /// A first-order warm-up, written out (X0·(1 + d·(1 − e^(−t/τ)))): the reference
+    /// windows give τ, and the drift fit along that course gives the curve at t = 0;
+    /// a straight line through the same points extrapolates too far back.
+    #[test]
+    fn a_warm_up_seen_by_reference_windows_is_extrapolated_along_its_course() {
+        let (fs, fc, vs, s2, tau) = (740.0, 420.0, 0.03, 3000.0, 150.0);
+        let law = |v: f64, t: f64| {
+            let g = 1.0 - (-t / tau).exp();
+            let (f_s, f_c, sigma2) = (fs * (1.0 - 0.06 * g), fc * (1.0 - 0.06 * g), s2 * (1.0 - 0.25 * g));
+            f_c + (f_s - f_c) * (-(v / vs).powi(2)).exp() + sigma2 * v
+        };
+        let point = |v: f64, t: f64, repeat: bool, reference: bool| Point {
+            v,
+            f: law(v, t),
+            t_steady: (t - 0.5, t + 0.5),
+            repeat,
+            reference,
+            ..window(t, None, None, false)
+        };
+        let speeds: Vec<f64> = (0..20).map(|k| 0.002 * 1.2f64.powi(k)).collect();
+        let mut pts: Vec<Point> =
+            speeds.iter().enumerate().map(|(k, &v)| point(v, 45.0 + 5.0 * k as f64, false, false)).collect();
+        pts.push(point(0.04, 42.0, false, true));
+        let mut again: Vec<Point> = [70.0, 98.0, 126.0, 154.0].iter().map(|&t| point(0.04, t, true, true)).collect();
+        again.extend([10, 19].iter().enumerate().map(|(j, &k)| point(speeds[k], 157.0 + 3.0 * j as f64, true, false)));
+        let refs: Vec<&Point> = pts.iter().chain(&again).filter(|p| p.reference).collect();
+        let (got_tau, se) = warm_up_time_constant(&refs, 0.0).expect("τ from five references");
+        assert!((got_tau / tau - 1.0).abs() < 1e-3 && se < 1.0, "τ = {got_tau} ± {se}");
+        assert_eq!(warm_up_time_constant(&refs[..3], 0.0), None, "three references do not make a τ");
+        let (p, r): (Vec<&Point>, Vec<&Point>) = (pts.iter().collect(), again.iter().collect());
+        let err = |tau| {
+            let (res, _, _, _) = fit_drift(&p, &r, &[fs, fc, vs, s2], 4, 0.0, tau).unwrap();
+            [res.theta[0] / fs - 1.0, res.theta[1] / fc - 1.0, res.theta[3] / s2 - 1.0]
+        };
+        let along = err(Some((got_tau, se)));
+        assert!(along.iter().all(|e| e.abs() < 1e-4), "along the warm-up: {along:?}");
+        let line = err(None);
+        assert!(line[2] < -0.02, "a straight line overshoots back to t = 0: {line:?}");
     }
 
     #[test]

@@ -26,13 +26,17 @@
 //! geometric — until a window's velocity (over its last 0.2 s) reaches
 //! `max_velocity` or the force reaches `max_drive` (default: p_BD = 0).
 //!
-//! In search mode the map ends with repeat windows, run again at the same forces
-//! (phase data `"repeat": true`), alternating directions like the map: per direction
-//! the windows nearest F_b·1.25 (mostly Coulomb friction) and F_b·2 and its last,
-//! fastest window (mostly viscous friction). Their velocities against the first
-//! runs' tell whether the friction changed during the run (the oil warming, seals
-//! bedding in), at low and at high velocity; `identify friction` compares them, and
-//! fits the drift when they differ.
+//! In search mode each direction also runs a **reference window** at F_b·1.25 (mostly
+//! Coulomb friction; phase data `"reference": true`): first, before its map, then
+//! after every [`REFERENCE_EVERY`] of its windows and once more at the end, so that
+//! the friction at one velocity is sampled over the whole run (from the first
+//! window's time on): how the friction drifts in time (the oil warming, seals bedding
+//! in), apart from how it depends on the velocity. And the map ends with **repeat
+//! windows**, run again at the same forces, alternating directions like the map: per
+//! direction the window nearest F_b·2 and its last, fastest one (mostly viscous
+//! friction). Every reference after the first and every repeat carries `"repeat":
+//! true`; its velocity and force against the first run's tell whether the friction
+//! changed; `identify friction` compares them, and fits the drift when they differ.
 //!
 //! A tare phase comes first ([`super::tare`]): both sources at tank, no hydraulic
 //! force, the rod at rest; `p_A p_B p_C p_D` at rest (0). With a `span_pressure` a
@@ -60,6 +64,18 @@ use recording as rec;
 enum Then {
     Search,
     Window(usize),
+    Reference,
+}
+
+/// What a friction window is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum WindowKind {
+    /// A window of the map.
+    Regular,
+    /// A map window run again at the end.
+    Repeat,
+    /// The direction's reference window (its first run or a later one).
+    Reference { first: bool },
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -122,10 +138,14 @@ pub struct FrictionSequence {
     next: [Option<usize>; 2],
     /// Index of the last regular window per direction, once it has run.
     last_window: [Option<usize>; 2],
-    /// Repeat windows still to run, (direction, window), once the map is done.
-    repeats: Option<std::collections::VecDeque<(usize, usize)>>,
-    /// The current window is a repeat window.
-    repeating: bool,
+    /// Windows still to run once the map is done: (direction, `Some(window)` for a
+    /// repeat, `None` for the reference).
+    repeats: Option<std::collections::VecDeque<(usize, Option<usize>)>>,
+    /// What the current window is.
+    kind: WindowKind,
+    /// Regular windows of each direction since its last reference window; `None`
+    /// before its first.
+    since_reference: [Option<usize>; 2],
     /// Recent (t, x) of the current window, a ring of [`RING`] samples.
     ring: Vec<(f64, f64)>,
     ring_n: usize,
@@ -147,9 +167,13 @@ const VELOCITY_SPAN: f64 = 0.2;
 /// in well under a second; the rest is averaged.
 pub const SPAN_HOLD: f64 = 3.0;
 /// Excesses over F_b of the windows each direction repeats at the end (and its last).
-const REPEAT_EXCESSES: [f64; 2] = [0.25, 1.0];
-/// Most repeat windows per direction.
-const MAX_REPEATS: usize = REPEAT_EXCESSES.len() + 1;
+const REPEAT_EXCESSES: [f64; 1] = [1.0];
+/// Excess over F_b of the reference window.
+const REFERENCE_EXCESS: f64 = 0.25;
+/// Regular windows of a direction between two of its reference windows.
+pub const REFERENCE_EVERY: usize = 4;
+/// Most windows per direction after its map: the last reference and the repeats.
+const MAX_REPEATS: usize = REPEAT_EXCESSES.len() + 2;
 
 fn sign(d: usize) -> f64 {
     if d == 0 {
@@ -201,7 +225,8 @@ impl FrictionSequence {
             next,
             last_window: [None; 2],
             repeats: None,
-            repeating: false,
+            kind: WindowKind::Regular,
+            since_reference: [None; 2],
             ring: vec![(0.0, 0.0); RING],
             ring_n: 0,
         }
@@ -245,8 +270,17 @@ impl FrictionSequence {
             "p_AC": p_ac,
             "p_BD": p_bd,
         };
-        if self.repeating {
-            m.insert("repeat".into(), true.into());
+        match self.kind {
+            WindowKind::Regular => {}
+            WindowKind::Repeat => {
+                m.insert("repeat".into(), true.into());
+            }
+            WindowKind::Reference { first } => {
+                m.insert("reference".into(), true.into());
+                if !first {
+                    m.insert("repeat".into(), true.into());
+                }
+            }
         }
         m
     }
@@ -327,14 +361,25 @@ impl FrictionSequence {
             None => [0, 1],
         };
         if let Some((d, k)) = order.into_iter().find_map(|d| self.next[d].map(|k| (d, k))) {
-            self.repeating = false;
-            self.step = Step::Return(d, Then::Window(k));
+            let due = self.since_reference[d].is_none_or(|n| n >= REFERENCE_EVERY);
+            if self.search().is_some() && due {
+                self.kind = WindowKind::Reference { first: self.since_reference[d].is_none() };
+                self.since_reference[d] = Some(0);
+                self.step = Step::Return(d, Then::Reference);
+            } else {
+                self.kind = WindowKind::Regular;
+                self.step = Step::Return(d, Then::Window(k));
+            }
             return;
         }
         if self.repeats.is_none() {
             let mut queue = std::collections::VecDeque::new();
             if self.search().is_some() {
-                let lists = self.last_window.map(|l| l.map(Self::repeat_indices).unwrap_or_default());
+                // Per direction: the reference once more, then the repeats.
+                let lists = self.last_window.map(|l| {
+                    l.map(|l| std::iter::once(None).chain(Self::repeat_indices(l).into_iter().map(Some)).collect())
+                        .unwrap_or_else(Vec::new)
+                });
                 for i in 0..MAX_REPEATS {
                     for (d, list) in lists.iter().enumerate() {
                         if let Some(&k) = list.get(i) {
@@ -346,9 +391,13 @@ impl FrictionSequence {
             self.repeats = Some(queue);
         }
         match self.repeats.as_mut().and_then(|q| q.pop_front()) {
-            Some((d, k)) => {
-                self.repeating = true;
+            Some((d, Some(k))) => {
+                self.kind = WindowKind::Repeat;
                 self.step = Step::Return(d, Then::Window(k));
+            }
+            Some((d, None)) => {
+                self.kind = WindowKind::Reference { first: false };
+                self.step = Step::Return(d, Then::Reference);
             }
             None => {
                 self.step = Step::Done;
@@ -357,10 +406,14 @@ impl FrictionSequence {
         }
     }
 
-    /// Starts window `k` of direction `d` at `t`.
-    fn start_window(&mut self, t: f64, d: usize, k: usize, out: &mut Output) {
-        self.force = self.window_force(d, k).expect("a window to start");
-        self.step = Step::Window(d, k);
+    /// Starts window `k` of direction `d` at `t` (`None`: the reference window).
+    fn start_window(&mut self, t: f64, d: usize, k: Option<usize>, out: &mut Output) {
+        self.force = match k {
+            Some(k) => self.window_force(d, k).expect("a window to start"),
+            None => (self.f_b[d].expect("a reference after the search") * (1.0 + REFERENCE_EXCESS)).min(self.f_max),
+        };
+        // A reference window is not a window of the map: its index is not used.
+        self.step = Step::Window(d, k.unwrap_or(usize::MAX));
         self.ring_n = 0;
         self.set(sign(d) * self.force, out);
         out.events.push(phase_start(t, "friction", self.data(d)));
@@ -413,7 +466,7 @@ impl Program for FrictionSequence {
             // Typically about 14 windows a direction and a ramp to a quarter of the
             // largest force.
             DriveForces::Breakaway(b) => {
-                2.0 * (1.0 + SETTLE + (0.25 * self.f_max - b.from).max(0.0) / b.ramp + 17.0 * (self.s.hold + 1.0))
+                2.0 * (1.0 + SETTLE + (0.25 * self.f_max - b.from).max(0.0) / b.ramp + 21.0 * (self.s.hold + 1.0))
             }
         }
     }
@@ -427,7 +480,8 @@ impl Program for FrictionSequence {
                 2.0 * (RETURN_TIMEOUT
                     + SETTLE
                     + ramp
-                    + (MAX_WINDOWS + MAX_REPEATS) as f64 * (self.s.hold + RETURN_TIMEOUT))
+                    + (MAX_WINDOWS + MAX_WINDOWS / REFERENCE_EVERY + 1 + MAX_REPEATS) as f64
+                        * (self.s.hold + RETURN_TIMEOUT))
                     + 1.0
             }
         }
@@ -473,7 +527,8 @@ impl Program for FrictionSequence {
                     }
                     self.clock.restart(t);
                     match then {
-                        Then::Window(k) => self.start_window(t, d, k, out),
+                        Then::Window(k) => self.start_window(t, d, Some(k), out),
+                        Then::Reference => self.start_window(t, d, None, out),
                         Then::Search => {
                             self.step = Step::Settle(d);
                             self.settle = (0.0, 0.0, 0.0);
@@ -546,7 +601,8 @@ impl Program for FrictionSequence {
                         Some(b) => sign(d) * self.final_velocity() >= b.max_velocity || self.force >= self.f_max,
                         None => false,
                     };
-                    if !self.repeating {
+                    if self.kind == WindowKind::Regular {
+                        self.since_reference[d] = self.since_reference[d].map(|n| n + 1);
                         if self.window_force(d, k + 1).is_some() && !fast {
                             self.next[d] = Some(k + 1);
                         } else {
