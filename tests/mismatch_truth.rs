@@ -103,7 +103,12 @@ fn friction_on_the_mismatch_truth_is_within_tolerance_with_its_drift_and_gains_n
             eprintln!("truth C seed {seed} {dir} drift: τ = {tau:.1} s, truth {want} s");
             assert!((tau / want - 1.0).abs() < 0.25, "seed {seed} {dir}: τ = {tau} against {want}");
             let name = |k: &str| format!("seed {seed} {dir} {k}");
-            within_or_warned(&name("breakaway (F_h peak)"), &j["breakaway"][dir]["F"], set.f_s, 0.02, &w, drift);
+            // The breakaway search meets the friction of its time: F_S warmed by the
+            // truth's law X0·(1 + d·(1 − e^(−t/τ))) at the ramp's end, within 2 %.
+            let d = t.imperfections.friction_drift.unwrap();
+            let t_end = j["breakaway"][dir]["t"][1].as_f64().unwrap();
+            let f_s_then = set.f_s * (1.0 + d.f_s * (1.0 - (-(t_end + d.elapsed_at_start) / d.tau).exp()));
+            within_or_warned(&name("breakaway (F_h peak)"), &j["breakaway"][dir]["F"], f_s_then, 0.02, &[], drift);
             // At the recording's start, the truth's cold values: within the tolerances.
             for (k, want, tol) in
                 [("F_S", set.f_s, 0.03), ("F_C", set.f_c, 0.03), ("sigma2", set.sigma2, 0.05), ("v_s", set.v_s, 0.10)]
