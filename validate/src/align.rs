@@ -49,6 +49,10 @@ pub struct Aligned {
     pub commands: Option<Vec<[bool; 11]>>,
     /// Whether the bench was in mode `"run"` at each tick (false after a trip).
     pub run: Vec<bool>,
+    /// How long after its tick's `t` each tick's command left for the boosters
+    /// (`deha.Command.t_sent − t`, FORMAT.md) [s]: 0 where not recorded, never
+    /// negative, and below the sample period, so the commands keep their order.
+    pub send_delay: Vec<f64>,
     /// Human-readable remarks (fallbacks, gaps).
     pub notes: Vec<String>,
 }
@@ -227,7 +231,22 @@ pub fn align(rec: &Recording, mode: Mode) -> Result<Aligned, ValidateError> {
         }
     }
 
-    Ok(Aligned { file, seq0, dt, t, bench, x_ref, f_load, p_tank, commands, run, notes })
+    let send_delay = send_delays(&rec.command, seq0, n, dt);
+    Ok(Aligned { file, seq0, dt, t, bench, x_ref, f_load, p_tank, commands, run, send_delay, notes })
+}
+
+/// `t_sent − t` of each tick's command on the grid (see [`Aligned::send_delay`]).
+fn send_delays(table: &Table, seq0: u64, n: usize, dt: f64) -> Vec<f64> {
+    let mut out = vec![0.0; n];
+    let Some(sent) = table.f64("t_sent") else { return out };
+    let t = table.t();
+    for (row, k) in grid_index(table, seq0, n) {
+        let d = sent[row] - t[row];
+        if d.is_finite() {
+            out[k] = d.clamp(0.0, 0.99 * dt);
+        }
+    }
+    out
 }
 
 /// The recorded commands on the grid (previous command held over gaps; all valves

@@ -59,7 +59,13 @@ pub fn write(out: &Path, data: &Aligned, sim: &Simulated, ctx: &ExportContext<'_
         values[SIGNALS.len() + 1] = sim.f_load[k];
         w.push_waiting(Sensors::new(seq, t, &values));
         let mode = if data.run[k] { rec::Mode::Run } else { rec::Mode::Safe };
-        w.push_waiting(Command { seq, t, valves: sim.commands[k].map(u8::from), mode, t_sent: Some(t) });
+        w.push_waiting(Command {
+            seq,
+            t,
+            valves: sim.commands[k].map(u8::from),
+            mode,
+            t_sent: Some(t + data.send_delay[k]),
+        });
         if let Some(outs) = &sim.controller {
             let o = &outs[k];
             w.push_waiting(Controller { seq, t, ..o.into() });

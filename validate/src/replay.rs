@@ -9,7 +9,10 @@
 //!    **simulated** position — the same controller code the daemon runs on the bench;
 //!    `--mode valves`: the recorded commands of tick `k`,
 //! 4. the commands are sent to the model (all valves de-energised while the bench was
-//!    not in mode `"run"`, i.e. after a trip, as the daemon does).
+//!    not in mode `"run"`, i.e. after a trip, as the daemon does) when the bench's left
+//!    for the boosters: at `t_sent` where the recording has it (a late tick sent
+//!    late; the virtual rig's plant, too, receives each command at its `t_sent`), so a
+//!    changed command takes effect `t_sent − t` after the scan ([`Aligned::send_delay`]).
 //!
 //! The rig comes from `--rig`; the experiment's settings (friction override,
 //! reservoir pressure, controller gains) from the recording's `experiment.toml`
@@ -294,6 +297,11 @@ pub fn replay(
         if !data.run[k] {
             cmd = [false; 11];
         }
+        // Only a change needs the solver stopped where the command left.
+        let delay = data.send_delay[k];
+        if k > 0 && delay > 0.0 && commands.last() != Some(&cmd) {
+            bench.advance(t + delay).map_err(|e| fail(e, t + delay))?;
+        }
         bench.command(&cmd);
         commands.push(cmd);
         if k % 1000 == 999 {
@@ -392,6 +400,41 @@ mod tests {
         let (em, eb) = (good.energy.model, good.energy.bench.unwrap());
         assert!((em.e_in - eb.e_in).abs() < 0.02 * eb.e_in, "{em:?} {eb:?}");
         assert!((em.e_out - eb.e_out).abs() < 0.02 * eb.e_out.abs().max(1.0), "{em:?} {eb:?}");
+    }
+
+    /// The recording's commands marked as sent 0.6 ms after their ticks (`t_sent`):
+    /// the replay then applies each change 0.6 ms later, so its position is the
+    /// on-time replay's shifted by 0.6 ms (time invariance; the load, applied at the
+    /// ticks in both, is the only input not shifted).
+    #[test]
+    fn a_command_sent_late_takes_effect_late_in_the_replay() {
+        let rec = recording::Recording::open(recording()).unwrap();
+        let opts = Options { mode: Mode::Valves, thresholds: Thresholds::default() };
+        let on_time = crate::validate_recording(&rec, &rig(), &opts, &mut |_, _| {}).unwrap();
+        let delay = 0.6e-3;
+        let mut late = rec.clone();
+        let t: Vec<f64> = late.command.t().to_vec();
+        for (s, t) in late.command.f64_mut("t_sent").expect("t_sent recorded").iter_mut().zip(&t) {
+            *s = t + delay;
+        }
+        let late = crate::validate_recording(&late, &rig(), &opts, &mut |_, _| {}).unwrap();
+        assert!(late.aligned.send_delay.iter().all(|&d| (d - delay).abs() < 1e-12));
+        let x = |v: &crate::FileValidation| v.sim.signals.iter().find(|(n, _)| *n == "x").unwrap().1.clone();
+        let (a, b) = (x(&on_time), x(&late));
+        let dt = on_time.aligned.dt;
+        // a at t_k − delay, by linear interpolation.
+        let shifted: Vec<f64> = (1..a.len()).map(|k| a[k] - (a[k] - a[k - 1]) * delay / dt).collect();
+        let rms = |d: &mut dyn Iterator<Item = f64>| {
+            let (s, n) = d.fold((0.0, 0usize), |(s, n), e| (s + e * e, n + 1));
+            (s / n as f64).sqrt()
+        };
+        let moved = rms(&mut (1..a.len()).map(|k| b[k] - a[k]));
+        let off = rms(&mut (1..a.len()).map(|k| b[k] - shifted[k - 1]));
+        eprintln!(
+            "late commands: x moved {moved:.3e} m RMS from the on-time replay, {off:.3e} m from it shifted 0.6 ms"
+        );
+        assert!(moved > 1e-6, "the delay changes the replay: {moved}");
+        assert!(off < 0.2 * moved, "the replay is the on-time one 0.6 ms later: {off} against {moved}");
     }
 
     #[test]
