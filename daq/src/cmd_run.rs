@@ -145,13 +145,62 @@ fn progress_bar(title: &str) -> indicatif::ProgressBar {
     b
 }
 
+/// Exit status when a second SIGINT/SIGTERM ends the process at once (128 + 2, as a
+/// shell reports an interrupted program).
+pub const FORCED_EXIT: i32 = 130;
+
 /// A flag SIGINT and SIGTERM raise: the loop then stops cleanly (safe state, file
-/// closed) instead of the process dying half-way through a chunk.
+/// closed) instead of the process dying half-way through a chunk. A second signal
+/// while that stop is under way ends the process at once with [`FORCED_EXIT`], so a
+/// stop that hangs (a device that does not answer) cannot keep it alive: the
+/// recording keeps every chunk written (it survives a kill), and the booster boards'
+/// watchdog de-energises the valves when the commands stop.
 pub fn signal_flag() -> Result<Arc<AtomicBool>, Failure> {
     let signalled = Arc::new(AtomicBool::new(false));
+    let fail = |e: std::io::Error| Failure::failed(format!("cannot install the signal handler: {e}"));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&signalled))
-            .map_err(|e| Failure::failed(format!("cannot install the signal handler: {e}")))?;
+        // First the exit if the flag is already up, then the flag: the first signal
+        // only raises it (signal_hook's documented order).
+        signal_hook::flag::register_conditional_shutdown(sig, FORCED_EXIT, Arc::clone(&signalled)).map_err(fail)?;
+        signal_hook::flag::register(sig, Arc::clone(&signalled)).map_err(fail)?;
     }
     Ok(signalled)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{signal_flag, FORCED_EXIT};
+    use std::sync::atomic::Ordering;
+
+    /// Set for the copy of this test binary that receives the signals.
+    const CHILD: &str = "DAQ_SECOND_SIGNAL_CHILD";
+
+    /// Run by [`a_second_signal_ends_the_process_at_once`] in a process of its own.
+    #[test]
+    fn second_signal_child() {
+        if std::env::var_os(CHILD).is_none() {
+            return;
+        }
+        let Ok(flag) = signal_flag() else { panic!("cannot install the signal handlers") };
+        // SAFETY: raise is async-signal-safe; the handlers are signal_hook's.
+        unsafe { libc::raise(libc::SIGTERM) };
+        assert!(flag.load(Ordering::SeqCst), "the first signal raises the flag");
+        println!("first signal: a clean stop asked, still running");
+        unsafe { libc::raise(libc::SIGTERM) };
+        std::thread::sleep(std::time::Duration::from_secs(10));
+        println!("still alive after the second signal");
+    }
+
+    #[test]
+    fn a_second_signal_ends_the_process_at_once() {
+        let out = std::process::Command::new(std::env::current_exe().unwrap())
+            .args(["--exact", "cmd_run::tests::second_signal_child", "--nocapture", "--test-threads=1"])
+            .env(CHILD, "1")
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(stdout.contains("first signal: a clean stop asked"), "{stdout}");
+        assert!(!stdout.contains("still alive"), "{stdout}");
+        assert_eq!(out.status.code(), Some(FORCED_EXIT), "{stdout}");
+    }
 }
