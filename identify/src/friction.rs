@@ -933,7 +933,7 @@ impl crate::Report for Report {
             "rmse": self.rmse(),
             "windows": self.points.iter().map(|p| json!({
                 "window": p.window, "direction": p.direction.name(), "v": p.v, "se_v": p.se_v,
-                "F": p.f, "se_F": p.se_f, "t_steady": [p.t_steady.0, p.t_steady.1], "weight": p.weight,
+                "F": p.f, "se_F": p.se_f, "t_steady": [p.t_steady.0, p.t_steady.1], "weight": p.weight, "reference": p.reference,
             })).collect::<Vec<_>>(),
             "drift": self.drift.iter().map(|c| json!({
                 "direction": c.direction.name(),
