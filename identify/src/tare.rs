@@ -122,14 +122,13 @@ impl TareReport {
     /// Finds the tare phase of `rec` and measures its rest channels' offsets (ranges
     /// from `rig`'s sensors). Nothing is changed yet: [`TareReport::apply`].
     pub fn measure(rec: &Recording, rig: &RigFile) -> Result<TareReport> {
-        let Some(phase) = rec.phases().into_iter().find(|p| p.name == PHASE || p.experiment() == Some(PHASE)) else {
+        let Some((phase, t_end)) = find_phase(rec, PHASE) else {
             return Ok(TareReport::default());
         };
         let file = rec.path.as_path();
         let rest = recording::tare::rest(&phase).map_err(|e| {
             IdentifyError::input(file, format!("tare phase at t = {:.3} s data.{}", phase.t_start, e.field), e.reason)
         })?;
-        let t_end = phase.t_end.unwrap_or_else(|| rec.sensors.t().last().copied().unwrap_or(phase.t_start));
         let mut report = TareReport { phase: Some((phase.t_start, t_end)), ..TareReport::default() };
         for (channel, rest) in rest {
             let channel = channel.as_str();
@@ -179,8 +178,7 @@ impl TareReport {
     /// Measures the span phase of `rec` (after [`TareReport::apply`]: the levels are
     /// offset-free), module doc. Nothing is changed yet: [`TareReport::apply_span`].
     pub fn measure_span(&mut self, rec: &Recording) -> Result<()> {
-        let span = recording::tare::SPAN_PHASE;
-        let Some(phase) = rec.phases().into_iter().find(|p| p.name == span || p.experiment() == Some(span)) else {
+        let Some((phase, t_end)) = find_phase(rec, recording::tare::SPAN_PHASE) else {
             return Ok(());
         };
         let groups = recording::tare::span_groups(&phase).map_err(|e| {
@@ -190,7 +188,6 @@ impl TareReport {
                 e.reason,
             )
         })?;
-        let t_end = phase.t_end.unwrap_or_else(|| rec.sensors.t().last().copied().unwrap_or(phase.t_start));
         self.span_phase = Some((phase.t_start, t_end));
         for (g, group) in groups.iter().enumerate() {
             let mut got = Vec::new();
@@ -210,8 +207,8 @@ impl TareReport {
             let mean = got.iter().map(|o| o.offset).sum::<f64>() / got.len() as f64;
             let names = group.join(", ");
             let mut ok = true;
-            for o in &got {
-                let factor = mean / o.offset;
+            let factors: Vec<f64> = got.iter().map(|o| mean / o.offset).collect();
+            for (o, &factor) in got.iter().zip(&factors) {
                 let why = if !o.steady {
                     Some(format!("{} was not steady", o.channel))
                 } else if o.offset.abs() < 50.0 * o.se.max(f64::MIN_POSITIVE) {
@@ -237,9 +234,9 @@ impl TareReport {
                     ok = false;
                 }
             }
-            for o in got {
+            for (o, factor) in got.into_iter().zip(factors) {
                 self.gains.push(ChannelGain {
-                    factor: mean / o.offset,
+                    factor,
                     channel: o.channel,
                     group: g,
                     level: o.offset,
@@ -258,11 +255,6 @@ impl TareReport {
                 y.iter_mut().for_each(|v| *v *= g.factor);
             }
         }
-    }
-
-    /// The gain factor applied to `channel` (1 without one).
-    pub fn gain_factor(&self, channel: &str) -> f64 {
-        self.gains.iter().find(|g| g.channel == channel && g.applied).map_or(1.0, |g| g.factor)
     }
 
     /// The offset measured on `channel`, if any.
@@ -338,6 +330,14 @@ impl TareReport {
         }
         s
     }
+}
+
+/// The first phase named `name` (or of `data.experiment` `name`) and its end (the
+/// recording's last sample where it has none).
+fn find_phase(rec: &Recording, name: &str) -> Option<(Phase, f64)> {
+    let phase = rec.phases().into_iter().find(|p| p.name == name || p.experiment() == Some(name))?;
+    let t_end = phase.t_end.unwrap_or_else(|| rec.sensors.t().last().copied().unwrap_or(phase.t_start));
+    Some((phase, t_end))
 }
 
 /// The offset of one channel over the tare phase (not yet judged plausible).

@@ -175,6 +175,15 @@ pub const REFERENCE_EVERY: usize = 4;
 /// Most windows per direction after its map: the last reference and the repeats.
 const MAX_REPEATS: usize = REPEAT_EXCESSES.len() + 2;
 
+/// The sequence's first step after the span phase (or without one): direction 0's
+/// search, or its first window of a fixed list.
+fn first_step(s: &FrictionMapExperiment) -> Step {
+    match s.forces {
+        DriveForces::Breakaway(_) => Step::Return(0, Then::Search),
+        DriveForces::Fixed(_) => Step::Return(0, Then::Window(0)),
+    }
+}
+
 fn sign(d: usize) -> f64 {
     if d == 0 {
         1.0
@@ -203,8 +212,8 @@ impl FrictionSequence {
         };
         let (step, next) = match &s.forces {
             DriveForces::Fixed(d) if d.is_empty() => (Step::Done, [None; 2]),
-            DriveForces::Fixed(_) => (Step::Return(0, Then::Window(0)), [Some(0); 2]),
-            DriveForces::Breakaway(_) => (Step::Return(0, Then::Search), [None; 2]),
+            DriveForces::Fixed(_) => (first_step(&s), [Some(0); 2]),
+            DriveForces::Breakaway(_) => (first_step(&s), [None; 2]),
         };
         let step = if s.span_pressure > 0.0 && step != Step::Done { Step::Span(false) } else { step };
         FrictionSequence {
@@ -302,14 +311,6 @@ impl FrictionSequence {
         out.sort_unstable();
         out.dedup();
         out
-    }
-
-    /// The step after the span phase: direction 0's search or first window.
-    fn first_step(&self) -> Step {
-        match self.search() {
-            Some(_) => Step::Return(0, Then::Search),
-            None => Step::Return(0, Then::Window(0)),
-        }
     }
 
     fn span_data() -> serde_json::Map<String, serde_json::Value> {
@@ -505,7 +506,7 @@ impl Program for FrictionSequence {
                 } else if self.clock.elapsed(t) >= SPAN_HOLD {
                     out.events.push(phase_end(t, rec::tare::SPAN_PHASE, Self::span_data()));
                     self.clock.restart(t);
-                    self.step = self.first_step();
+                    self.step = first_step(&self.s);
                 }
             }
             Step::Return(d, then) => {
