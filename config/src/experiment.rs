@@ -171,7 +171,32 @@ pub struct FrictionMapExperiment {
     /// one source (A and C, B and D) reads one pressure and `identify` can match the
     /// pair's transmitter gains.
     pub span_pressure: f64,
+    /// Presliding sweep at the end of the map (`presliding`, default none).
+    pub presliding: Option<Presliding>,
 }
+
+/// The presliding phase of a friction map: the rod at rest, the hydraulic force swept
+/// in a sine well below the breakaway, so that the bristles (LuGre σ0, σ1) spring and
+/// damp without sliding and `identify friction --dynamic` can see their damping σ1,
+/// which the slow breakaway ramps do not excite.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Presliding {
+    /// Length of the sweep [s] (`presliding`).
+    pub duration: f64,
+    /// Force amplitude as a fraction of the smaller breakaway force found
+    /// (`presliding_force`, default 0.2; the sweep needs the breakaway search).
+    pub force: f64,
+    /// Lowest and highest frequency of the logarithmic sweep [Hz]
+    /// (`presliding_band`, default 10–120 Hz: across the bristle resonance
+    /// √(σ0/M)/2π of benches from σ0 = 1e6 N/m with 27 kg (30 Hz) to 1.5e7 N/m,
+    /// where σ1 shows in the resonance's height and is told from the transducers'
+    /// lags).
+    pub band: (f64, f64),
+}
+
+/// Longest presliding sweep [s]: seconds give thousands of samples a parameter; a
+/// longer value is a unit slip.
+pub const MAX_PRESLIDING: f64 = 60.0;
 
 /// How a friction map's two pressure sources (A and C, B and D) give a driving force.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -409,6 +434,9 @@ fn keys_of(kind: &str) -> &'static [&'static str] {
             "supply_k",
             "tare",
             "span_pressure",
+            "presliding",
+            "presliding_force",
+            "presliding_band",
         ],
         "flow-coefficient" => &["kind", "name", "valves", "directions", "flows", "hold", "rest", "tare"],
         "valve-timing" => {
@@ -621,6 +649,47 @@ fn tare(root: &Section<'_>) -> Result<f64, FileError> {
     }
 }
 
+/// `presliding = "4 s"` with `presliding_force` and `presliding_band` ([`Presliding`]);
+/// `"0 s"` or absent: none (the other two keys are then refused).
+fn presliding(root: &Section<'_>) -> Result<Option<Presliding>, FileError> {
+    let duration = root.quantity_opt("presliding", Kind::Time, Rule::NonNegative)?.unwrap_or(0.0);
+    if duration == 0.0 {
+        for k in ["presliding_force", "presliding_band"] {
+            if root.has(k) {
+                return Err(root.non_physical(k, "needs a presliding phase: presliding = \"4 s\", say"));
+            }
+        }
+        return Ok(None);
+    }
+    if !(1.0..=MAX_PRESLIDING).contains(&duration) {
+        return Err(
+            root.non_physical("presliding", format!("\"0 s\" (none) or 1 s to {MAX_PRESLIDING} s, e.g. \"4 s\""))
+        );
+    }
+    let force = match root.quantity_opt("presliding_force", Kind::Dimensionless, Rule::Positive)? {
+        None => 0.2,
+        Some(f) if f < 0.8 => f,
+        Some(_) => {
+            return Err(root.non_physical(
+                "presliding_force",
+                "a fraction of the breakaway force below 0.8 (the rod must not slide), e.g. 0.2",
+            ))
+        }
+    };
+    let band = match root.quantities_opt("presliding_band", Kind::RotationalSpeed, Rule::Positive)? {
+        None => (10.0, 120.0),
+        Some(v) if v.len() == 2 && v[0] < v[1] && v[1] <= 200.0 => (v[0], v[1]),
+        Some(_) => {
+            return Err(root.non_physical(
+                "presliding_band",
+                "two frequencies [f_low, f_high] with f_low < f_high <= 200 Hz (a fifth of the 1 kHz sampling), \
+                 e.g. [\"10 Hz\", \"120 Hz\"]",
+            ))
+        }
+    };
+    Ok(Some(Presliding { duration, force, band }))
+}
+
 /// `valves = ["V_PA", ...]`, required.
 fn valves(root: &Section<'_>) -> Result<Vec<Valve>, FileError> {
     let names: Vec<(&str, Valve)> = Valve::ALL.iter().map(|v| (v.name(), *v)).collect();
@@ -646,6 +715,14 @@ fn sequence(root: &Section<'_>, kind: &str) -> Result<ExperimentKind, FileError>
         "friction-map" => {
             let forces = drive_forces(root)?;
             let supply = friction_supply(root)?;
+            let presliding = presliding(root)?;
+            if presliding.is_some() && matches!(forces, DriveForces::Fixed(_)) {
+                return Err(root.non_physical(
+                    "presliding",
+                    "needs the breakaway search (breakaway_ramp): the sweep's force is a fraction of the \
+                     breakaway force found",
+                ));
+            }
             ExperimentKind::FrictionMap(FrictionMapExperiment {
                 supply,
                 forces,
@@ -655,6 +732,7 @@ fn sequence(root: &Section<'_>, kind: &str) -> Result<ExperimentKind, FileError>
                 supply_k: positive_or(root, "supply_k", Kind::OrificeCoefficient, 2e-7)?,
                 tare: tare(root)?,
                 span_pressure: root.quantity_opt("span_pressure", Kind::Pressure, Rule::NonNegative)?.unwrap_or(0.0),
+                presliding,
             })
         }
         "flow-coefficient" => {
@@ -822,6 +900,7 @@ mod tests {
         assert_eq!((b.ramp, b.from, b.motion, b.max_velocity, b.max_drive), (50.0, 0.0, 1e-3, 0.25, None));
         assert_eq!(f.supply, FrictionSupply::BackPressure { back: 5e5, max: 50e5 }, "the archived map's sources");
         assert_eq!(f.span_pressure, 20e5, "the archived map's span phase");
+        assert_eq!(f.presliding, Some(Presliding { duration: 6.0, force: 0.2, band: (10.0, 120.0) }), "its sweep");
         let base = "kind = \"friction-map\"\nname = \"f\"\np_AC = \"20 bar\"\n";
         let ok = parse(&format!("{base}breakaway_ramp = \"0.1 kN/s\"\n"), Path::new("f.toml")).unwrap();
         let ExperimentKind::FrictionMap(f) = ok.kind else { panic!("kind") };
@@ -830,6 +909,30 @@ mod tests {
             parse(&format!("{base}breakaway_ramp = \"0.1 kN/s\"\nspan_pressure = \"-2 bar\"\n"), Path::new("f.toml"))
                 .unwrap_err();
         assert!(e.to_string().contains("key span_pressure"), "{e}");
+        assert_eq!(f.presliding, None, "no presliding phase unless asked");
+        let p = |extra: &str| parse(&format!("{base}breakaway_ramp = \"0.1 kN/s\"\n{extra}"), Path::new("f.toml"));
+        let ExperimentKind::FrictionMap(g) = p("presliding = \"4 s\"\n").unwrap().kind else { panic!("kind") };
+        assert_eq!(g.presliding, Some(Presliding { duration: 4.0, force: 0.2, band: (10.0, 120.0) }), "defaults");
+        let ExperimentKind::FrictionMap(g) =
+            p("presliding = \"2 s\"\npresliding_force = \"10 %\"\npresliding_band = [\"5 Hz\", \"0.05 kHz\"]\n")
+                .unwrap()
+                .kind
+        else {
+            panic!("kind")
+        };
+        assert_eq!(g.presliding, Some(Presliding { duration: 2.0, force: 0.1, band: (5.0, 50.0) }));
+        for (extra, key) in [
+            ("presliding = \"4 min\"\n", "key presliding"),
+            ("presliding = \"4 s\"\npresliding_force = 0.9\n", "key presliding_force"),
+            ("presliding = \"4 s\"\npresliding_band = [\"40 Hz\", \"10 Hz\"]\n", "key presliding_band"),
+            ("presliding = \"4 s\"\npresliding_band = [\"4 s\", \"10 Hz\"]\n", "key presliding_band"),
+            ("presliding_force = 0.2\n", "key presliding_force"),
+        ] {
+            let e = p(extra).unwrap_err();
+            assert!(e.to_string().contains(key), "{extra}: {e}");
+        }
+        let e = parse(&format!("{base}drive = [\"805 N\"]\npresliding = \"4 s\"\n"), Path::new("f.toml")).unwrap_err();
+        assert!(e.to_string().contains("key presliding: ") && e.to_string().contains("breakaway search"), "{e}");
         let DriveForces::Breakaway(b) = &f.forces else { panic!("search") };
         assert_eq!((b.ramp, b.from, b.motion, b.max_velocity), (100.0, 0.0, 1e-3, 0.13), "defaults");
         let old = parse(&format!("{base}drive = [\"805 N\", \"1 kN\"]\n"), Path::new("f.toml")).unwrap();

@@ -338,3 +338,63 @@ fn unknown_valve_in_an_experiment_is_bad_input_naming_the_key() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("bad.toml:3") && err.contains("valves[1]") && err.contains("V_QQ"), "{err}");
 }
+
+/// The presliding sweep (`presliding`): after the last window, a phase of the
+/// set length whose force amplitude is `presliding_force` of the smaller breakaway
+/// force found, B and D swinging by it around their rest pressure and A and C held;
+/// the rod stays at rest (it moves by far less than the breakaway threshold) and
+/// oscillates.
+#[test]
+fn friction_map_presliding_sweep_swings_the_force_below_the_breakaway() {
+    let dir = tempfile::tempdir().unwrap();
+    let exp = r#"
+kind = "friction-map"
+name = "friction-presliding"
+back_pressure = "5 bar"
+breakaway_ramp = "200 N/s"
+breakaway_from = "300 N"
+max_velocity = "0.03 m/s"
+hold = "0.6 s"
+travel = ["40 mm", "160 mm"]
+return_drive = "2000 N"
+presliding = "2 s"
+presliding_force = 0.25
+presliding_band = ["10 Hz", "100 Hz"]
+"#;
+    let (out, _) = run(dir.path(), "fp", exp);
+    let rec = check_common(&out, false);
+    let phases = rec.phases();
+    let kinds: Vec<&str> = phases.iter().filter_map(|p| p.experiment()).collect();
+    let at = kinds.iter().position(|&k| k == "friction-presliding").expect("a presliding phase");
+    assert_eq!(&kinds[..3], ["tare", "friction-breakaway", "friction-breakaway"], "the searches first");
+    assert!(kinds[3..at].len() >= 4 && kinds[3..at].iter().all(|&k| k == "friction"), "then the windows: {kinds:?}");
+    assert_eq!(at, kinds.len() - 1, "the sweep last: {kinds:?}");
+    let f_b: Vec<f64> = rec
+        .events
+        .iter()
+        .filter(|e| e.kind == EventKind::PhaseEnd)
+        .filter_map(|e| e.data.get("F_breakaway").and_then(|v| v.as_f64()))
+        .collect();
+    assert_eq!(f_b.len(), 2);
+    let ph = &phases[at];
+    let amplitude = ph.f64("amplitude").unwrap();
+    assert!((amplitude - 0.25 * f_b[0].min(f_b[1])).abs() < 1e-9, "{amplitude} of {f_b:?}");
+    let (t0, t1) = (ph.t_start, ph.t_end.unwrap());
+    assert!((t1 - t0 - 2.0).abs() < 2e-3, "{t0}..{t1}");
+    let rig = config::rigfile::load(&ufsc()).unwrap().rig;
+    let area = |c| rig.cylinder.area(c);
+    use model::rig::Chamber::*;
+    let sp = rec.setpoints();
+    let t = rec.setpoint.t();
+    let inside: Vec<&recording::Setpoint> =
+        t.iter().zip(&sp).filter(|(&s, _)| s >= t0 && s < t1).map(|(_, v)| v).collect();
+    let p_bd: Vec<f64> = inside.iter().map(|s| s.p_bd_set.unwrap()).collect();
+    let p_ac: Vec<f64> = inside.iter().map(|s| s.p_ac_set.unwrap()).collect();
+    let swing = (p_bd.iter().copied().fold(f64::MIN, f64::max) - p_bd.iter().copied().fold(f64::MAX, f64::min)) / 2.0;
+    assert!((swing * (area(B) + area(D)) / amplitude - 1.0).abs() < 0.01, "B/D swing {swing} Pa for {amplitude} N");
+    assert!(p_ac.iter().all(|&p| (p - p_ac[0]).abs() < 1e-6), "A and C held");
+    assert!((p_bd[0] - 5e5).abs() < 1.0 && (p_bd[p_bd.len() - 1] - 5e5).abs() < 100.0, "tapered from and to rest");
+    let x = slice(&rec, "x", t0, t1);
+    let x_span = x.iter().copied().fold(f64::MIN, f64::max) - x.iter().copied().fold(f64::MAX, f64::min);
+    assert!(x_span > 20e-6 && x_span < 1e-3, "the rod springs on its bristles, no sliding: {x_span} m");
+}

@@ -38,6 +38,14 @@
 //! true`; its velocity and force against the first run's tell whether the friction
 //! changed; `identify friction` compares them, and fits the drift when they differ.
 //!
+//! With `presliding` the map ends with a **presliding sweep** (phase
+//! `friction-presliding`, after a [`SETTLE`] at zero force): A and C held at the
+//! supply's zero-force pressure, B and D swinging around theirs so that the force is
+//! a logarithmic sine sweep over `presliding_band` at `presliding_force` times the
+//! smaller breakaway force found, tapered over [`PRESLIDING_TAPER`] at each end: the
+//! rod stays at rest on its bristles, whose damping σ1 `identify friction --dynamic`
+//! fits to it. Last, so that it does not move the windows later in the run.
+//!
 //! A tare phase comes first ([`super::tare`]): both sources at tank, no hydraulic
 //! force, the rod at rest; `p_A p_B p_C p_D` at rest (0). With a `span_pressure` a
 //! span phase follows ([`SPAN_HOLD`] long, phase `span`, `data = {"experiment":
@@ -58,6 +66,9 @@ use model::Channel;
 use model::Channel::{ChamberA, ChamberB, ChamberC, ChamberD};
 use model::Rig;
 use recording as rec;
+
+/// Phase (and `data.experiment`) of the presliding sweep.
+const PRESLIDING_PHASE: &str = "friction-presliding";
 
 /// What follows a return move.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -88,6 +99,10 @@ enum Step {
     Settle(usize),
     /// The breakaway ramp.
     Ramp(usize),
+    /// No force, the rod settling before the presliding sweep.
+    PreslidingSettle,
+    /// The presliding sweep of this force amplitude [N].
+    Presliding(f64),
     /// Window `k` of direction `d`.
     Window(usize, usize),
     Done,
@@ -149,6 +164,8 @@ pub struct FrictionSequence {
     /// Recent (t, x) of the current window, a ring of [`RING`] samples.
     ring: Vec<(f64, f64)>,
     ring_n: usize,
+    /// Whether the presliding sweep has been started.
+    swept: bool,
 }
 
 /// Longest return move before the sequence goes on anyway (with a warning) [s].
@@ -166,6 +183,9 @@ const VELOCITY_SPAN: f64 = 0.2;
 /// Length of the span phase [s]: the chambers fill through the supply restrictions
 /// in well under a second; the rest is averaged.
 pub const SPAN_HOLD: f64 = 3.0;
+/// Taper at each end of the presliding sweep [s]: the force starts and ends at zero
+/// without a step.
+const PRESLIDING_TAPER: f64 = 0.2;
 /// Excesses over F_b of the windows each direction repeats at the end (and its last).
 const REPEAT_EXCESSES: [f64; 1] = [1.0];
 /// Excess over F_b of the reference window.
@@ -238,6 +258,7 @@ impl FrictionSequence {
             since_reference: [None; 2],
             ring: vec![(0.0, 0.0); RING],
             ring_n: 0,
+            swept: false,
         }
     }
 
@@ -353,6 +374,50 @@ impl FrictionSequence {
         }
     }
 
+    /// Force amplitude of the presliding sweep [N]: `presliding_force` times the
+    /// smaller breakaway force found, at most what the B/D source can swing around its
+    /// rest pressure; `None` without a breakaway.
+    fn presliding_amplitude(&self) -> Option<f64> {
+        let p = self.s.presliding?;
+        let base = self.f_b.iter().flatten().copied().reduce(f64::min)?;
+        let (_, p_bd) = self.pressures(0.0);
+        Some((p.force * base).min(0.9 * p_bd * self.area_bd))
+    }
+
+    /// The presliding sweep's force at `t` after its start: a logarithmic sine sweep
+    /// over the band, tapered at both ends ([`PRESLIDING_TAPER`]).
+    fn presliding_force(&self, amplitude: f64, t: f64) -> f64 {
+        let Some(p) = self.s.presliding else { return 0.0 };
+        let (f0, f1) = p.band;
+        let k = (f1 / f0).ln() / p.duration;
+        let phase = 2.0 * std::f64::consts::PI * f0 * (k * t).exp_m1() / k;
+        let edge = t.min(p.duration - t).clamp(0.0, PRESLIDING_TAPER) / PRESLIDING_TAPER;
+        let w = 0.5 * (1.0 - (std::f64::consts::PI * edge).cos());
+        amplitude * w * phase.sin()
+    }
+
+    /// Source pressures of the presliding phase for force `f`: A and C at the
+    /// supply's zero-force pressure, B and D swinging around theirs.
+    fn set_presliding(&self, f: f64, out: &mut Output) {
+        let (p_ac, p_bd0) = self.pressures(0.0);
+        let p_bd = p_bd0 - f / self.area_bd;
+        out.apparatus.p_ac = p_ac;
+        out.apparatus.p_bd = p_bd;
+        out.setpoint = rec::Setpoint { p_ac_set: Some(p_ac), p_bd_set: Some(p_bd), ..Default::default() };
+    }
+
+    fn presliding_data(&self, amplitude: f64) -> serde_json::Map<String, serde_json::Value> {
+        let (p_ac, p_bd) = self.pressures(0.0);
+        let band = self.s.presliding.map_or((0.0, 0.0), |p| p.band);
+        data! {
+            "experiment": PRESLIDING_PHASE,
+            "amplitude": amplitude,
+            "band": vec![band.0, band.1],
+            "p_AC": p_ac,
+            "p_BD": p_bd,
+        }
+    }
+
     /// The next window after one of direction `just` (or after the searches): the
     /// other direction's next regular window, else this one's, else the next repeat
     /// window (search mode), else the end.
@@ -399,6 +464,12 @@ impl FrictionSequence {
             Some((d, None)) => {
                 self.kind = WindowKind::Reference { first: false };
                 self.step = Step::Return(d, Then::Reference);
+            }
+            // The sweep last (it does not move the windows in time: a drift is fitted
+            // back to the recording's start, and the warm-up is fastest early).
+            None if self.s.presliding.is_some() && !self.swept => {
+                self.swept = true;
+                self.step = Step::PreslidingSettle;
             }
             None => {
                 self.step = Step::Done;
@@ -461,7 +532,8 @@ impl Program for FrictionSequence {
     }
 
     fn planned_duration(&self) -> f64 {
-        let span = if self.s.span_pressure > 0.0 { SPAN_HOLD } else { 0.0 };
+        let span = if self.s.span_pressure > 0.0 { SPAN_HOLD } else { 0.0 }
+            + self.s.presliding.map_or(0.0, |p| SETTLE + p.duration);
         span + match &self.s.forces {
             DriveForces::Fixed(d) => 2.0 * d.len() as f64 * (self.s.hold + 1.0),
             // Typically about 14 windows a direction and a ramp to a quarter of the
@@ -473,7 +545,8 @@ impl Program for FrictionSequence {
     }
 
     fn max_duration(&self) -> f64 {
-        let span = if self.s.span_pressure > 0.0 { SPAN_HOLD } else { 0.0 };
+        let span = if self.s.span_pressure > 0.0 { SPAN_HOLD } else { 0.0 }
+            + self.s.presliding.map_or(0.0, |p| SETTLE + p.duration);
         span + match &self.s.forces {
             DriveForces::Fixed(d) => 2.0 * d.len() as f64 * (self.s.hold + RETURN_TIMEOUT) + 1.0,
             DriveForces::Breakaway(_) => {
@@ -588,6 +661,33 @@ impl Program for FrictionSequence {
                     );
                     self.clock.restart(t);
                     self.after_search(d, out);
+                }
+            }
+            Step::PreslidingSettle => {
+                self.set_presliding(0.0, out);
+                if self.clock.elapsed(t) >= SETTLE {
+                    self.clock.restart(t);
+                    match self.presliding_amplitude() {
+                        Some(a) => {
+                            self.step = Step::Presliding(a);
+                            out.events.push(phase_start(t, PRESLIDING_PHASE, self.presliding_data(a)));
+                        }
+                        None => {
+                            // No breakaway found either way: no force to scale the sweep by.
+                            out.events.push(rec::Event::new(t, rec::EventKind::Warning, "no_presliding"));
+                            self.advance(None, out)
+                        }
+                    }
+                }
+            }
+            Step::Presliding(a) => {
+                let el = self.clock.elapsed(t);
+                let duration = self.s.presliding.map_or(0.0, |p| p.duration);
+                self.set_presliding(self.presliding_force(a, el), out);
+                if el >= duration {
+                    out.events.push(phase_end(t, PRESLIDING_PHASE, self.presliding_data(a)));
+                    self.clock.restart(t);
+                    self.advance(None, out);
                 }
             }
             Step::Window(d, k) => {

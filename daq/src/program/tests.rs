@@ -87,6 +87,7 @@ fn friction_search_without_motion_warns_and_skips_the_direction() {
         supply_k: 2e-7,
         tare: 0.0,
         span_pressure: 0.0,
+        presliding: None,
     };
     let mut p = FrictionMapProgram::new(s, &rig);
     p.bind(&["x".to_string()]).unwrap();
@@ -290,6 +291,7 @@ fn friction_tare_puts_both_sources_at_tank_then_maps_as_before() {
         supply_k: 2e-7,
         tare: 0.0,
         span_pressure: 0.0,
+        presliding: None,
     };
     let mut a = FrictionMapProgram::new(s.clone(), &rig);
     s.tare = 0.04;
