@@ -4,10 +4,14 @@
 //!
 //! - σ0 is identified in both directions of every recording (every breakaway ramp
 //!   excites pre-sliding) and within 20 % of the truth;
-//! - σ1 is "not identifiable" on truths A and B (σ1 = 0.1 N·s/m: no measurable
-//!   damping), and on truth C (σ1 = 2000 N·s/m) either within a factor of two or not
-//!   identifiable only where this test shows, by simulating the truth's rod with and
-//!   without its σ1 on the recorded force, that the recording cannot show it;
+//! - σ1 is "not identifiable" on truths A and B (σ1 = 0.1 N·s/m: far below what the
+//!   presliding sweep resolves; the test checks that the truth's σ1 moves the
+//!   simulated x by less than 0.1 σ_x), and identified within a factor of two on truth C
+//!   (σ1 = 2000 N·s/m), whose bristles the map's presliding sweep excites (the test
+//!   checks that it does: the truth's rod simulated with and without its σ1 on the
+//!   recorded sweep force differs by several σ_x);
+//! - the sweep's position-transducer response time is within 0.2 ms of the truths'
+//!   (1 ms, which the documented rig does not give) and its moving mass within 5 %;
 //! - the standard errors are honest: every identified σ0 (and F_S on A and B, whose
 //!   friction does not drift) is within [`MAX_Z`] standard errors of the truth, their
 //!   RMS error/SE at most [`MAX_RMS_Z`], and each small enough (10 %) to mean something;
@@ -108,27 +112,42 @@ fn num(v: &Value) -> Option<f64> {
     v.as_f64()
 }
 
-/// The largest RMS difference, over the recording's breakaway segments of `direction`,
-/// between the truth's rod simulated on the recorded force with its σ1 and with σ1 = 0,
-/// in units of the position noise: how much the recording can show of the truth's σ1.
+/// The largest RMS difference, over the recording's segments that can show the σ1 of
+/// `direction` (its breakaway ramps, simulated with its set for both signs of the
+/// velocity as the fit does, and the presliding sweeps, with both sets), between the
+/// truth's rod simulated on the recorded force with its σ1 and with that σ1 = 0 (mean
+/// removed), in units of the position noise: how much the recording can show of it.
 fn sigma1_visibility(rec: &Path, truth: &model::rig::Friction, direction: &str) -> f64 {
     let ds = Dataset::open(rec, Some(&ufsc())).unwrap();
     let mut warnings = Vec::new();
-    let segs = dy::segments(&ds, truth, &mut warnings).unwrap();
-    // The ramp's own set for both signs of the velocity (as the fit simulates it).
+    let segs = dy::segments(&ds, truth, &|_| [(1.0, 1.0); 2], &mut warnings).unwrap();
     let set = if direction == "positive" { truth.positive } else { truth.negative };
-    let with = model::rig::Friction { positive: set, negative: set };
-    let mut without = with;
-    without.positive.sigma1 = 0.0;
-    without.negative.sigma1 = 0.0;
     let mut worst = 0.0f64;
     let mut noise = Vec::new();
-    for s in segs.iter().filter(|s| s.direction.name() == direction) {
+    for s in &segs {
+        let with = match s.kind {
+            dy::SegmentKind::Presliding => *truth,
+            dy::SegmentKind::Breakaway if s.direction.name() == direction => {
+                model::rig::Friction { positive: set, negative: set }
+            }
+            dy::SegmentKind::Breakaway => continue,
+        };
+        let mut without = with;
+        if direction == "positive" || s.kind == dy::SegmentKind::Breakaway {
+            without.positive.sigma1 = 0.0;
+        }
+        if direction == "negative" || s.kind == dy::SegmentKind::Breakaway {
+            without.negative.sigma1 = 0.0;
+        }
         let a = dy::simulate(s, ds.rig.rig.mass, &with).expect("the truth's rod simulates");
         let b = dy::simulate(s, ds.rig.rig.mass, &without).expect("the truth's rod simulates");
-        let rms = (a.iter().zip(&b).map(|(p, q)| (p - q).powi(2)).sum::<f64>() / a.len() as f64).sqrt();
+        let d: Vec<f64> = a.iter().zip(&b).map(|(p, q)| p - q).collect();
+        let m = d.iter().sum::<f64>() / d.len() as f64;
+        let rms = (d.iter().map(|v| (v - m).powi(2)).sum::<f64>() / d.len() as f64).sqrt();
         worst = worst.max(rms);
-        noise.extend(s.x.windows(2).map(|w| (w[1] - w[0]) / std::f64::consts::SQRT_2));
+        if s.kind == dy::SegmentKind::Breakaway {
+            noise.extend(s.x.windows(2).map(|w| (w[1] - w[0]) / std::f64::consts::SQRT_2));
+        }
     }
     // The position noise: the MAD of the sample-to-sample differences over √2.
     let mut a: Vec<f64> = noise.iter().map(|v| v.abs()).collect();
@@ -192,23 +211,27 @@ fn the_dynamic_fit_recovers_sigma0_and_says_when_sigma1_is_not_identifiable() {
                             failures.push(format!("{case}: {:+.1} % off (limit ±20 %)", 100.0 * err));
                         }
                     }
-                    "sigma1" if c.truth.name != "C" && identified => {
-                        failures.push(format!("{case}: called identified at {value:.3e} (truth {want})"));
-                    }
-                    "sigma1" if c.truth.name != "C" => {}
-                    "sigma1" => {
+                    "sigma1" if c.truth.name != "C" => {
                         if identified {
-                            if !(0.5..=2.0).contains(&(value / want)) {
-                                failures.push(format!("{case}: {value:.3e}, not within a factor 2 of {want}"));
-                            }
-                        } else {
-                            let vis = sigma1_visibility(&c.rec, &truth, dir);
-                            eprintln!("{case}: the truth's σ1 moves the simulated x by {vis:.2} σ_x RMS");
-                            if vis > 1.0 {
-                                failures.push(format!(
-                                    "{case}: not identified, but the recording shows it ({vis:.2} σ_x RMS)"
-                                ));
-                            }
+                            failures.push(format!("{case}: called identified at {value:.3e} (truth {want})"));
+                        }
+                        // The truth's own σ1 does not show: "not identifiable" is the answer.
+                        let vis = sigma1_visibility(&c.rec, &truth, dir);
+                        eprintln!("{case}: the truth's σ1 moves the simulated x by {vis:.4} σ_x RMS");
+                        if vis > 0.1 {
+                            failures.push(format!("{case}: the truth's σ1 shows ({vis:.2} σ_x RMS)"));
+                        }
+                    }
+                    "sigma1" => {
+                        let vis = sigma1_visibility(&c.rec, &truth, dir);
+                        eprintln!("{case}: the truth's σ1 moves the simulated x by {vis:.2} σ_x RMS");
+                        if vis < 3.0 {
+                            failures.push(format!("{case}: the sweep does not excite σ1 ({vis:.2} σ_x RMS)"));
+                        }
+                        if !identified {
+                            failures.push(format!("{case}: not identified ({})", p["reason"]));
+                        } else if !(0.5..=2.0).contains(&(value / want)) {
+                            failures.push(format!("{case}: {value:.3e}, not within a factor 2 of {want}"));
                         }
                     }
                     _ => {}
@@ -227,6 +250,26 @@ fn the_dynamic_fit_recovers_sigma0_and_says_when_sigma1_is_not_identifiable() {
                     }
                 }
             }
+        }
+    }
+    // The sweep's position lag and moving mass against the truths'.
+    for c in &cases {
+        let vr = config::virtual_rig::load(&root().join(c.truth.virtual_rig)).unwrap();
+        let lag_truth = vr.truth.sensor("x").and_then(|s| s.response_time).unwrap_or(0.0);
+        let p = &c.report["dynamic"]["presliding"];
+        let (lag, mass) = (num(&p["position_lag"]["value"]), num(&p["mass"]["value"]));
+        let case = format!("truth {} seed {}", c.truth.name, c.seed);
+        eprintln!("{case}: position lag {lag:?} s (truth {lag_truth}), mass {mass:?} kg (truth {})", vr.truth.rig.mass);
+        match (lag, mass) {
+            (Some(l), Some(m)) => {
+                if (l - lag_truth).abs() > 0.2e-3 {
+                    failures.push(format!("{case}: position lag {l:.3e} s, truth {lag_truth}"));
+                }
+                if (m / vr.truth.rig.mass - 1.0).abs() > 0.05 {
+                    failures.push(format!("{case}: moving mass {m:.2} kg, truth {}", vr.truth.rig.mass));
+                }
+            }
+            _ => failures.push(format!("{case}: no presliding fit: {p}")),
         }
     }
     if !z_scores.is_empty() {

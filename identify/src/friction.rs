@@ -854,8 +854,10 @@ fn dynamic_fit(
 ) -> Result<Option<crate::friction_dynamic::DynamicFit>> {
     use crate::friction_dynamic as dy;
     let base = dy::base_friction(&ds.rig.rig.friction, fits);
-    let segs = dy::segments(ds, &base, warnings)?;
-    match dy::fit(segs, ds.rig.rig.mass, &base) {
+    let drift = |t: f64| fits.map(|f| f.and_then(|f| f.drift.as_ref()).map_or((1.0, 1.0), |d| d.factors(t)));
+    let segs = dy::segments(ds, &base, &drift, warnings)?;
+    let position_lag = ds.rig.sensor(model::Channel::Position.name()).and_then(|s| s.response_time);
+    match dy::fit(segs, ds.rig.rig.mass, &base, position_lag) {
         Ok(f) => {
             for (d, dd) in [("positive", &f.positive), ("negative", &f.negative)] {
                 for (name, p) in [("sigma0", &dd.sigma0), ("sigma1", &dd.sigma1)] {

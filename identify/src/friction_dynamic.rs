@@ -1,6 +1,8 @@
 //! Dynamic LuGre fit: the bristle stiffness σ0 and damping σ1 (and the static force
 //! F_S, which sets when the rod breaks away) per direction, from the measured
-//! position trajectory of the transients of a friction map (MODEL.md §2).
+//! position trajectory of the transients of a friction map (MODEL.md §2): σ0 and F_S
+//! from the breakaway ramps (below), σ1 from the presliding sweep
+//! ([`crate::friction_presliding`]) when the map ran one.
 //!
 //! # Method (output error)
 //!
@@ -171,10 +173,18 @@
 //!                                 "effect_max", "lr", "p"} },
 //!   "negative": { ... },
 //!   "x_rmse": m, "sigma_x": m, "chi2_red": -, "inflation": -,
-//!   "segments": [ {"kind": "breakaway", "direction", "t": [t0, t1],
-//!                  "samples", "x_rmse"} ]
+//!   "segments": [ {"kind": "breakaway" | "presliding", "direction", "t": [t0, t1],
+//!                  "samples", "x_rmse"} ],
+//!   "presliding": null | { "x_rmse": m, "chi2_red": -,
+//!                  "position_lag": {"value": s, "se", "identified", "reason",
+//!                                   "fitted", "documented": bool},
+//!                  "mass": {"value": kg, "se", "identified", "reason", "fitted",
+//!                           "rig": kg} }
 //! }
 //! ```
+//!
+//! `x_rmse` and `chi2_red` at the top are the ramps'; `"presliding"` is the sweep's fit
+//! (null without a sweep), its x RMSE with the slow creep profiled out.
 //!
 //! `value`/`se` SI (N/m, N·s/m, N); `reason` is null when identified; `se` is null for a
 //! parameter not identified (held: `value` is then the rig's); `fitted` is what the fit
@@ -183,26 +193,20 @@
 //! σ1 = critical makes, and Λ with its χ²₁ tail probability (null when not fitted).
 //! The simulation of the report (plot, `x_rmse`) uses σ1 = 0 where σ1 is not identified.
 //!
-//! # Not done: an experiment on this bench that excites σ1
+//! # σ1 from the presliding sweep
 //!
-//! The fit finds σ1 where the record shows it (the unit test above, with the force
-//! on the rod known); the friction bench's records do not show it:
-//!
-//! σ1 needs fast bristle motion: a force step, or a stop. Every friction map already
-//! holds one transient of that kind per direction, the stop before each breakaway
-//! search (the force dropped from the return move to `breakaway_from`). On truth C
-//! (σ1 = 2000 N·s/m) the rod stops from 0.09 m/s within 2 ms while the measured F_h
-//! swings by ≈ 800 N (the oil decelerating it), springs back ≈ 100 µm in ≈ 7 ms and
-//! is at rest: no ringing is left to see. The spring-back is damped mostly by the oil
-//! flowing through the supply restrictions (F_h ≈ −60 N at 0.02 m/s: ≈ 3000–4000 N·s/m,
-//! twice truth C's σ1), which the fit sees only through pressure transmitters with a
-//! 1 ms response time sampled at 1 kHz, i.e. with errors of hundreds of newtons while
-//! F_h changes by 300 N per sample. Force steps below the breakaway added to the
-//! program would meet the same hydraulic damping and the same transmitter lag. So
-//! the experiment was not changed: σ1 needs a force measured much faster than the
-//! bristle period (a load cell in series with the rod, or faster transmitters and
-//! sampling) and a bench whose hydraulic damping does not swamp the bristles'. The
-//! σ1 test above then applies unchanged.
+//! σ1 needs fast bristle motion. The stop before each breakaway search is one such
+//! transient, but on truth C (σ1 = 2000 N·s/m) the rod stops within 2 ms and springs
+//! back in ≈ 7 ms, damped mostly by the oil flowing through the supply restrictions,
+//! which the fit sees only through pressure transmitters with a 1 ms response time:
+//! nothing of σ1 is left to see there. The friction map therefore runs a
+//! **presliding sweep** at its end (phase `friction-presliding`):
+//! the rod at rest, the force swept in a sine through the bristle resonance well
+//! below the breakaway. Its segments ([`SegmentKind::Presliding`]) are fitted by
+//! [`crate::friction_presliding`] after the ramps, with σ0 from the ramps; the σ1 and
+//! σ1 test of each direction reported here are then the sweep's. Without a sweep (a
+//! recording of another program, or an older map) σ1 comes from the ramps as above,
+//! and is "not excited".
 
 use crate::fit::{levenberg_marquardt, LmProblem};
 use crate::friction::{Direction, DirectionFit};
@@ -249,11 +253,33 @@ pub const MIN_EXCITATION: f64 = 16.0;
 /// 99.9 % quantile of χ²₁ (a false "identified" one time in a thousand).
 pub const MIN_LR: f64 = 10.83;
 
-/// One breakaway ramp of the recording with its measured input and output; the rod
-/// starts at rest.
+/// What a segment is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SegmentKind {
+    /// A breakaway ramp (`friction-breakaway`), fitted per direction.
+    Breakaway,
+    /// A presliding sweep (`friction-presliding`), fitted by
+    /// [`crate::friction_presliding`] with both directions' sets.
+    Presliding,
+}
+
+impl SegmentKind {
+    /// The JSON name.
+    pub fn name(self) -> &'static str {
+        match self {
+            SegmentKind::Breakaway => "breakaway",
+            SegmentKind::Presliding => "presliding",
+        }
+    }
+}
+
+/// One breakaway ramp or presliding sweep of the recording with its measured input
+/// and output; the rod starts at rest.
 #[derive(Debug, Clone)]
 pub struct Segment {
-    /// Direction of the phase it belongs to.
+    /// Breakaway ramp or presliding sweep.
+    pub kind: SegmentKind,
+    /// Direction of the phase it belongs to (a sweep: positive; it moves both ways).
     pub direction: Direction,
     /// Phase label (for messages).
     pub label: String,
@@ -267,6 +293,10 @@ pub struct Segment {
     pub x: Vec<f64>,
     /// Sub-steps per sample interval (fixed during the fit).
     pub substeps: usize,
+    /// Drift factors (F_S and F_C, σ2) of the steady-state fit at the segment's
+    /// middle, positive and negative direction ((1, 1) without a drift); used by the
+    /// sweep's fit, whose friction is held.
+    pub drift: [(f64, f64); 2],
 }
 
 /// One fitted parameter with its verdict.
@@ -340,8 +370,11 @@ pub struct DynamicFit {
     pub chi2_red: f64,
     /// Residual correlation factor τ applied to the covariance.
     pub inflation: f64,
-    /// Every segment with its simulation.
+    /// Every breakaway segment with its simulation.
     pub segments: Vec<SegmentFit>,
+    /// The presliding sweeps' fit (σ1 and the position lag), when the recording has
+    /// sweeps; its σ1 and tests are those of `positive`/`negative`/`sigma1_tests`.
+    pub presliding: Option<crate::friction_presliding::PreslidingFit>,
     /// Friction used in the final simulation (both directions).
     pub friction: Friction,
 }
@@ -359,6 +392,16 @@ pub fn substeps(dt: f64, mass: f64, set: &LuGreSet, v_max: f64) -> usize {
 /// Simulates the rod over the segment with friction `fr` (positions relative to the
 /// start, x(t0) = 0). `None` when the Newton iteration diverges.
 pub fn simulate(seg: &Segment, mass: f64, fr: &Friction) -> Option<Vec<f64>> {
+    simulate_seen(seg, mass, fr, 0.0)
+}
+
+/// As [`simulate`], x as a transmitter of first-order response time `tau` shows it:
+/// the lag follows x at every sub-step (following it only at the samples, the
+/// straight lines between them cut a 100 Hz oscillation's lagged part by 3 %).
+pub fn simulate_seen(seg: &Segment, mass: f64, fr: &Friction, tau: f64) -> Option<Vec<f64>> {
+    let mut lag = model::components::transmitter::FirstOrderLag::new(tau);
+    let t_start = seg.t[0];
+    lag.follow(0.0, t_start);
     let rod = Rod { mass, stroke: f64::INFINITY, friction: *fr };
     let n = seg.t.len();
     let mut out = Vec::with_capacity(n);
@@ -413,8 +456,11 @@ pub fn simulate(seg: &Segment, mass: f64, fr: &Friction) -> Option<Vec<f64>> {
             }
             v = v1;
             z = z1;
+            if lag.lags() {
+                lag.follow(x, seg.t[i - 1] + (k + 1) as f64 * h);
+            }
         }
-        out.push(x);
+        out.push(if lag.lags() { lag.follow(x, seg.t[i]) } else { x });
     }
     Some(out)
 }
@@ -441,8 +487,15 @@ fn residuals_of(seg: &Segment, sim: &[f64]) -> Vec<f64> {
     r.into_iter().map(|v| v - off).collect()
 }
 
-/// The breakaway ramps of the recording, as segments.
-pub fn segments(ds: &Dataset, base: &Friction, warnings: &mut Vec<String>) -> crate::error::Result<Vec<Segment>> {
+/// The breakaway ramps and presliding sweeps of the recording, as segments. `drift`
+/// gives the steady-state fit's drift factors at a recording time (positive,
+/// negative direction).
+pub fn segments(
+    ds: &Dataset,
+    base: &Friction,
+    drift: &dyn Fn(f64) -> [(f64, f64); 2],
+    warnings: &mut Vec<String>,
+) -> crate::error::Result<Vec<Segment>> {
     let s = &ds.rec.sensors;
     let names = [Channel::Position, Channel::ChamberA, Channel::ChamberB, Channel::ChamberC, Channel::ChamberD];
     for c in names {
@@ -465,7 +518,15 @@ pub fn segments(ds: &Dataset, base: &Friction, warnings: &mut Vec<String>) -> cr
         |i: usize| t[i].is_finite() && x[i].is_finite() && fh[i].is_finite() && fl.is_none_or(|f| f[i].is_finite());
     let idx = |time: f64| t.partition_point(|&v| v < time);
     let mass = ds.rig.rig.mass;
-    let make = |dir: Direction, lab: String, r: std::ops::Range<usize>| -> Option<Segment> {
+    // The chamber transmitters' documented first-order response times (for the sweeps).
+    let taus = [Channel::ChamberA, Channel::ChamberB, Channel::ChamberC, Channel::ChamberD]
+        .map(|c| ds.rig.sensor(c.name()).and_then(|s| s.response_time).unwrap_or(0.0));
+    let make = |kind: SegmentKind,
+                dir: Direction,
+                lab: String,
+                r: std::ops::Range<usize>,
+                sweep: Option<crate::friction_presliding::Sweep>|
+     -> Option<Segment> {
         if r.len() < crate::input::MIN_SAMPLES || !r.clone().all(finite) {
             return None;
         }
@@ -482,14 +543,37 @@ pub fn segments(ds: &Dataset, base: &Friction, warnings: &mut Vec<String>) -> cr
             Direction::Positive => &base.positive,
             Direction::Negative => &base.negative,
         };
+        let (f_h, substeps) = match kind {
+            SegmentKind::Breakaway => (
+                centred_average(&centred_average(&fh[r.clone()], RAMP_SMOOTHING), RAMP_SMOOTHING),
+                substeps(dt, mass, set, v_max),
+            ),
+            SegmentKind::Presliding => (
+                {
+                    let restored = [pa, pb, pc, pd]
+                        .iter()
+                        .zip(taus)
+                        .map(|(p, tau)| {
+                            crate::friction_presliding::restore(&t[r.clone()], &p[r.clone()], tau, sweep.as_ref())
+                        })
+                        .collect::<Vec<_>>();
+                    (0..r.len())
+                        .map(|i| cyl.hydraulic_force([restored[0][i], restored[1][i], restored[2][i], restored[3][i]]))
+                        .collect()
+                },
+                substeps(dt, mass, &base.positive, v_max).max(substeps(dt, mass, &base.negative, v_max)),
+            ),
+        };
         Some(Segment {
+            kind,
             direction: dir,
             label: lab,
-            f_h: centred_average(&centred_average(&fh[r.clone()], RAMP_SMOOTHING), RAMP_SMOOTHING),
+            f_h,
             f_l: fl.map_or(vec![0.0; r.len()], |f| f[r.clone()].to_vec()),
+            drift: drift(0.5 * (tt[0] + tt[tt.len() - 1])),
             t: tt,
             x: xs,
-            substeps: substeps(dt, mass, set, v_max),
+            substeps,
         })
     };
     let sign = |d: Direction| if d == Direction::Positive { 1.0 } else { -1.0 };
@@ -508,10 +592,29 @@ pub fn segments(ds: &Dataset, base: &Friction, warnings: &mut Vec<String>) -> cr
         let k = 50.min((i1 - i0) / 4);
         let x0 = x[i0..i0 + k].iter().sum::<f64>() / k as f64;
         let end = (i0..i1).find(|&i| sign(dir) * (x[i] - x0) > BREAKAWAY_SPAN).unwrap_or(i1);
-        match make(dir, label(ph), i0..end) {
+        match make(SegmentKind::Breakaway, dir, label(ph), i0..end, None) {
             Some(s) => out.push(s),
             None => warnings.push(format!(
                 "dynamic fit: breakaway search {} has missing samples or is too short; left out",
+                label(ph)
+            )),
+        }
+    }
+    for ph in ds.rec.phases().iter().filter(|p| p.experiment() == Some("friction-presliding")) {
+        let i0 = idx(ph.t_start);
+        let i1 = ph.t_end.map_or(n, |e| t.partition_point(|&v| v <= e));
+        let sweep = crate::friction_presliding::Sweep::of(ph);
+        if sweep.is_none() {
+            warnings.push(format!(
+                "dynamic fit: presliding sweep {} has no data.band [f_low, f_high] of a logarithmic sweep; its \
+                 force is taken sample by sample, with all its noise (σ1 biased high by the force noise)",
+                label(ph)
+            ));
+        }
+        match make(SegmentKind::Presliding, Direction::Positive, label(ph), i0..i1, sweep) {
+            Some(s) => out.push(s),
+            None => warnings.push(format!(
+                "dynamic fit: presliding sweep {} has missing samples or is too short; left out",
                 label(ph)
             )),
         }
@@ -601,10 +704,20 @@ struct DirResult {
     sigma1_test: Sigma1Test,
 }
 
-/// Fits σ0, σ1, F_S per direction to the segments (module doc). `base` holds the
+/// Fits σ0, σ1, F_S per direction to the breakaway ramps (module doc), then σ1 and
+/// the position lag to the presliding sweeps when the recording has them
+/// ([`crate::friction_presliding`]; their σ1 replaces the ramps'). `base` holds the
 /// steady-state parameters (F_S is the start and the value held when not identifiable;
-/// the rig's σ0, σ1 are the values kept when those are not).
-pub fn fit(segs: Vec<Segment>, mass: f64, base: &Friction) -> std::result::Result<DynamicFit, String> {
+/// the rig's σ0, σ1 are the values kept when those are not); `position_lag` is the rig
+/// file's response time of x (fitted on the sweeps when `None`).
+pub fn fit(
+    segs: Vec<Segment>,
+    mass: f64,
+    base: &Friction,
+    position_lag: Option<f64>,
+) -> std::result::Result<DynamicFit, String> {
+    let (sweeps, segs): (Vec<Segment>, Vec<Segment>) =
+        segs.into_iter().partition(|s| s.kind == SegmentKind::Presliding);
     if segs.is_empty() {
         return Err("no breakaway search in the recording".into());
     }
@@ -676,11 +789,28 @@ pub fn fit(segs: Vec<Segment>, mass: f64, base: &Friction) -> std::result::Resul
         nn += res.len();
         seg_fits.push(SegmentFit { x_sim: sim.iter().map(|v| v + off).collect(), rmse: rms, segment: s });
     }
-    let (neg, pos) = (out.pop().ok_or("no result")?, out.pop().ok_or("no result")?);
+    let (mut neg, mut pos) = (out.pop().ok_or("no result")?, out.pop().ok_or("no result")?);
+    // The sweeps: σ1 where the bristles were made to move, with σ0 from the ramps.
+    let presliding = if sweeps.is_empty() {
+        None
+    } else {
+        let mut held = fr;
+        (held.positive.sigma0, held.negative.sigma0) = (pos.0.sigma0.value, neg.0.sigma0.value);
+        (held.positive.sigma1, held.negative.sigma1) = (base.positive.sigma1, base.negative.sigma1);
+        let p = crate::friction_presliding::fit(&sweeps, mass, &held, position_lag, sigma_x)?;
+        for (d, (dd, test)) in [&mut pos, &mut neg].into_iter().enumerate() {
+            dd.sigma1 = p.sigma1[d].clone();
+            *test = p.tests[d].clone();
+            let s = set_mut(&mut fr, d);
+            s.sigma1 = if p.sigma1[d].identified { p.sigma1[d].value } else { 0.0 };
+        }
+        Some(p)
+    };
     Ok(DynamicFit {
         positive: pos.0,
         negative: neg.0,
         sigma1_tests: [pos.1, neg.1],
+        presliding,
         x_rmse: (ss / nn.max(1) as f64).sqrt(),
         sigma_x,
         chi2_red: chi2_sum / n_dirs.max(1.0),
@@ -1018,12 +1148,25 @@ impl DynamicFit {
             "sigma_x": self.sigma_x,
             "chi2_red": self.chi2_red,
             "inflation": self.inflation,
-            "segments": self.segments.iter().map(|s| json!({
-                "kind": "breakaway", "direction": s.segment.direction.name(),
+            "segments": self.segments.iter().chain(self.presliding.iter().flat_map(|p| &p.segments)).map(|s| json!({
+                "kind": s.segment.kind.name(), "direction": s.segment.direction.name(),
                 "window": s.segment.label,
                 "t": [s.segment.t[0], s.segment.t[s.segment.t.len() - 1]],
                 "samples": s.segment.t.len(), "x_rmse": s.rmse,
             })).collect::<Vec<_>>(),
+            "presliding": self.presliding.as_ref().map(|p| json!({
+                "x_rmse": p.x_rmse,
+                "chi2_red": p.chi2_red,
+                "mass": {
+                    "value": p.mass.value, "se": p.mass.se, "identified": p.mass.identified,
+                    "reason": p.mass.reason, "fitted": p.mass.fitted, "rig": p.rig_mass,
+                },
+                "position_lag": {
+                    "value": p.position_lag.value, "se": p.position_lag.se,
+                    "identified": p.position_lag.identified, "reason": p.position_lag.reason,
+                    "fitted": p.position_lag.fitted, "documented": p.position_lag_documented,
+                },
+            })),
         })
     }
 
@@ -1037,6 +1180,40 @@ impl DynamicFit {
             self.chi2_red,
             self.inflation
         );
+        if let Some(p) = &self.presliding {
+            s += &format!(
+                "  presliding sweep ({} sweep(s); x RMSE {:.2} µm with the creep profiled out, χ²_red {:.2}): σ1 from it\n",
+                p.segments.len(),
+                p.x_rmse * 1e6,
+                p.chi2_red
+            );
+            let l = &p.position_lag;
+            s += &match (p.position_lag_documented, &l.reason, l.se) {
+                (true, _, _) => format!("  position transducer response time {:.2} ms (rig file)\n", l.value * 1e3),
+                (false, None, Some(se)) => format!(
+                    "  position transducer response time {:.3} ± {:.3} ms (fitted; the rig file gives none)\n",
+                    l.value * 1e3,
+                    se * 1e3
+                ),
+                (false, Some(r), _) => format!(
+                    "  position transducer response time: not identifiable ({r}); fit reached {:.3} ms, taken as 0\n",
+                    l.fitted * 1e3
+                ),
+                (false, None, None) => {
+                    format!("  position transducer response time {:.3} ms (fitted)\n", l.value * 1e3)
+                }
+            };
+            let m = &p.mass;
+            s += &match (&m.reason, m.se) {
+                (None, Some(se)) => {
+                    format!("  moving mass {:.2} ± {:.2} kg (rig file {:.2} kg)\n", m.value, se, p.rig_mass)
+                }
+                (Some(r), _) => {
+                    format!("  moving mass: not identifiable ({r}); the rig file's {:.2} kg kept\n", p.rig_mass)
+                }
+                (None, None) => format!("  moving mass {:.2} kg (rig file {:.2} kg)\n", m.value, p.rig_mass),
+            };
+        }
         for (d, name) in [(&self.positive, "positive"), (&self.negative, "negative")] {
             for (pname, p) in d.params() {
                 let unit = match pname {
@@ -1071,41 +1248,63 @@ pub fn plot_path(path: &std::path::Path) -> std::path::PathBuf {
 /// the ramp's start, x from its rest position, µm), residuals below.
 pub fn plot(d: &DynamicFit, path: &std::path::Path) -> crate::error::Result<()> {
     use crate::plot::{fit_grid, Labels, Panel, Series};
-    let panels: Vec<Panel> = d
+    // Measured and simulated x against the segment's time, both from the first
+    // simulated point, in µm.
+    let series = |s: &SegmentFit, label: &str, note: String| {
+        let (g, x0) = (&s.segment, s.x_sim[0]);
+        let at = |x: &[f64]| g.t.iter().zip(x).map(|(t, x)| (t - g.t[0], (x - x0) * 1e6)).collect();
+        Series {
+            label: label.into(),
+            note,
+            points: at(&g.x),
+            curve: at(&s.x_sim),
+            residuals: g
+                .t
+                .iter()
+                .zip(g.x.iter().zip(&s.x_sim))
+                .map(|(t, (m, x))| (t - g.t[0], (m - x) * 1e6))
+                .collect(),
+        }
+    };
+    let mut panels: Vec<Panel> = d
         .segments
         .iter()
         .map(|s| {
-            let g = &s.segment;
-            let x0 = s.x_sim[0];
-            let dd = d.direction(g.direction);
+            let dd = d.direction(s.segment.direction);
+            let note = format!(
+                "σ0 = {:.3e} N/m{}, RMSE {:.1} µm",
+                dd.sigma0.value,
+                if dd.sigma0.identified { "" } else { " (not identified)" },
+                s.rmse * 1e6
+            );
             Panel {
-                title: format!("{} breakaway", g.direction.name()),
-                series: vec![Series {
-                    label: "measured x, simulated".into(),
-                    note: format!(
-                        "σ0 = {:.3e} N/m{}, RMSE {:.1} µm",
-                        dd.sigma0.value,
-                        if dd.sigma0.identified { "" } else { " (not identified)" },
-                        s.rmse * 1e6
-                    ),
-                    points: g.t.iter().zip(&g.x).map(|(t, x)| (t - g.t[0], (x - x0) * 1e6)).collect(),
-                    curve: g.t.iter().zip(&s.x_sim).map(|(t, x)| (t - g.t[0], (x - x0) * 1e6)).collect(),
-                    residuals: g
-                        .t
-                        .iter()
-                        .zip(g.x.iter().zip(&s.x_sim))
-                        .map(|(t, (m, x))| (t - g.t[0], (m - x) * 1e6))
-                        .collect(),
-                }],
+                title: format!("{} breakaway", s.segment.direction.name()),
+                series: vec![series(s, "measured x, simulated", note)],
             }
         })
         .collect();
+    let s1 = |p: &Param| match p.se {
+        Some(se) if p.identified => format!("{:.0} ± {:.0} N·s/m", p.value, se),
+        _ => "not identified".into(),
+    };
+    for s in d.presliding.iter().flat_map(|p| &p.segments) {
+        let note = format!(
+            "σ1 forward {}, backward {}; RMSE {:.1} µm",
+            s1(&d.positive.sigma1),
+            s1(&d.negative.sigma1),
+            s.rmse * 1e6
+        );
+        panels.push(Panel {
+            title: "presliding sweep".into(),
+            series: vec![series(s, "measured x, simulated (creep added back)", note)],
+        });
+    }
     if panels.is_empty() {
         return Ok(());
     }
     let l = Labels {
-        title: "Breakaway ramps: measured x and the LuGre simulation driven by the measured F_h",
-        x: "time from the ramp's start [s]",
+        title: "Dynamic LuGre fit: measured x and the simulation driven by the measured F_h",
+        x: "time from the segment's start [s]",
         y: "x − x_rest [µm]",
         residual: "residual [µm]",
     };
@@ -1144,6 +1343,8 @@ mod tests {
             f_h,
             t,
             substeps: 1,
+            kind: SegmentKind::Breakaway,
+            drift: [(1.0, 1.0); 2],
         }
     }
 
@@ -1171,12 +1372,14 @@ mod tests {
             f_h,
             x: vec![0.0; n],
             substeps: 8 * substeps(dt, mass, &truth, 0.05),
+            kind: SegmentKind::Breakaway,
+            drift: [(1.0, 1.0); 2],
         };
         let clean = simulate(&seg, mass, &Friction { positive: truth, negative: truth }).unwrap();
         seg.x = clean.iter().zip(crate::stats::normal_deviates(n, 17)).map(|(x, g)| x + noise * g).collect();
         seg.substeps /= 8;
         let rig = LuGreSet { sigma0: 5e6, sigma1: 0.1, ..truth };
-        let fit = fit(vec![seg], mass, &Friction { positive: rig, negative: rig }).unwrap();
+        let fit = fit(vec![seg], mass, &Friction { positive: rig, negative: rig }, None).unwrap();
         let d = &fit.positive;
         assert!(d.sigma0.identified && (d.sigma0.value / 3e6 - 1.0).abs() < 0.2, "σ0 {:?}", d.sigma0);
         assert!(d.sigma1.identified, "σ1 not identified: {:?} ({:?})", d.sigma1.reason, fit.sigma1_tests[0]);
@@ -1243,6 +1446,8 @@ mod tests {
                 f_h,
                 x,
                 substeps: 1,
+                kind: SegmentKind::Breakaway,
+                drift: [(1.0, 1.0); 2],
             };
             let (g0, gs) = creep_start(&[&seg], sgn).unwrap();
             assert!((g0 - s0).abs() < 0.02 * s0, "σ0 {g0:.4e} against {s0:.4e}");

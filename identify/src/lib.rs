@@ -47,6 +47,7 @@ pub mod fit;
 pub mod flow;
 pub mod friction;
 pub mod friction_dynamic;
+pub mod friction_presliding;
 pub mod input;
 pub mod leakage;
 pub mod plot;
