@@ -1284,19 +1284,19 @@ pub fn plot(d: &DynamicFit, path: &std::path::Path) -> crate::error::Result<()> 
         })
         .collect();
     let s1 = |p: &Param| match p.se {
-        Some(se) if p.identified => format!("{:.0} ± {:.0} N·s/m", p.value, se),
+        Some(se) if p.identified => format!("{:.0} ± {:.0}", p.value, se),
         _ => "not identified".into(),
     };
     for s in d.presliding.iter().flat_map(|p| &p.segments) {
         let note = format!(
-            "σ1 forward {}, backward {}; RMSE {:.1} µm",
+            "σ1 +: {}, −: {} N·s/m; RMSE {:.1} µm",
             s1(&d.positive.sigma1),
             s1(&d.negative.sigma1),
             s.rmse * 1e6
         );
         panels.push(Panel {
-            title: "presliding sweep".into(),
-            series: vec![series(s, "measured x, simulated (creep added back)", note)],
+            title: "presliding sweep (simulated with the creep added back)".into(),
+            series: vec![series(s, "measured x, simulated", note)],
         });
     }
     if panels.is_empty() {
