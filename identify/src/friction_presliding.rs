@@ -1,7 +1,7 @@
-//! Presliding fit: the LuGre bristle damping σ1 of each direction, and the position
-//! transducer's response time, from the friction map's presliding sweep (phase
-//! `friction-presliding`: the rod at rest, the hydraulic force swept in a sine well
-//! below the breakaway, MODEL.md §2).
+//! Presliding fit: the LuGre bristle damping σ1 of each direction, the position
+//! transducer's response time and the moving mass, from the friction map's presliding
+//! sweep (phase `friction-presliding`: the rod at rest, the hydraulic force swept in a
+//! sine well below the breakaway, MODEL.md §2).
 //!
 //! # Why a sweep
 //!
@@ -54,9 +54,9 @@
 //!
 //! θ = [σ1+, σ1−, τ_x, M], σ1 in [0, 2·critical] (critical 2√(σ0·M) at the
 //! direction's σ0 from the ramps), τ_x in [0, [`MAX_POSITION_LAG`]], M within a factor
-//! of four of the rig file's, by bounded
-//! Levenberg–Marquardt ([`crate::fit::levenberg_marquardt`]) through the model's rod
-//! and LuGre ([`crate::friction_dynamic::simulate`]), both direction sets switching
+//! of four of the rig file's, by bounded Levenberg–Marquardt
+//! ([`crate::fit::levenberg_marquardt`]) through the model's rod and LuGre
+//! ([`crate::friction_dynamic::simulate_seen`]), both direction sets switching
 //! with the sign of the velocity as in the model. σ0, F_S, F_C, v_s, σ2 and α are
 //! held: σ0 at the ramps' fit, the steady parameters at the map's, at the sweep's time
 //! when the map found a drift. Per direction, as on the ramps:
