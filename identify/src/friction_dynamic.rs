@@ -525,7 +525,7 @@ pub fn segments(
                 dir: Direction,
                 lab: String,
                 r: std::ops::Range<usize>,
-                sweep: Option<crate::friction_presliding::Sweep>|
+                sweep: Option<recording::sweep::Sweep>|
      -> Option<Segment> {
         if r.len() < crate::input::MIN_SAMPLES || !r.clone().all(finite) {
             return None;
@@ -600,10 +600,10 @@ pub fn segments(
             )),
         }
     }
-    for ph in ds.rec.phases().iter().filter(|p| p.experiment() == Some("friction-presliding")) {
+    for ph in ds.rec.phases().iter().filter(|p| p.experiment() == Some(recording::sweep::PHASE)) {
         let i0 = idx(ph.t_start);
         let i1 = ph.t_end.map_or(n, |e| t.partition_point(|&v| v <= e));
-        let sweep = crate::friction_presliding::Sweep::of(ph);
+        let sweep = recording::sweep::Sweep::of(ph);
         if sweep.is_none() {
             warnings.push(format!(
                 "dynamic fit: presliding sweep {} has no data.band [f_low, f_high] of a logarithmic sweep; its \
@@ -620,6 +620,53 @@ pub fn segments(
         }
     }
     Ok(out)
+}
+
+/// Why a fitted parameter `value` is not identified (`None`: it is) — at a bound of
+/// `range` (within 10⁻⁶ of its `scale`), its Jacobian column a combination of the
+/// others (variance inflation `vif` above [`MAX_VIF`]), its standard error `se` above
+/// [`MAX_RSE`] of it, or none — with how bad that is (the worst is held first).
+pub(crate) fn unidentified(
+    value: f64,
+    range: (f64, f64),
+    scale: f64,
+    vif: f64,
+    se: Option<f64>,
+) -> Option<(f64, String)> {
+    let (lo, hi) = range;
+    if value <= lo + 1e-6 * scale || value >= hi - 1e-6 * scale {
+        Some((f64::INFINITY, format!("at its bound ({value:.3e}) of the search range [{lo:.3e}, {hi:.3e}]")))
+    } else if vif > MAX_VIF {
+        Some((
+            f64::MAX,
+            format!("its effect on x is nearly a combination of the other parameters' (variance inflation {vif:.0} > {MAX_VIF})"),
+        ))
+    } else if let Some(se) = se.filter(|se| *se > MAX_RSE * value.abs() || !se.is_finite()) {
+        Some((
+            se / value.abs().max(1e-300),
+            format!(
+                "relative standard error {:.0} % (> {:.0} %): the transients barely depend on it",
+                100.0 * se / value.abs(),
+                100.0 * MAX_RSE
+            ),
+        ))
+    } else if se.is_none() {
+        Some((f64::MAX, "singular Fisher information (no effect on x)".into()))
+    } else {
+        None
+    }
+}
+
+/// The residuals' correlation time [samples] ([`crate::stats::inflation`]) over
+/// segments of lengths `lens` laid end to end, weighted by their lengths.
+pub(crate) fn correlation_time(residuals: &[f64], lens: &[usize]) -> f64 {
+    let mut off = 0;
+    let mut acc = 0.0;
+    for &k in lens {
+        acc += inflation(&residuals[off..off + k]) * k as f64;
+        off += k;
+    }
+    acc / off.max(1) as f64
 }
 
 fn set_mut(f: &mut Friction, d: usize) -> &mut LuGreSet {
@@ -870,13 +917,7 @@ fn fit_direction(
         let r = levenberg_marquardt(&residuals, theta, &pr, 40)?;
         let sse = r.residuals.iter().map(|v| v * v).sum::<f64>();
         let dof = (r.residuals.len() as f64 - r.free_count() as f64 - segs.len() as f64).max(1.0);
-        let mut tau_sum = 0.0;
-        let mut off = 0;
-        for &k in &lens {
-            tau_sum += inflation(&r.residuals[off..off + k]) * k as f64;
-            off += k;
-        }
-        let tau = tau_sum / off.max(1) as f64;
+        let tau = correlation_time(&r.residuals, &lens);
         let block = MIN_BLOCK.max((20.0 * tau).ceil() as usize);
         let cov = r.cluster_covariance(&blocks(&lens, block));
         Ok(Stage { cov, sse, dof, tau, r })
@@ -885,32 +926,8 @@ fn fit_direction(
     let scale = [s0, crit, f_s0];
     let se_of = |st: &Stage, k: usize| st.cov.as_ref().map(|c| c[(k, k)].max(0.0).sqrt());
     // Verdict on a free parameter of a stage: None when identified.
-    let verdict = |st: &Stage, k: usize, hi: &[f64]| -> Option<(f64, String)> {
-        let th = st.r.theta[k];
-        let at_bound = th <= lo[k] + 1e-6 * scale[k] || th >= hi[k] - 1e-6 * scale[k];
-        let vif = st.r.vif()[k];
-        let se = se_of(st, k);
-        if at_bound {
-            Some((f64::INFINITY, format!("at its bound ({th:.3e}) of the search range [{:.3e}, {:.3e}]", lo[k], hi[k])))
-        } else if vif > MAX_VIF {
-            Some((
-                f64::MAX,
-                format!("its effect on x is nearly a combination of the other parameters' (variance inflation {vif:.0} > {MAX_VIF})"),
-            ))
-        } else if let Some(se) = se.filter(|se| *se > MAX_RSE * th.abs() || !se.is_finite()) {
-            Some((
-                se / th.abs().max(1e-300),
-                format!(
-                    "relative standard error {:.0} % (> {:.0} %): the transients barely depend on it",
-                    100.0 * se / th.abs(),
-                    100.0 * MAX_RSE
-                ),
-            ))
-        } else if se.is_none() {
-            Some((f64::MAX, "singular Fisher information (no effect on x)".into()))
-        } else {
-            None
-        }
+    let verdict = |st: &Stage, k: usize, hi: &[f64]| {
+        unidentified(st.r.theta[k], (lo[k], hi[k]), scale[k], st.r.vif()[k], se_of(st, k))
     };
     // Stage 1: σ0 and F_S with σ1 = 0, holding the worst non-identifiable one and
     // refitting until the rest are identified.
@@ -1107,6 +1124,15 @@ pub fn base_friction(rig: &Friction, fits: [Option<&DirectionFit>; 2]) -> Fricti
     f
 }
 
+impl Param {
+    /// `{"value", "se", "identified", "reason", "fitted"}` (`fitted` null when not
+    /// fitted), module doc.
+    pub fn to_json(&self) -> Value {
+        let fitted = if self.fitted.is_finite() { Some(self.fitted) } else { None };
+        json!({ "value": self.value, "se": self.se, "identified": self.identified, "reason": self.reason, "fitted": fitted })
+    }
+}
+
 impl DirectionDynamic {
     /// (name, parameter) in report order.
     pub fn params(&self) -> [(&'static str, &Param); 3] {
@@ -1128,11 +1154,7 @@ impl DynamicFit {
         let dir = |d: &DirectionDynamic, t: &Sigma1Test| {
             let mut m = serde_json::Map::new();
             for (name, p) in d.params() {
-                let fitted = if p.fitted.is_finite() { Some(p.fitted) } else { None };
-                m.insert(
-                    name.into(),
-                    json!({ "value": p.value, "se": p.se, "identified": p.identified, "reason": p.reason, "fitted": fitted }),
-                );
+                m.insert(name.into(), p.to_json());
             }
             m.insert(
                 "sigma1_test".into(),
@@ -1154,19 +1176,19 @@ impl DynamicFit {
                 "t": [s.segment.t[0], s.segment.t[s.segment.t.len() - 1]],
                 "samples": s.segment.t.len(), "x_rmse": s.rmse,
             })).collect::<Vec<_>>(),
-            "presliding": self.presliding.as_ref().map(|p| json!({
-                "x_rmse": p.x_rmse,
-                "chi2_red": p.chi2_red,
-                "mass": {
-                    "value": p.mass.value, "se": p.mass.se, "identified": p.mass.identified,
-                    "reason": p.mass.reason, "fitted": p.mass.fitted, "rig": p.rig_mass,
-                },
-                "position_lag": {
-                    "value": p.position_lag.value, "se": p.position_lag.se,
-                    "identified": p.position_lag.identified, "reason": p.position_lag.reason,
-                    "fitted": p.position_lag.fitted, "documented": p.position_lag_documented,
-                },
-            })),
+            "presliding": self.presliding.as_ref().map(|p| {
+                let with = |param: &Param, key: &str, v: Value| {
+                    let mut j = param.to_json();
+                    j[key] = v;
+                    j
+                };
+                json!({
+                    "x_rmse": p.x_rmse,
+                    "chi2_red": p.chi2_red,
+                    "mass": with(&p.mass, "rig", p.rig_mass.into()),
+                    "position_lag": with(&p.position_lag, "documented", p.position_lag_documented.into()),
+                })
+            }),
         })
     }
 

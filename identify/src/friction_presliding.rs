@@ -82,77 +82,15 @@
 
 use crate::fit::{levenberg_marquardt, LmProblem};
 use crate::friction_dynamic::{
-    blocks, simulate_seen, Param, Segment, SegmentFit, Sigma1Test, MAX_RSE, MAX_VIF, MIN_BLOCK, MIN_EXCITATION, MIN_LR,
-    STATIONARY_LAG,
+    blocks, correlation_time, simulate_seen, unidentified, Param, Segment, SegmentFit, Sigma1Test, MIN_BLOCK,
+    MIN_EXCITATION, MIN_LR, STATIONARY_LAG,
 };
-use crate::stats::inflation;
 use model::rig::Friction;
+use recording::sweep::Sweep;
 
 /// Half-width of the lock-in window of [`restore`], in periods of the sweep's
 /// frequency at the sample (2 and 8 gave σ1 within 35 N·s/m of 4's on truths B and C).
 pub const LOCK_IN_PERIODS: f64 = 4.0;
-
-/// The sweep of a `friction-presliding` phase: a logarithmic sine sweep from
-/// `band.0` to `band.1` over the phase (`data.band`, FORMAT extension), phase zero at
-/// the phase's start.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Sweep {
-    /// The phase's start [s].
-    pub t0: f64,
-    /// Its length [s].
-    pub duration: f64,
-    /// Lowest and highest frequency [Hz].
-    pub band: (f64, f64),
-}
-
-impl Sweep {
-    /// The sweep of a phase, `None` without a usable `data.band` or end.
-    pub fn of(ph: &recording::Phase) -> Option<Sweep> {
-        let b = ph.data.get("band")?.as_array()?;
-        let (f0, f1) = (b.first()?.as_f64()?, b.get(1)?.as_f64()?);
-        let duration = ph.duration()?;
-        (f0 > 0.0 && f1 > f0 && duration > 0.0 && b.len() == 2).then_some(Sweep {
-            t0: ph.t_start,
-            duration,
-            band: (f0, f1),
-        })
-    }
-
-    fn rate(&self) -> f64 {
-        (self.band.1 / self.band.0).ln() / self.duration
-    }
-
-    /// The sweep's phase [rad] at recording time `t`.
-    pub fn phase(&self, t: f64) -> f64 {
-        let k = self.rate();
-        2.0 * std::f64::consts::PI * self.band.0 * (k * (t - self.t0)).exp_m1() / k
-    }
-
-    /// Its frequency [Hz] at `t`.
-    pub fn frequency(&self, t: f64) -> f64 {
-        self.band.0 * (self.rate() * (t - self.t0)).exp()
-    }
-
-    /// Its amplitude envelope at `t` (a raised-cosine taper over [`SWEEP_TAPER`] at
-    /// each end, 1 between) and the envelope's slope [1/s].
-    pub fn envelope(&self, t: f64) -> (f64, f64) {
-        let u = t - self.t0;
-        let edge = u.min(self.duration - u);
-        if edge >= SWEEP_TAPER {
-            return (1.0, 0.0);
-        }
-        if edge <= 0.0 {
-            return (0.0, 0.0);
-        }
-        let a = std::f64::consts::PI * edge / SWEEP_TAPER;
-        let slope = 0.5 * a.sin() * std::f64::consts::PI / SWEEP_TAPER;
-        (0.5 * (1.0 - a.cos()), if u < self.duration - u { slope } else { -slope })
-    }
-}
-
-/// Length of the sweep's taper at each end [s] (FORMAT extension, as the daemon
-/// writes it).
-pub const SWEEP_TAPER: f64 = 0.2;
 
 /// A transmitter's signal `p` (samples at `t`) restored from its first-order response
 /// time `tau`: p + τ·dp/dt. With the `sweep`, value and slope come from a lock-in
@@ -349,15 +287,7 @@ pub fn fit(
     // The polynomial's coefficients of every segment are profiled out.
     let dof = (n_total as f64 - best.free_count() as f64 - (CREEP_DEGREE + 1) as f64 * segs.len() as f64).max(1.0);
     let s_best = sse(&best);
-    let tau = {
-        let mut off = 0;
-        let mut acc = 0.0;
-        for &k in &lens {
-            acc += inflation(&best.residuals[off..off + k]) * k as f64;
-            off += k;
-        }
-        acc / off.max(1) as f64
-    };
+    let tau = correlation_time(&best.residuals, &lens);
     let block = MIN_BLOCK.max((20.0 * tau).ceil() as usize);
     let cov = best.cluster_covariance(&blocks(&lens, block));
     let stationary = best.stationary_covariance(&blocks(&lens, usize::MAX), STATIONARY_LAG);
@@ -368,23 +298,16 @@ pub fn fit(
     let s2 = s_best / dof * sigma_x * sigma_x;
     let vif = best.vif();
     let th = best.theta.clone();
-    let verdict = |k: usize| -> Option<String> {
-        let v = th[k];
-        let se = se(k);
-        if v <= lo[k] + 1e-6 * scale[k] || v >= hi[k] - 1e-6 * scale[k] {
-            Some(format!("at its bound ({v:.3e}) of the search range [{:.3e}, {:.3e}]", lo[k], hi[k]))
-        } else if vif[k] > MAX_VIF {
-            Some(format!("its effect on x is nearly a combination of the other parameters' (variance inflation {:.0} > {MAX_VIF})", vif[k]))
-        } else {
-            match se {
-                None => Some("singular Fisher information (no effect on x)".into()),
-                Some(se) if !se.is_finite() || se > MAX_RSE * v.abs() => Some(format!(
-                    "relative standard error {:.0} % (> {:.0} %)",
-                    100.0 * se / v.abs().max(1e-300),
-                    100.0 * MAX_RSE
-                )),
-                Some(_) => None,
-            }
+    let verdict = |k: usize| unidentified(th[k], (lo[k], hi[k]), scale[k], vif[k], se(k)).map(|(_, why)| why);
+    // Parameter k as reported: the fit's when identified, else `held`.
+    let param = |k: usize, held: f64, reason: Option<String>| {
+        let identified = reason.is_none();
+        Param {
+            value: if identified { th[k] } else { held },
+            se: if identified { se(k) } else { None },
+            identified,
+            reason,
+            fitted: th[k],
         }
     };
     let kept = [base.positive.sigma1, base.negative.sigma1];
@@ -453,25 +376,11 @@ pub fn fit(
                 None => None,
             }
         };
-        let identified = reason.is_none();
-        sigma1.push(Param {
-            value: if identified { th[d] } else { kept[d] },
-            se: if identified { se(d) } else { None },
-            identified,
-            reason,
-            fitted: th[d],
-        });
+        sigma1.push(param(d, kept[d], reason));
         tests.push(test);
     }
     let position_lag = if lag_free {
-        let reason = verdict(2);
-        Param {
-            value: if reason.is_none() { th[2] } else { 0.0 },
-            se: if reason.is_none() { se(2) } else { None },
-            identified: reason.is_none(),
-            reason,
-            fitted: th[2],
-        }
+        param(2, 0.0, verdict(2))
     } else {
         Param { value: th[2], se: None, identified: true, reason: None, fitted: th[2] }
     };
@@ -488,16 +397,7 @@ pub fn fit(
         nn += res.len();
         seg_fits.push(SegmentFit { x_sim, rmse: (sq / res.len().max(1) as f64).sqrt(), segment: s.clone() });
     }
-    let mass_param = {
-        let reason = verdict(3);
-        Param {
-            value: if reason.is_none() { th[3] } else { mass },
-            se: if reason.is_none() { se(3) } else { None },
-            identified: reason.is_none(),
-            reason,
-            fitted: th[3],
-        }
-    };
+    let mass_param = param(3, mass, verdict(3));
     let [p, n]: [Param; 2] = sigma1.try_into().map_err(|_| "two directions")?;
     let [tp, tn]: [Sigma1Test; 2] = tests.try_into().map_err(|_| "two directions")?;
     Ok(PreslidingFit {

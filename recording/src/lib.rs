@@ -78,6 +78,7 @@ mod messages;
 mod reader;
 mod recover;
 mod schema;
+pub mod sweep;
 pub mod synthetic;
 mod table;
 pub mod tare;

@@ -42,7 +42,7 @@
 //! `friction-presliding`, after a [`SETTLE`] at zero force): A and C held at the
 //! supply's zero-force pressure, B and D swinging around theirs so that the force is
 //! a logarithmic sine sweep over `presliding_band` at `presliding_force` times the
-//! smaller breakaway force found, tapered over [`PRESLIDING_TAPER`] at each end: the
+//! smaller breakaway force found, tapered at each end ([`rec::sweep`]): the
 //! rod stays at rest on its bristles, whose damping σ1 `identify friction --dynamic`
 //! fits to it. Last, so that it does not move the windows later in the run.
 //!
@@ -66,9 +66,6 @@ use model::Channel;
 use model::Channel::{ChamberA, ChamberB, ChamberC, ChamberD};
 use model::Rig;
 use recording as rec;
-
-/// Phase (and `data.experiment`) of the presliding sweep.
-const PRESLIDING_PHASE: &str = "friction-presliding";
 
 /// What follows a return move.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -102,7 +99,7 @@ enum Step {
     /// No force, the rod settling before the presliding sweep.
     PreslidingSettle,
     /// The presliding sweep of this force amplitude [N].
-    Presliding(f64),
+    Presliding(f64, rec::sweep::Sweep),
     /// Window `k` of direction `d`.
     Window(usize, usize),
     Done,
@@ -164,8 +161,6 @@ pub struct FrictionSequence {
     /// Recent (t, x) of the current window, a ring of [`RING`] samples.
     ring: Vec<(f64, f64)>,
     ring_n: usize,
-    /// Whether the presliding sweep has been started.
-    swept: bool,
 }
 
 /// Longest return move before the sequence goes on anyway (with a warning) [s].
@@ -183,9 +178,6 @@ const VELOCITY_SPAN: f64 = 0.2;
 /// Length of the span phase [s]: the chambers fill through the supply restrictions
 /// in well under a second; the rest is averaged.
 pub const SPAN_HOLD: f64 = 3.0;
-/// Taper at each end of the presliding sweep [s]: the force starts and ends at zero
-/// without a step.
-const PRESLIDING_TAPER: f64 = 0.2;
 /// Excesses over F_b of the windows each direction repeats at the end (and its last).
 const REPEAT_EXCESSES: [f64; 1] = [1.0];
 /// Excess over F_b of the reference window.
@@ -258,7 +250,6 @@ impl FrictionSequence {
             since_reference: [None; 2],
             ring: vec![(0.0, 0.0); RING],
             ring_n: 0,
-            swept: false,
         }
     }
 
@@ -374,6 +365,13 @@ impl FrictionSequence {
         }
     }
 
+    /// Length of the phases that do not depend on the bench [s]: the span phase and
+    /// the presliding sweep with its settling.
+    fn fixed_phases(&self) -> f64 {
+        let span = if self.s.span_pressure > 0.0 { SPAN_HOLD } else { 0.0 };
+        span + self.s.presliding.map_or(0.0, |p| SETTLE + p.duration)
+    }
+
     /// Force amplitude of the presliding sweep [N]: `presliding_force` times the
     /// smaller breakaway force found, at most what the B/D source can swing around its
     /// rest pressure; `None` without a breakaway.
@@ -382,18 +380,6 @@ impl FrictionSequence {
         let base = self.f_b.iter().flatten().copied().reduce(f64::min)?;
         let (_, p_bd) = self.pressures(0.0);
         Some((p.force * base).min(0.9 * p_bd * self.area_bd))
-    }
-
-    /// The presliding sweep's force at `t` after its start: a logarithmic sine sweep
-    /// over the band, tapered at both ends ([`PRESLIDING_TAPER`]).
-    fn presliding_force(&self, amplitude: f64, t: f64) -> f64 {
-        let Some(p) = self.s.presliding else { return 0.0 };
-        let (f0, f1) = p.band;
-        let k = (f1 / f0).ln() / p.duration;
-        let phase = 2.0 * std::f64::consts::PI * f0 * (k * t).exp_m1() / k;
-        let edge = t.min(p.duration - t).clamp(0.0, PRESLIDING_TAPER) / PRESLIDING_TAPER;
-        let w = 0.5 * (1.0 - (std::f64::consts::PI * edge).cos());
-        amplitude * w * phase.sin()
     }
 
     /// Source pressures of the presliding phase for force `f`: A and C at the
@@ -406,16 +392,10 @@ impl FrictionSequence {
         out.setpoint = rec::Setpoint { p_ac_set: Some(p_ac), p_bd_set: Some(p_bd), ..Default::default() };
     }
 
-    fn presliding_data(&self, amplitude: f64) -> serde_json::Map<String, serde_json::Value> {
+    /// The presliding phase's `data`.
+    fn presliding_data(&self, sweep: &rec::sweep::Sweep, amplitude: f64) -> serde_json::Map<String, serde_json::Value> {
         let (p_ac, p_bd) = self.pressures(0.0);
-        let band = self.s.presliding.map_or((0.0, 0.0), |p| p.band);
-        data! {
-            "experiment": PRESLIDING_PHASE,
-            "amplitude": amplitude,
-            "band": vec![band.0, band.1],
-            "p_AC": p_ac,
-            "p_BD": p_bd,
-        }
+        sweep.data(amplitude, p_ac, p_bd)
     }
 
     /// The next window after one of direction `just` (or after the searches): the
@@ -466,11 +446,9 @@ impl FrictionSequence {
                 self.step = Step::Return(d, Then::Reference);
             }
             // The sweep last (it does not move the windows in time: a drift is fitted
-            // back to the recording's start, and the warm-up is fastest early).
-            None if self.s.presliding.is_some() && !self.swept => {
-                self.swept = true;
-                self.step = Step::PreslidingSettle;
-            }
+            // back to the recording's start, and the warm-up is fastest early); the
+            // sequence ends after it.
+            None if self.s.presliding.is_some() => self.step = Step::PreslidingSettle,
             None => {
                 self.step = Step::Done;
                 out.done = true;
@@ -532,33 +510,31 @@ impl Program for FrictionSequence {
     }
 
     fn planned_duration(&self) -> f64 {
-        let span = if self.s.span_pressure > 0.0 { SPAN_HOLD } else { 0.0 }
-            + self.s.presliding.map_or(0.0, |p| SETTLE + p.duration);
-        span + match &self.s.forces {
-            DriveForces::Fixed(d) => 2.0 * d.len() as f64 * (self.s.hold + 1.0),
-            // Typically about 14 windows a direction and a ramp to a quarter of the
-            // largest force.
-            DriveForces::Breakaway(b) => {
-                2.0 * (1.0 + SETTLE + (0.25 * self.f_max - b.from).max(0.0) / b.ramp + 21.0 * (self.s.hold + 1.0))
+        self.fixed_phases()
+            + match &self.s.forces {
+                DriveForces::Fixed(d) => 2.0 * d.len() as f64 * (self.s.hold + 1.0),
+                // Typically about 14 windows a direction and a ramp to a quarter of the
+                // largest force.
+                DriveForces::Breakaway(b) => {
+                    2.0 * (1.0 + SETTLE + (0.25 * self.f_max - b.from).max(0.0) / b.ramp + 21.0 * (self.s.hold + 1.0))
+                }
             }
-        }
     }
 
     fn max_duration(&self) -> f64 {
-        let span = if self.s.span_pressure > 0.0 { SPAN_HOLD } else { 0.0 }
-            + self.s.presliding.map_or(0.0, |p| SETTLE + p.duration);
-        span + match &self.s.forces {
-            DriveForces::Fixed(d) => 2.0 * d.len() as f64 * (self.s.hold + RETURN_TIMEOUT) + 1.0,
-            DriveForces::Breakaway(_) => {
-                let ramp = self.ramp_time() + 2.0;
-                2.0 * (RETURN_TIMEOUT
-                    + SETTLE
-                    + ramp
-                    + (MAX_WINDOWS + MAX_WINDOWS / REFERENCE_EVERY + 1 + MAX_REPEATS) as f64
-                        * (self.s.hold + RETURN_TIMEOUT))
-                    + 1.0
+        self.fixed_phases()
+            + match &self.s.forces {
+                DriveForces::Fixed(d) => 2.0 * d.len() as f64 * (self.s.hold + RETURN_TIMEOUT) + 1.0,
+                DriveForces::Breakaway(_) => {
+                    let ramp = self.ramp_time() + 2.0;
+                    2.0 * (RETURN_TIMEOUT
+                        + SETTLE
+                        + ramp
+                        + (MAX_WINDOWS + MAX_WINDOWS / REFERENCE_EVERY + 1 + MAX_REPEATS) as f64
+                            * (self.s.hold + RETURN_TIMEOUT))
+                        + 1.0
+                }
             }
-        }
     }
 
     fn tick(&mut self, t: f64, values: &[f64], out: &mut Output) {
@@ -667,27 +643,29 @@ impl Program for FrictionSequence {
                 self.set_presliding(0.0, out);
                 if self.clock.elapsed(t) >= SETTLE {
                     self.clock.restart(t);
+                    let duration = self.s.presliding.map_or(0.0, |p| p.duration);
+                    let band = self.s.presliding.map_or((0.0, 0.0), |p| p.band);
+                    let sweep = rec::sweep::Sweep { t0: t, duration, band };
                     match self.presliding_amplitude() {
                         Some(a) => {
-                            self.step = Step::Presliding(a);
-                            out.events.push(phase_start(t, PRESLIDING_PHASE, self.presliding_data(a)));
+                            self.step = Step::Presliding(a, sweep);
+                            out.events.push(phase_start(t, rec::sweep::PHASE, self.presliding_data(&sweep, a)));
                         }
                         None => {
                             // No breakaway found either way: no force to scale the sweep by.
                             out.events.push(rec::Event::new(t, rec::EventKind::Warning, "no_presliding"));
-                            self.advance(None, out)
+                            self.step = Step::Done;
+                            out.done = true;
                         }
                     }
                 }
             }
-            Step::Presliding(a) => {
-                let el = self.clock.elapsed(t);
-                let duration = self.s.presliding.map_or(0.0, |p| p.duration);
-                self.set_presliding(self.presliding_force(a, el), out);
-                if el >= duration {
-                    out.events.push(phase_end(t, PRESLIDING_PHASE, self.presliding_data(a)));
-                    self.clock.restart(t);
-                    self.advance(None, out);
+            Step::Presliding(a, sweep) => {
+                self.set_presliding(sweep.force(a, t), out);
+                if self.clock.elapsed(t) >= sweep.duration {
+                    out.events.push(phase_end(t, rec::sweep::PHASE, self.presliding_data(&sweep, a)));
+                    self.step = Step::Done;
+                    out.done = true;
                 }
             }
             Step::Window(d, k) => {
